@@ -1,0 +1,1 @@
+//! Dynamic filter of Sec. IV (issue 4).

@@ -1,0 +1,1 @@
+//! Dense warm-started active-set QP solver (issue 3).
