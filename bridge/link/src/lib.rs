@@ -1,0 +1,1 @@
+//! Footfall messages, key expressions and Zenoh session arguments.
