@@ -54,6 +54,21 @@ class Polygon:
         for i in range(n):
             yield self.points[i], self.points[(i + 1) % n]
 
+    def is_convex(self) -> bool:
+        """True if the vertices, in either order, make a convex, non-self-intersecting polygon."""
+        n = len(self.points)
+        sign = 0.0
+        turning = 0.0
+        for i in range(n):
+            a, b, c = self.points[i - 1], self.points[i], self.points[(i + 1) % n]
+            cross = _orient(a, b, c)
+            if cross != 0.0:
+                if sign != 0.0 and (cross > 0) != (sign > 0):
+                    return False
+                sign = cross
+            turning += wrap_angle(math.atan2(c[1] - b[1], c[0] - b[0]) - math.atan2(b[1] - a[1], b[0] - a[0]))
+        return sign != 0.0 and abs(abs(turning) - 2 * math.pi) < 1e-6
+
     def contains(self, p: Point) -> bool:
         """True if ``p`` is inside the polygon (even-odd rule)."""
         x, y = p

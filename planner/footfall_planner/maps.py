@@ -63,7 +63,7 @@ def parse_circle(data: dict, where: str) -> Circle:
 
 
 def parse_polygon(data: dict, where: str) -> Polygon:
-    """A polygon from ``{points = [[x, y], ...]}``."""
+    """A convex polygon from ``{points = [[x, y], ...]}`` (the obstacle map message requires convex)."""
     if not isinstance(data, dict):
         raise MapError(f"{where}: expected a table")
     points = data.get("points")
@@ -74,7 +74,10 @@ def parse_polygon(data: dict, where: str) -> Polygon:
         if not isinstance(p, list) or len(p) != 2:
             raise MapError(f"{where}.points[{i}]: expected [x, y]")
         out.append((_number(p[0], f"{where}.points[{i}][0]"), _number(p[1], f"{where}.points[{i}][1]")))
-    return Polygon(tuple(out))
+    polygon = Polygon(tuple(out))
+    if not polygon.is_convex():
+        raise MapError(f"{where}: polygon is not convex (split it into convex parts)")
+    return polygon
 
 
 def parse_obstacles(data: dict, where: str = "map") -> Obstacles:
