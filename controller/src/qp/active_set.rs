@@ -1,1 +1,184 @@
-//! Dense warm-started active-set QP solver (issue 3).
+//! Dense warm-started active-set QP solver (issue 3): the dual method of Goldfarb and Idnani
+//! (Math. Programming 27, 1983) in its `J = L^-T Q` form, with Givens updates on add and drop.
+//!
+//! The Cholesky factor of `H` is cached across solves, keyed on `hessian_version` (and the size and
+//! diagonal of `H`, as a cheap guard). Each solve starts from the equality-constrained minimiser;
+//! with warm start on, the active inequalities of the previous solve are entered too (a hot
+//! start: that active set is re-solved and inequalities with negative multipliers are dropped), and
+//! a hot start that does not end in `Solved` is repeated cold. Every `Solved` is checked afterwards:
+//! primal feasibility within `feasibility_tol` (scaled) and stationarity within `stationarity_tol`,
+//! else `NumericalFailure`. After the first solve of a given size, `solve` does not allocate.
+
+mod cholesky;
+mod dual;
+mod factor;
+mod settings;
+
+pub use settings::{ActiveSetSettings, ActiveSetSettingsError};
+
+use super::{data_is_valid, QpProblem, QpSolution, QpSolver, QpStatus};
+use cholesky::HessianFactor;
+use dual::{bounds, Engine, Workspace};
+use factor::ActiveFactor;
+
+/// The dual active-set solver. See the [module documentation](self).
+#[derive(Debug)]
+pub struct ActiveSetSolver {
+    settings: ActiveSetSettings,
+    hessian: HessianFactor,
+    factor: ActiveFactor,
+    ws: Workspace,
+    /// Active constraint ids of the last `Solved` problem, and its size.
+    warm: Vec<usize>,
+    warm_dims: (usize, usize),
+    last_changes: usize,
+    last_hot: bool,
+}
+
+impl Default for ActiveSetSolver {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ActiveSetSolver {
+    /// A solver with [`ActiveSetSettings::default`].
+    pub fn new() -> Self {
+        Self {
+            settings: ActiveSetSettings::default(),
+            hessian: HessianFactor::default(),
+            factor: ActiveFactor::default(),
+            ws: Workspace::new(),
+            warm: Vec::new(),
+            warm_dims: (0, 0),
+            last_changes: 0,
+            last_hot: false,
+        }
+    }
+
+    /// A solver with the given settings, if they are valid.
+    pub fn with_settings(settings: ActiveSetSettings) -> Result<Self, ActiveSetSettingsError> {
+        settings.validate()?;
+        Ok(Self { settings, ..Self::new() })
+    }
+
+    pub fn settings(&self) -> &ActiveSetSettings {
+        &self.settings
+    }
+
+    /// Turns the hot start from the previous active set on or off.
+    pub fn set_warm_start(&mut self, on: bool) {
+        self.settings.warm_start = on;
+    }
+
+    /// Active-set changes (constraints added or dropped) in the last solve, both attempts included.
+    pub fn last_active_set_changes(&self) -> usize {
+        self.last_changes
+    }
+
+    /// True when the last solve was `Solved` from the hot start (no cold attempt needed).
+    pub fn last_solve_was_hot(&self) -> bool {
+        self.last_hot
+    }
+
+    /// Number of active constraints (rows and bounds) at the last `Solved` solution.
+    pub fn last_active_set_size(&self) -> usize {
+        self.warm.len()
+    }
+
+    fn dims_ok(qp: &QpProblem, out: &QpSolution) -> bool {
+        let (n, m) = (qp.n(), qp.m());
+        qp.h.shape() == (n, n)
+            && qp.a.shape() == (m, n)
+            && qp.ub.len() == m
+            && qp.xlb.len() == n
+            && qp.xub.len() == n
+            && out.x.len() == n
+            && out.y.len() == m
+            && out.z.len() == n
+    }
+
+    /// A row or bound that no `x` satisfies on its own (`lo > hi`, `lo = +inf` or `hi = -inf`).
+    fn trivially_infeasible(qp: &QpProblem) -> bool {
+        (0..qp.m() + qp.n()).any(|c| {
+            let (lo, hi) = bounds(qp, c);
+            lo > hi || lo == f64::INFINITY || hi == f64::NEG_INFINITY
+        })
+    }
+
+    /// One attempt from the equalities (and the warm set when `hot`); `Solved` only if verified.
+    fn attempt(&mut self, qp: &QpProblem, out: &mut QpSolution, hot: bool) -> QpStatus {
+        let mut engine = Engine::new(qp, &self.settings, &mut self.factor, &mut self.ws);
+        let warm = if hot { Some(self.warm.as_slice()) } else { None };
+        let mut status =
+            if engine.start(&self.hessian.j0, warm) { engine.run() } else { QpStatus::IterationLimit };
+        let stationarity = engine.write(out);
+        if status == QpStatus::Solved
+            && !(engine.finite()
+                && engine.worst_violation_ratio() <= 1.0
+                && stationarity <= self.settings.stationarity_tol)
+        {
+            status = QpStatus::NumericalFailure;
+        }
+        self.last_changes += engine.changes;
+        out.iterations += engine.changes;
+        status
+    }
+
+    fn solve_checked(&mut self, qp: &QpProblem, out: &mut QpSolution) -> QpStatus {
+        self.last_changes = 0;
+        self.last_hot = false;
+        out.iterations = 0;
+        if !Self::dims_ok(qp, out) || !data_is_valid(qp) {
+            return QpStatus::NumericalFailure;
+        }
+        let (n, m) = (qp.n(), qp.m());
+        if Self::trivially_infeasible(qp) {
+            return QpStatus::Infeasible;
+        }
+        if !self.hessian.update(&qp.h, qp.hessian_version) {
+            return QpStatus::NumericalFailure;
+        }
+        self.ws.resize(n, m);
+        self.factor.resize(n);
+        if self.warm_dims != (n, m) {
+            self.warm = Vec::with_capacity(n);
+            self.warm_dims = (n, m);
+        }
+        self.ws.prepare(qp);
+        let hot = self.settings.warm_start && !self.warm.is_empty();
+        let mut status = QpStatus::NumericalFailure;
+        if hot {
+            status = self.attempt(qp, out, true);
+            self.last_hot = status == QpStatus::Solved;
+        }
+        if status != QpStatus::Solved {
+            status = self.attempt(qp, out, false);
+        }
+        if status == QpStatus::Solved {
+            self.warm.clear();
+            self.warm.extend_from_slice(&self.factor.ids);
+        }
+        status
+    }
+}
+
+impl QpSolver for ActiveSetSolver {
+    fn name(&self) -> &'static str {
+        "active_set"
+    }
+
+    fn solve(&mut self, qp: &QpProblem, out: &mut QpSolution) -> QpStatus {
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.solve_checked(qp, out)));
+        let status = result.unwrap_or_else(|_| {
+            *self = Self { settings: self.settings.clone(), ..Self::new() };
+            QpStatus::NumericalFailure
+        });
+        out.status = status;
+        status
+    }
+
+    fn reset(&mut self) {
+        self.warm.clear();
+    }
+}

@@ -12,6 +12,7 @@
 
 mod clarabel_backend;
 pub mod active_set;
+pub mod kkt;
 
 pub use clarabel_backend::ClarabelSolver;
 

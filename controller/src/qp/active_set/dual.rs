@@ -1,0 +1,445 @@
+//! The dual iteration of Goldfarb and Idnani: from an `S`-pair (the minimiser on a set of active
+//! constraints, with nonnegative multipliers), add the most violated constraint, dropping blocking
+//! ones on the way, until no constraint is violated.
+//!
+//! Constraint ids: rows `c < m`, then bounds `c = m + j`; id `2c` is the lower side (`a'x >= lo`,
+//! normal `a`), `2c + 1` the upper side (`-a'x >= -hi`, normal `-a`). An equality is active on the
+//! side it was entered from; its multiplier is free and it is never dropped.
+
+use super::factor::ActiveFactor;
+use super::settings::ActiveSetSettings;
+use crate::qp::{QpProblem, QpSolution, QpStatus};
+use nalgebra::DVector;
+
+/// `n` is treated as dependent on the active normals when `|d2| <= DEPENDENCE_TOL |d|`, `d = J'n`.
+const DEPENDENCE_TOL: f64 = 1e-10;
+/// A multiplier below `-DUAL_TOL (1 + max |u|)` is dropped when an active set is re-solved.
+const DUAL_TOL: f64 = 1e-10;
+
+/// Buffers of one problem size, reused across solves.
+#[derive(Debug)]
+pub(crate) struct Workspace {
+    n: usize,
+    m: usize,
+    x: DVector<f64>,
+    ax: DVector<f64>,
+    hx: DVector<f64>,
+    aty: DVector<f64>,
+    d: Vec<f64>,
+    z: Vec<f64>,
+    r: Vec<f64>,
+    v: Vec<f64>,
+    w: Vec<f64>,
+    normal: Vec<f64>,
+    rhs: Vec<f64>,
+    /// Per constraint: 1-norm (scaling of violations) and 2-norm (ranking) of its normal.
+    norm1: Vec<f64>,
+    norm2: Vec<f64>,
+    active: Vec<bool>,
+}
+
+impl Workspace {
+    pub(crate) fn new() -> Self {
+        Self::sized(0, 0)
+    }
+
+    fn sized(n: usize, m: usize) -> Self {
+        Self {
+            n,
+            m,
+            x: DVector::zeros(n),
+            ax: DVector::zeros(m),
+            hx: DVector::zeros(n),
+            aty: DVector::zeros(n),
+            d: vec![0.0; n],
+            z: vec![0.0; n],
+            r: vec![0.0; n],
+            v: vec![0.0; n],
+            w: vec![0.0; n],
+            normal: vec![0.0; n],
+            rhs: vec![0.0; n],
+            norm1: vec![1.0; m + n],
+            norm2: vec![1.0; m + n],
+            active: vec![false; m + n],
+        }
+    }
+
+    /// Resizes for `n` variables and `m` rows (allocates only when the size changes).
+    pub(crate) fn resize(&mut self, n: usize, m: usize) {
+        if (self.n, self.m) != (n, m) {
+            *self = Self::sized(n, m);
+        }
+    }
+
+    /// Norms of the rows of `A` (bounds keep 1).
+    pub(crate) fn prepare(&mut self, qp: &QpProblem) {
+        let m = self.m;
+        self.norm1[..m].iter_mut().for_each(|v| *v = 0.0);
+        self.norm2[..m].iter_mut().for_each(|v| *v = 0.0);
+        for col in qp.a.column_iter() {
+            for (i, &a) in col.iter().enumerate() {
+                self.norm1[i] += a.abs();
+                self.norm2[i] += a * a;
+            }
+        }
+        self.norm2[..m].iter_mut().for_each(|v| *v = v.sqrt());
+    }
+}
+
+/// Bounds `(lo, hi)` of constraint `c` (a row, or a bound on `x`).
+#[inline]
+pub(crate) fn bounds(qp: &QpProblem, c: usize) -> (f64, f64) {
+    let m = qp.m();
+    if c < m {
+        (qp.lb[c], qp.ub[c])
+    } else {
+        (qp.xlb[c - m], qp.xub[c - m])
+    }
+}
+
+#[inline]
+fn is_equality(qp: &QpProblem, c: usize) -> bool {
+    let (lo, hi) = bounds(qp, c);
+    lo == hi
+}
+
+/// Right-hand side `b` of the one-sided constraint `n'x >= b` of `id`.
+#[inline]
+fn rhs(qp: &QpProblem, id: usize) -> f64 {
+    let (lo, hi) = bounds(qp, id / 2);
+    if id % 2 == 0 {
+        lo
+    } else {
+        -hi
+    }
+}
+
+/// One attempt (hot or cold) on one problem.
+pub(crate) struct Engine<'a> {
+    qp: &'a QpProblem,
+    settings: &'a ActiveSetSettings,
+    f: &'a mut ActiveFactor,
+    ws: &'a mut Workspace,
+    /// Active-set changes (adds and drops) so far, the iteration count limited by the settings.
+    pub(crate) changes: usize,
+}
+
+impl<'a> Engine<'a> {
+    pub(crate) fn new(
+        qp: &'a QpProblem,
+        settings: &'a ActiveSetSettings,
+        f: &'a mut ActiveFactor,
+        ws: &'a mut Workspace,
+    ) -> Self {
+        Self { qp, settings, f, ws, changes: 0 }
+    }
+
+    fn count(&self) -> usize {
+        self.ws.m + self.ws.n
+    }
+
+    /// Value of `a_c' x` (or `x_j`) at the current iterate.
+    #[inline]
+    fn value(&self, c: usize) -> f64 {
+        if c < self.ws.m {
+            self.ws.ax[c]
+        } else {
+            self.ws.x[c - self.ws.m]
+        }
+    }
+
+    /// Loads the normal of `id` (rows only) into `ws.normal`.
+    fn load_normal(&mut self, id: usize) {
+        let c = id / 2;
+        if c < self.ws.m {
+            let sign = if id % 2 == 0 { 1.0 } else { -1.0 };
+            for (j, v) in self.ws.normal.iter_mut().enumerate() {
+                *v = sign * self.qp.a[(c, j)];
+            }
+        }
+    }
+
+    /// `ws.d = J' n_id`, the normal loaded by [`Self::load_normal`].
+    fn project_normal(&mut self, id: usize) {
+        let (c, m) = (id / 2, self.ws.m);
+        if c < m {
+            self.f.jt_times(&self.ws.normal, &mut self.ws.d);
+        } else {
+            let sign = if id % 2 == 0 { 1.0 } else { -1.0 };
+            self.f.jt_unit(c - m, sign, &mut self.ws.d);
+        }
+    }
+
+    /// Slack `n_id' x - b_id` at the current `x`, computed afresh (normal loaded).
+    fn slack(&self, id: usize) -> f64 {
+        let (c, m) = (id / 2, self.ws.m);
+        let nx = if c < m {
+            self.ws.normal.iter().zip(self.ws.x.iter()).map(|(a, b)| a * b).sum()
+        } else if id % 2 == 0 {
+            self.ws.x[c - m]
+        } else {
+            -self.ws.x[c - m]
+        };
+        nx - rhs(self.qp, id)
+    }
+
+    /// Squared norms `(|d[q..]|^2, |d|^2)` and whether `d[q..]` is negligible.
+    fn dependence(&self) -> (f64, bool) {
+        let q = self.f.q();
+        let tail: f64 = self.ws.d[q..].iter().map(|v| v * v).sum();
+        let all: f64 = tail + self.ws.d[..q].iter().map(|v| v * v).sum::<f64>();
+        (tail, !(tail > DEPENDENCE_TOL * DEPENDENCE_TOL * all))
+    }
+
+    /// Enters `id` into the factorisation without a step; false (and nothing done) if its normal
+    /// depends on the active ones.
+    fn enter(&mut self, id: usize) -> bool {
+        self.load_normal(id);
+        self.project_normal(id);
+        if self.dependence().1 {
+            return false;
+        }
+        self.f.add(id, 0.0, &mut self.ws.d);
+        self.ws.active[id / 2] = true;
+        true
+    }
+
+    /// Starts from the equalities, then (hot start) the still meaningful constraints of `warm`,
+    /// and re-solves that active set. False when the iteration budget ran out while pruning.
+    pub(crate) fn start(&mut self, j0: &[f64], warm: Option<&[usize]>) -> bool {
+        self.f.reset(j0);
+        self.ws.active.iter_mut().for_each(|a| *a = false);
+        for c in 0..self.count() {
+            if is_equality(self.qp, c) {
+                self.enter(2 * c);
+            }
+        }
+        for &id in warm.unwrap_or(&[]) {
+            let c = id / 2;
+            if c >= self.count() || self.ws.active[c] || is_equality(self.qp, c) || !rhs(self.qp, id).is_finite() {
+                continue;
+            }
+            if self.f.q() == self.ws.n {
+                break;
+            }
+            self.enter(id);
+        }
+        self.resolve()
+    }
+
+    /// Recomputes `x` and the multipliers from the active set alone,
+    /// `x = J1 R^-T b - J2 J2' g`, `u = R^-1 (R^-T b + J1' g)`, dropping inequalities whose
+    /// multiplier is negative (one at a time, most negative first). Refreshes `A x`.
+    fn resolve(&mut self) -> bool {
+        loop {
+            let q = self.f.q();
+            self.f.jt_times(self.qp.g.as_slice(), &mut self.ws.w);
+            for k in 0..q {
+                self.ws.rhs[k] = rhs(self.qp, self.f.ids[k]);
+            }
+            self.f.solve_rt(&self.ws.rhs, &mut self.ws.v);
+            for k in 0..q {
+                self.ws.d[k] = self.ws.v[k] + self.ws.w[k];
+            }
+            self.f.solve_r(&self.ws.d, &mut self.ws.r);
+            let scale = 1.0 + self.ws.r[..q].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let mut worst = None;
+            let mut worst_u = -DUAL_TOL * scale;
+            for k in 0..q {
+                if self.ws.r[k] < worst_u && !is_equality(self.qp, self.f.ids[k] / 2) {
+                    worst = Some(k);
+                    worst_u = self.ws.r[k];
+                }
+            }
+            if let Some(k) = worst {
+                if self.changes >= self.settings.max_iterations {
+                    return false;
+                }
+                self.changes += 1;
+                self.ws.active[self.f.ids[k] / 2] = false;
+                self.f.drop(k);
+                continue;
+            }
+            for k in 0..q {
+                let eq = is_equality(self.qp, self.f.ids[k] / 2);
+                self.f.u[k] = if eq { self.ws.r[k] } else { self.ws.r[k].max(0.0) };
+            }
+            let x = self.ws.x.as_mut_slice();
+            x.iter_mut().for_each(|v| *v = 0.0);
+            for k in 0..self.ws.n {
+                let coef = if k < q { self.ws.v[k] } else { -self.ws.w[k] };
+                for (xi, ji) in x.iter_mut().zip(self.f.col(k)) {
+                    *xi += coef * ji;
+                }
+            }
+            self.refresh_ax();
+            return true;
+        }
+    }
+
+    fn refresh_ax(&mut self) {
+        self.ws.ax.gemv(1.0, &self.qp.a, &self.ws.x, 0.0);
+    }
+
+    /// Scaled violation threshold of a side with bound `b` of constraint `c`.
+    #[inline]
+    fn threshold(&self, c: usize, b: f64, xinf: f64) -> f64 {
+        self.settings.feasibility_tol * (1.0 + b.abs().max(self.ws.norm1[c] * xinf))
+    }
+
+    /// The inactive side violated the most (distance in `x`), with its (negative) slack.
+    fn most_violated(&self) -> Option<(usize, f64)> {
+        let xinf = self.ws.x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let mut best = None;
+        let mut best_score = 0.0;
+        for c in 0..self.count() {
+            if self.ws.active[c] {
+                continue;
+            }
+            let (lo, hi) = bounds(self.qp, c);
+            let val = self.value(c);
+            let norm = self.ws.norm2[c].max(f64::MIN_POSITIVE);
+            for (id, viol, b) in [(2 * c, lo - val, lo), (2 * c + 1, val - hi, hi)] {
+                if b.is_finite() && viol > self.threshold(c, b, xinf) && viol / norm > best_score {
+                    best_score = viol / norm;
+                    best = Some((id, -viol));
+                }
+            }
+        }
+        best
+    }
+
+    /// Largest violation of any constraint (active ones included) relative to its threshold.
+    pub(crate) fn worst_violation_ratio(&self) -> f64 {
+        let xinf = self.ws.x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let mut worst: f64 = 0.0;
+        for c in 0..self.count() {
+            let (lo, hi) = bounds(self.qp, c);
+            let val = self.value(c);
+            for (viol, b) in [(lo - val, lo), (val - hi, hi)] {
+                if b.is_finite() {
+                    worst = worst.max(viol / self.threshold(c, b, xinf));
+                }
+            }
+        }
+        worst
+    }
+
+    /// Iterates from the current `S`-pair until no constraint is violated, then re-solves the final
+    /// active set (removing the drift of the incremental updates) and checks again.
+    pub(crate) fn run(&mut self) -> QpStatus {
+        let mut resolved = false;
+        loop {
+            match self.most_violated() {
+                None if resolved => return QpStatus::Solved,
+                None => {
+                    if !self.resolve() {
+                        return QpStatus::IterationLimit;
+                    }
+                    resolved = true;
+                }
+                Some((id, slack)) => {
+                    if let Err(status) = self.add_violated(id, slack) {
+                        return status;
+                    }
+                    self.refresh_ax();
+                    resolved = false;
+                }
+            }
+        }
+    }
+
+    /// Steps 2 of Goldfarb-Idnani for the violated side `id`: partial steps drop blocking
+    /// constraints, the full step makes `id` active.
+    fn add_violated(&mut self, id: usize, mut slack: f64) -> Result<(), QpStatus> {
+        self.load_normal(id);
+        let mut u_new = 0.0;
+        loop {
+            if self.changes >= self.settings.max_iterations {
+                return Err(QpStatus::IterationLimit);
+            }
+            self.changes += 1;
+            self.project_normal(id);
+            let q = self.f.q();
+            let (tail, dependent) = self.dependence();
+            self.f.solve_r(&self.ws.d, &mut self.ws.r);
+            let mut t1 = f64::INFINITY;
+            let mut block = None;
+            for k in 0..q {
+                let rk = self.ws.r[k];
+                if rk > 0.0 && !is_equality(self.qp, self.f.ids[k] / 2) {
+                    let t = self.f.u[k] / rk;
+                    if t < t1 {
+                        t1 = t;
+                        block = Some(k);
+                    }
+                }
+            }
+            let t2 = if dependent { f64::INFINITY } else { (-slack / tail).max(0.0) };
+            let t = t1.min(t2);
+            if t.is_nan() {
+                return Err(QpStatus::NumericalFailure);
+            }
+            if t.is_infinite() {
+                return Err(QpStatus::Infeasible);
+            }
+            if !dependent {
+                self.f.null_space_step(&self.ws.d, &mut self.ws.z);
+                for (xi, zi) in self.ws.x.iter_mut().zip(&self.ws.z) {
+                    *xi += t * zi;
+                }
+            }
+            for k in 0..q {
+                self.f.u[k] -= t * self.ws.r[k];
+            }
+            u_new += t;
+            match block {
+                Some(k) if t1 < t2 => {
+                    self.ws.active[self.f.ids[k] / 2] = false;
+                    self.f.drop(k);
+                    slack = self.slack(id);
+                }
+                _ => {
+                    self.f.add(id, u_new, &mut self.ws.d);
+                    self.ws.active[id / 2] = true;
+                    return Ok(());
+                }
+            }
+        }
+    }
+
+    /// Writes `x`, the multipliers (convention `H x + g + A'y + z = 0`) and the objective into
+    /// `out`; returns the scaled stationarity residual.
+    pub(crate) fn write(&mut self, out: &mut QpSolution) -> f64 {
+        let (n, m) = (self.ws.n, self.ws.m);
+        out.x.copy_from(&self.ws.x);
+        out.y.fill(0.0);
+        out.z.fill(0.0);
+        for (&id, &u) in self.f.ids.iter().zip(&self.f.u) {
+            let c = id / 2;
+            let mult = if id % 2 == 0 { -u } else { u };
+            if c < m {
+                out.y[c] = mult;
+            } else {
+                out.z[c - m] = mult;
+            }
+        }
+        let qp = self.qp;
+        self.ws.hx.gemv(1.0, &qp.h, &self.ws.x, 0.0);
+        self.ws.aty.gemv_tr(1.0, &qp.a, &out.y, 0.0);
+        out.objective = 0.5 * self.ws.x.dot(&self.ws.hx) + qp.g.dot(&self.ws.x);
+        let mut res: f64 = 0.0;
+        let mut scale: f64 = 0.0;
+        for j in 0..n {
+            let (hx, g, aty, z) = (self.ws.hx[j], qp.g[j], self.ws.aty[j], out.z[j]);
+            res = res.max((hx + g + aty + z).abs());
+            scale = scale.max(hx.abs()).max(g.abs()).max(aty.abs()).max(z.abs());
+        }
+        res / (1.0 + scale)
+    }
+
+    /// True when `x` and the multipliers are finite.
+    pub(crate) fn finite(&self) -> bool {
+        self.ws.x.iter().all(|v| v.is_finite()) && self.f.u.iter().all(|v| v.is_finite())
+    }
+}
