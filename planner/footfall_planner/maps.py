@@ -98,6 +98,8 @@ def parse_map(data: dict, name: str = "map") -> WorldMap:
     if unknown:
         raise MapError(f"{name}: unknown keys {sorted(unknown)}")
     b = _table(data, "bounds", name)
+    if set(b) - {"x", "y"}:
+        raise MapError(f"{name}.bounds: unknown keys {sorted(set(b) - {'x', 'y'})}")
     xs, ys = b.get("x"), b.get("y")
     if not (isinstance(xs, list) and len(xs) == 2 and isinstance(ys, list) and len(ys) == 2):
         raise MapError(f"{name}.bounds: expected x = [min, max] and y = [min, max]")
