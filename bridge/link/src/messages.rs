@@ -103,6 +103,42 @@ fn required_nullable<'de, D: Deserializer<'de>, T: Deserialize<'de>>(d: D) -> Re
     Option::deserialize(d)
 }
 
+/// Largest count: 2^53 - 1, exact in a double (JSON readers in Python and JavaScript).
+pub const MAX_COUNT: u64 = (1 << 53) - 1;
+
+/// Deserialises a count: a JSON integer in `0..=MAX_COUNT`, also written as an integral float
+/// (`3.0`), which JSON Schema's `integer` accepts too.
+fn count<'de, D: Deserializer<'de>>(d: D) -> Result<u64, D::Error> {
+    struct Count;
+    impl serde::de::Visitor<'_> for Count {
+        type Value = u64;
+        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            f.write_str("an integer in 0..=2^53-1")
+        }
+        fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<u64, E> {
+            if v <= MAX_COUNT {
+                Ok(v)
+            } else {
+                Err(E::invalid_value(serde::de::Unexpected::Unsigned(v), &self))
+            }
+        }
+        fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<u64, E> {
+            match u64::try_from(v) {
+                Ok(v) => self.visit_u64(v),
+                Err(_) => Err(E::invalid_value(serde::de::Unexpected::Signed(v), &self)),
+            }
+        }
+        fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<u64, E> {
+            if v.fract() == 0.0 && (0.0..=MAX_COUNT as f64).contains(&v) {
+                Ok(v as u64)
+            } else {
+                Err(E::invalid_value(serde::de::Unexpected::Float(v), &self))
+            }
+        }
+    }
+    d.deserialize_any(Count)
+}
+
 /// Common header of every message.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -112,6 +148,7 @@ pub struct Header {
     /// Reference frame, e.g. `"world"` or `"base"`; non-empty.
     pub frame: String,
     /// Per-publisher sequence number.
+    #[serde(deserialize_with = "count")]
     pub seq: u64,
 }
 
@@ -295,25 +332,34 @@ pub struct Polygon {
 
 impl Polygon {
     /// True if the vertices form a simple convex polygon with non-zero area: every turn has
-    /// the same sign (collinear vertices allowed) and the turns add up to one full revolution.
+    /// the same sign (collinear and repeated vertices allowed) and the turns add up to one
+    /// full revolution.
     pub fn is_convex(&self) -> bool {
-        let p = &self.points;
+        let mut p: Vec<[f64; 2]> = self.points.clone();
+        p.dedup();
+        while p.len() > 1 && p.first() == p.last() {
+            p.pop();
+        }
         let n = p.len();
         if n < 3 {
             return false;
         }
+        let unit = |a: [f64; 2], b: [f64; 2]| {
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let len = dx.hypot(dy);
+            [dx / len, dy / len]
+        };
         let (mut pos, mut neg, mut turning, mut area2) = (false, false, 0.0f64, 0.0f64);
         for i in 0..n {
             let (a, b, c) = (p[i], p[(i + 1) % n], p[(i + 2) % n]);
-            let (e1, e2) = ([b[0] - a[0], b[1] - a[1]], [c[0] - b[0], c[1] - b[1]]);
+            let (e1, e2) = (unit(a, b), unit(b, c));
             let cross = e1[0] * e2[1] - e1[1] * e2[0];
-            let dot = e1[0] * e2[0] + e1[1] * e2[1];
             pos |= cross > 0.0;
             neg |= cross < 0.0;
-            turning += cross.atan2(dot);
-            area2 += a[0] * b[1] - b[0] * a[1];
+            turning += cross.atan2(e1[0] * e2[0] + e1[1] * e2[1]);
+            area2 += cross.abs();
         }
-        !(pos && neg) && area2 != 0.0 && (turning.abs() - std::f64::consts::TAU).abs() < 1e-6
+        !(pos && neg) && area2 > 0.0 && (turning.abs() - std::f64::consts::TAU).abs() < 1e-6
     }
 }
 
@@ -444,6 +490,7 @@ impl Validate for Footstep {
 #[serde(deny_unknown_fields)]
 pub struct FootstepPlan {
     pub header: Header,
+    #[serde(deserialize_with = "count")]
     pub iteration: u64,
     /// Solver outcome, e.g. `"solved"`, `"fallback_shifted"`; non-empty.
     pub status: String,
@@ -501,6 +548,7 @@ impl Validate for Trajectory {
 #[serde(deny_unknown_fields)]
 pub struct Diagnostics {
     pub header: Header,
+    #[serde(deserialize_with = "count")]
     pub iterations: u64,
     /// Non-empty solver name.
     pub solver: String,
@@ -508,9 +556,13 @@ pub struct Diagnostics {
     pub solve_us_median: f64,
     /// Microseconds, `>= 0`.
     pub solve_us_p99: f64,
+    #[serde(deserialize_with = "count")]
     pub qp_failures: u64,
+    #[serde(deserialize_with = "count")]
     pub fallbacks: u64,
+    #[serde(deserialize_with = "count")]
     pub deadline_misses: u64,
+    #[serde(deserialize_with = "count")]
     pub rejected_messages: u64,
     /// Present, `null` if no fallback happened yet.
     #[serde(deserialize_with = "required_nullable")]
