@@ -1,1 +1,481 @@
-//! Dynamic filter of Sec. IV (issue 4).
+//! Dynamic filter of Sec. IV (Kajita et al. 2003, "Biped walking pattern generation by using
+//! preview control of zero-moment point"): whole-body IK on the 5 ms reference, multi-body ZMP by
+//! RNEA, and a cart-table preview controller driven by the ZMP error `z_ref - z_mb` whose CoM
+//! output `dc` corrects the reference, `c~ = c + dc` (DESIGN.md section 4).
+//!
+//! Horizon and preview: the filter sees one step of reference (160 samples of 5 ms, Sec. V-A),
+//! and the preview controller looks 0.8 s ahead (160 samples), the same one step. Beyond the
+//! window the ZMP error is unknown; it is taken as zero, so the correction relaxes to zero
+//! instead of extrapolating an error nobody computed. The correction starts from `dc = 0` at the
+//! first sample: that sample is the robot's current state and cannot be changed.
+
+use nalgebra::{DVector, Matrix3, Matrix4, Vector3, Vector4};
+use thiserror::Error;
+
+use crate::multibody::ik::{IkError, IkSettings, IkStatus, IkTarget, LegConfig, WholeBodyIk};
+use crate::multibody::kinematics::{base_placement, Data};
+use crate::multibody::model::{Model, GRAVITY};
+use crate::multibody::spatial::log3;
+use crate::multibody::{hrp2, zmp_flat_ground};
+
+/// One 5 ms sample of the pattern generator's output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceSample {
+    pub t: f64,
+    pub com: [f64; 3],
+    pub com_vel: [f64; 3],
+    pub com_acc: [f64; 3],
+    /// Reference ZMP (CoP) on the ground.
+    pub zmp: [f64; 2],
+    /// Sole frames as `[x, y, z, yaw]`.
+    pub left_foot: [f64; 4],
+    pub right_foot: [f64; 4],
+}
+
+/// What happens to the preview window past the last reference sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PreviewTail {
+    /// Repeat the last sample (a walk that ends standing still).
+    HoldLast,
+    /// Zero (an error signal that is unknown beyond the window).
+    Zero,
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum FilterError {
+    #[error("discrete Riccati equation did not converge in {0} iterations")]
+    Riccati(usize),
+    #[error("reference has {0} samples; the filter needs at least 3")]
+    TooShort(usize),
+    #[error("initial posture has {got} entries, the model's nq is {nq}")]
+    Posture { got: usize, nq: usize },
+    #[error("shipped model has no nominal posture: {0:?}")]
+    Nominal(IkStatus),
+    #[error(transparent)]
+    Ik(#[from] IkError),
+}
+
+/// Kajita's preview controller on the cart-table model: state `x = (c, c', c'')`, input the jerk,
+/// output `z = c - h/g c''`, sampled with period `T`:
+/// `u_k = -G_i sum_{i<=k} (z_i - z_ref_i) - G_x x_k - sum_{j=1}^{N} G_p(j) z_ref_{k+j}`,
+/// gains from the discrete Riccati equation of the augmented (error, state increment) system
+/// (Katayama 1985) with weights `Q_e` on the tracking error and `R` on the jerk increment.
+#[derive(Debug, Clone)]
+pub struct PreviewController {
+    a: Matrix3<f64>,
+    b: Vector3<f64>,
+    c: Vector3<f64>,
+    gi: f64,
+    gx: Vector3<f64>,
+    gp: Vec<f64>,
+}
+
+impl PreviewController {
+    pub fn new(period: f64, com_height: f64, gravity: f64, preview: usize, qe: f64, r: f64) -> Result<Self, FilterError> {
+        let t = period;
+        let a = Matrix3::new(1.0, t, t * t / 2.0, 0.0, 1.0, t, 0.0, 0.0, 1.0);
+        let b = Vector3::new(t * t * t / 6.0, t * t / 2.0, t);
+        let c = Vector3::new(1.0, 0.0, -com_height / gravity);
+        let ca = a.transpose() * c;
+        let mut at = Matrix4::zeros();
+        at[(0, 0)] = 1.0;
+        for k in 0..3 {
+            at[(0, 1 + k)] = ca[k];
+            for l in 0..3 {
+                at[(1 + k, 1 + l)] = a[(k, l)];
+            }
+        }
+        let bt = Vector4::new(c.dot(&b), b[0], b[1], b[2]);
+        let q = Matrix4::from_diagonal(&Vector4::new(qe, 0.0, 0.0, 0.0));
+        let mut p = q;
+        const MAX_IT: usize = 200_000;
+        let mut converged = false;
+        for _ in 0..MAX_IT {
+            let pb = p * bt;
+            let s = r + bt.dot(&pb);
+            let next = q + at.transpose() * (p - pb * pb.transpose() / s) * at;
+            let diff = (next - p).abs().max();
+            p = next;
+            if diff <= 1e-13 * p.abs().max() {
+                converged = true;
+                break;
+            }
+        }
+        if !converged {
+            return Err(FilterError::Riccati(MAX_IT));
+        }
+        let s = r + bt.dot(&(p * bt));
+        let k = (bt.transpose() * p * at) / s;
+        let gi = k[0];
+        let gx = Vector3::new(k[1], k[2], k[3]);
+        let ac = at - bt * k;
+        let it = Vector4::new(1.0, 0.0, 0.0, 0.0);
+        let mut x = -ac.transpose() * p * it;
+        let mut gp = Vec::with_capacity(preview);
+        gp.push(-gi);
+        for _ in 1..preview {
+            gp.push(bt.dot(&x) / s);
+            x = ac.transpose() * x;
+        }
+        Ok(PreviewController { a, b, c, gi, gx, gp })
+    }
+
+    pub fn preview_len(&self) -> usize {
+        self.gp.len()
+    }
+
+    /// Tracks `zref` from state `x0`; writes the state `(c, c', c'')` at every sample.
+    pub fn track(&self, zref: &[f64], x0: [f64; 3], tail: PreviewTail, out: &mut [[f64; 3]]) {
+        let n = zref.len();
+        let last = match tail {
+            PreviewTail::HoldLast => zref.last().copied().unwrap_or(0.0),
+            PreviewTail::Zero => 0.0,
+        };
+        let mut x = Vector3::from(x0);
+        let mut sum_e = 0.0;
+        for k in 0..n {
+            out[k] = [x[0], x[1], x[2]];
+            sum_e += self.c.dot(&x) - zref[k];
+            let mut u = -self.gi * sum_e - self.gx.dot(&x);
+            for (j, g) in self.gp.iter().enumerate() {
+                let i = k + 1 + j;
+                u -= g * if i < n { zref[i] } else { last };
+            }
+            x = self.a * x + self.b * u;
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct FilterSettings {
+    /// Sampling period of the reference, s.
+    pub period: f64,
+    /// Cart-table height `h`, m.
+    pub com_height: f64,
+    pub gravity: f64,
+    /// Preview length of the correcting controller, samples (0.8 s: one step).
+    pub preview_samples: usize,
+    /// Longest reference window expected; buffers are allocated for it in `new`.
+    pub horizon: usize,
+    pub qe: f64,
+    pub r: f64,
+    pub legs: LegConfig,
+    pub ik: IkSettings,
+    /// Warm start of the first IK and the upper-body posture kept throughout; `None` uses the
+    /// shipped model's nominal posture (valid only for `config/robots/hrp2.urdf`).
+    pub initial_posture: Option<DVector<f64>>,
+}
+
+impl Default for FilterSettings {
+    fn default() -> Self {
+        FilterSettings {
+            period: 0.005,
+            com_height: hrp2::COM_HEIGHT,
+            gravity: GRAVITY,
+            preview_samples: 160,
+            horizon: 160,
+            qe: 1.0,
+            r: 1e-6,
+            legs: LegConfig::hrp2(),
+            ik: IkSettings::default(),
+            initial_posture: None,
+        }
+    }
+}
+
+/// One IK that did not converge: which sample, which pass (0 = reference, 1 = corrected).
+#[derive(Debug, Clone, PartialEq)]
+pub struct IkFailure {
+    pub sample: usize,
+    pub pass: usize,
+    pub status: IkStatus,
+}
+
+/// ZMP error `|z_ref - z_mb|` (Euclidean, per sample) over the window.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ZmpErrorStats {
+    pub rms: f64,
+    pub max: f64,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct FilterOutput {
+    pub corrected_com: Vec<[f64; 3]>,
+    pub corrected_com_vel: Vec<[f64; 3]>,
+    pub corrected_com_acc: Vec<[f64; 3]>,
+    pub zmp_mb_before: Vec<[f64; 2]>,
+    pub zmp_mb_after: Vec<[f64; 2]>,
+    /// Whole-body trajectory of the corrected reference (Pinocchio conventions, see `Model`).
+    pub q: Vec<DVector<f64>>,
+    pub qdot: Vec<DVector<f64>>,
+    pub qddot: Vec<DVector<f64>>,
+    pub joint_names: Vec<String>,
+    pub error_before: ZmpErrorStats,
+    pub error_after: ZmpErrorStats,
+    pub ik_failures: Vec<IkFailure>,
+}
+
+/// Per-pass trajectory buffers.
+#[derive(Debug, Clone)]
+struct Pass {
+    q: Vec<DVector<f64>>,
+    v: Vec<DVector<f64>>,
+    a: Vec<DVector<f64>>,
+    zmp: Vec<[f64; 2]>,
+}
+
+impl Pass {
+    fn new(model: &Model, n: usize, q0: &DVector<f64>) -> Pass {
+        Pass {
+            q: vec![q0.clone(); n],
+            v: vec![DVector::zeros(model.nv()); n],
+            a: vec![DVector::zeros(model.nv()); n],
+            zmp: vec![[0.0; 2]; n],
+        }
+    }
+}
+
+pub struct DynamicFilter {
+    model: Model,
+    settings: FilterSettings,
+    ik: WholeBodyIk,
+    data: Data,
+    preview: PreviewController,
+    passes: [Pass; 2],
+    /// Tangent differences between consecutive samples, divided by `T`.
+    diffs: Vec<DVector<f64>>,
+    dz: [Vec<f64>; 2],
+    dc: [Vec<[f64; 3]>; 2],
+    /// Times and configurations of the last call's corrected trajectory, for warm starts.
+    last_t: Vec<f64>,
+    last_q: Vec<DVector<f64>>,
+    posture: DVector<f64>,
+}
+
+impl DynamicFilter {
+    pub fn new(model: Model, settings: FilterSettings) -> Result<Self, FilterError> {
+        let posture = match &settings.initial_posture {
+            Some(q) => q.clone(),
+            None => hrp2::nominal_posture(&model).map_err(FilterError::Nominal)?,
+        };
+        if posture.len() != model.nq() {
+            return Err(FilterError::Posture { got: posture.len(), nq: model.nq() });
+        }
+        let ik = WholeBodyIk::new(&model, &settings.legs, settings.ik)?;
+        let preview = PreviewController::new(
+            settings.period,
+            settings.com_height,
+            settings.gravity,
+            settings.preview_samples,
+            settings.qe,
+            settings.r,
+        )?;
+        let n = settings.horizon.max(3);
+        let passes = [Pass::new(&model, n, &posture), Pass::new(&model, n, &posture)];
+        Ok(DynamicFilter {
+            data: Data::new(&model),
+            diffs: vec![DVector::zeros(model.nv()); n],
+            dz: [vec![0.0; n], vec![0.0; n]],
+            dc: [vec![[0.0; 3]; n], vec![[0.0; 3]; n]],
+            last_t: Vec::with_capacity(n),
+            last_q: vec![posture.clone(); n],
+            passes,
+            preview,
+            ik,
+            model,
+            settings,
+            posture,
+        })
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    pub fn settings(&self) -> &FilterSettings {
+        &self.settings
+    }
+
+    /// Filters one window of reference; allocates the output.
+    pub fn filter(&mut self, reference: &[ReferenceSample]) -> Result<FilterOutput, FilterError> {
+        let mut out = FilterOutput::default();
+        self.filter_into(reference, &mut out)?;
+        Ok(out)
+    }
+
+    /// Filters one window into `out`, reusing its buffers.
+    pub fn filter_into(&mut self, reference: &[ReferenceSample], out: &mut FilterOutput) -> Result<(), FilterError> {
+        let n = reference.len();
+        if n < 3 {
+            return Err(FilterError::TooShort(n));
+        }
+        self.reserve(n);
+        out.ik_failures.clear();
+        let warm = self.warm_start(reference[0].t);
+        self.pass(0, reference, warm, &mut out.ik_failures);
+        for axis in 0..2 {
+            for k in 0..n {
+                self.dz[axis][k] = reference[k].zmp[axis] - self.passes[0].zmp[k][axis];
+            }
+            self.preview.track(&self.dz[axis][..n], [0.0; 3], PreviewTail::Zero, &mut self.dc[axis][..n]);
+        }
+        self.pass(1, reference, None, &mut out.ik_failures);
+        self.write_output(reference, out);
+        self.last_t.clear();
+        self.last_t.extend(reference.iter().map(|s| s.t));
+        for k in 0..n {
+            self.last_q[k].copy_from(&self.passes[1].q[k]);
+        }
+        Ok(())
+    }
+
+    fn reserve(&mut self, n: usize) {
+        let nv = self.model.nv();
+        for p in &mut self.passes {
+            while p.q.len() < n {
+                p.q.push(self.posture.clone());
+                p.v.push(DVector::zeros(nv));
+                p.a.push(DVector::zeros(nv));
+                p.zmp.push([0.0; 2]);
+            }
+        }
+        while self.diffs.len() < n {
+            self.diffs.push(DVector::zeros(nv));
+        }
+        while self.last_q.len() < n {
+            self.last_q.push(self.posture.clone());
+        }
+        for axis in 0..2 {
+            self.dz[axis].resize(n, 0.0);
+            self.dc[axis].resize(n, [0.0; 3]);
+        }
+    }
+
+    /// Index into the last call's trajectory nearest to time `t`, if any.
+    fn warm_start(&self, t: f64) -> Option<usize> {
+        (0..self.last_t.len()).min_by(|&i, &j| (self.last_t[i] - t).abs().total_cmp(&(self.last_t[j] - t).abs()))
+    }
+
+    /// IK over the window (pass 1: CoM corrected by `dc`, warm-started from pass 0), then finite
+    /// differences and RNEA.
+    fn pass(&mut self, p: usize, reference: &[ReferenceSample], warm: Option<usize>, failures: &mut Vec<IkFailure>) {
+        let n = reference.len();
+        let [p0, p1] = &mut self.passes;
+        for (k, s) in reference.iter().enumerate() {
+            let mut com = s.com;
+            let q = if p == 0 {
+                if k == 0 {
+                    p0.q[0].copy_from(warm.map_or(&self.posture, |i| &self.last_q[i]));
+                } else {
+                    let (before, after) = p0.q.split_at_mut(k);
+                    after[0].copy_from(&before[k - 1]);
+                }
+                &mut p0.q[k]
+            } else {
+                com[0] += self.dc[0][k][0];
+                com[1] += self.dc[1][k][0];
+                p1.q[k].copy_from(&p0.q[k]);
+                &mut p1.q[k]
+            };
+            let target = IkTarget::new(com, s.left_foot, s.right_foot);
+            let status = self.ik.solve(&self.model, &target, q);
+            if !status.is_converged() {
+                failures.push(IkFailure { sample: k, pass: p, status });
+            }
+        }
+        let pass = &mut self.passes[p];
+        differentiate(&pass.q[..n], self.settings.period, &mut self.diffs, &mut pass.v, &mut pass.a);
+        for k in 0..n {
+            pass.zmp[k] = zmp_flat_ground(&self.model, &mut self.data, &pass.q[k], &pass.v[k], &pass.a[k]).zmp;
+        }
+    }
+
+    fn write_output(&self, reference: &[ReferenceSample], out: &mut FilterOutput) {
+        let n = reference.len();
+        out.corrected_com.clear();
+        out.corrected_com_vel.clear();
+        out.corrected_com_acc.clear();
+        for (k, s) in reference.iter().enumerate() {
+            let (dx, dy) = (self.dc[0][k], self.dc[1][k]);
+            out.corrected_com.push([s.com[0] + dx[0], s.com[1] + dy[0], s.com[2]]);
+            out.corrected_com_vel.push([s.com_vel[0] + dx[1], s.com_vel[1] + dy[1], s.com_vel[2]]);
+            out.corrected_com_acc.push([s.com_acc[0] + dx[2], s.com_acc[1] + dy[2], s.com_acc[2]]);
+        }
+        let [p0, p1] = &self.passes;
+        out.zmp_mb_before.clear();
+        out.zmp_mb_before.extend_from_slice(&p0.zmp[..n]);
+        out.zmp_mb_after.clear();
+        out.zmp_mb_after.extend_from_slice(&p1.zmp[..n]);
+        copy_vectors(&p1.q[..n], &mut out.q);
+        copy_vectors(&p1.v[..n], &mut out.qdot);
+        copy_vectors(&p1.a[..n], &mut out.qddot);
+        if out.joint_names.is_empty() {
+            out.joint_names = self.model.joint_names();
+        }
+        out.error_before = zmp_error(reference, &p0.zmp[..n]);
+        out.error_after = zmp_error(reference, &p1.zmp[..n]);
+    }
+}
+
+fn copy_vectors(src: &[DVector<f64>], dst: &mut Vec<DVector<f64>>) {
+    dst.truncate(src.len());
+    for (k, s) in src.iter().enumerate() {
+        if k < dst.len() {
+            dst[k].copy_from(s);
+        } else {
+            dst.push(s.clone());
+        }
+    }
+}
+
+/// RMS and maximum of `|z_ref - z_mb|` over the window.
+pub fn zmp_error(reference: &[ReferenceSample], zmp: &[[f64; 2]]) -> ZmpErrorStats {
+    let mut sum = 0.0;
+    let mut max: f64 = 0.0;
+    for (s, z) in reference.iter().zip(zmp) {
+        let e2 = (s.zmp[0] - z[0]).powi(2) + (s.zmp[1] - z[1]).powi(2);
+        sum += e2;
+        max = max.max(e2.sqrt());
+    }
+    ZmpErrorStats { rms: (sum / reference.len().max(1) as f64).sqrt(), max }
+}
+
+/// Tangent difference `q1 - q0` (per unit of time `dt`): `[R0^T (p1 - p0), log(R0^T R1), theta1 -
+/// theta0] / dt`, the base on SO(3) x R^3 in the base frame of `q0` (Pinocchio's `v` layout).
+pub fn difference(q0: &DVector<f64>, q1: &DVector<f64>, dt: f64, out: &mut DVector<f64>) {
+    let (b0, b1) = (base_placement(q0), base_placement(q1));
+    let dp = b0.r.transpose() * (b1.p - b0.p);
+    let dw = log3(&(b0.r.transpose() * b1.r));
+    for k in 0..3 {
+        out[k] = dp[k] / dt;
+        out[3 + k] = dw[k] / dt;
+    }
+    for k in 6..out.len() {
+        out[k] = (q1[k + 1] - q0[k + 1]) / dt;
+    }
+}
+
+/// Velocities and accelerations of a sampled trajectory by central differences on the tangent
+/// differences `d_k = (q_{k+1} - q_k) / T`: `v_k = (d_{k-1} + d_k) / 2`, `a_k = (d_k - d_{k-1}) / T`;
+/// at the ends `a` is copied from the neighbour and `v_0 = d_0 - a_0 T / 2`,
+/// `v_{n-1} = d_{n-2} + a_{n-1} T / 2` (second order).
+pub fn differentiate(q: &[DVector<f64>], period: f64, diffs: &mut [DVector<f64>], v: &mut [DVector<f64>], a: &mut [DVector<f64>]) {
+    let n = q.len();
+    for k in 0..n - 1 {
+        difference(&q[k], &q[k + 1], period, &mut diffs[k]);
+    }
+    for k in 1..n - 1 {
+        for i in 0..diffs[k].len() {
+            v[k][i] = 0.5 * (diffs[k - 1][i] + diffs[k][i]);
+            a[k][i] = (diffs[k][i] - diffs[k - 1][i]) / period;
+        }
+    }
+    let (head, rest) = a.split_at_mut(1);
+    head[0].copy_from(&rest[0]);
+    let (rest, last) = a.split_at_mut(n - 1);
+    last[0].copy_from(&rest[n - 2]);
+    for i in 0..diffs[0].len() {
+        v[0][i] = diffs[0][i] - 0.5 * period * a[0][i];
+        v[n - 1][i] = diffs[n - 2][i] + 0.5 * period * a[n - 1][i];
+    }
+}

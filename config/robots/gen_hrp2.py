@@ -1,0 +1,156 @@
+"""Generate config/robots/hrp2.urdf, the HRP-2-like model of Footfall, from the tables below.
+
+Every link is a solid box or cylinder of uniform density: its inertia follows from its mass and
+size, so it is positive definite and satisfies the triangle inequality by construction. The tables
+and the reasons for each value are documented in config/robots/README.md.
+
+Usage: python config/robots/gen_hrp2.py > config/robots/hrp2.urdf
+"""
+
+import math
+
+DEG = math.pi / 180.0
+
+
+def box_inertia(m, sx, sy, sz):
+    return (m * (sy * sy + sz * sz) / 12.0, m * (sx * sx + sz * sz) / 12.0, m * (sx * sx + sy * sy) / 12.0)
+
+
+def cylinder_inertia(m, r, length):
+    """Solid cylinder along z."""
+    t = m * (3.0 * r * r + length * length) / 12.0
+    return (t, t, m * r * r / 2.0)
+
+
+def fmt(v):
+    return " ".join(f"{x:.6g}" for x in v)
+
+
+def link(name, mass, com, shape):
+    kind, dims = shape
+    if kind == "box":
+        ixx, iyy, izz = box_inertia(mass, *dims)
+        geom = f'<box size="{fmt(dims)}"/>'
+    else:
+        ixx, iyy, izz = cylinder_inertia(mass, *dims)
+        geom = f'<cylinder radius="{dims[0]:.6g}" length="{dims[1]:.6g}"/>'
+    return f"""  <link name="{name}">
+    <inertial>
+      <origin xyz="{fmt(com)}" rpy="0 0 0"/>
+      <mass value="{mass:.6g}"/>
+      <inertia ixx="{ixx:.9g}" ixy="0" ixz="0" iyy="{iyy:.9g}" iyz="0" izz="{izz:.9g}"/>
+    </inertial>
+    <visual>
+      <origin xyz="{fmt(com)}" rpy="0 0 0"/>
+      <geometry>{geom}</geometry>
+    </visual>
+  </link>
+"""
+
+
+def frame_link(name):
+    return f'  <link name="{name}"/>\n'
+
+
+AXES = {"x": "1 0 0", "y": "0 1 0", "z": "0 0 1"}
+
+
+def joint(name, parent, child, xyz, axis, lower_deg, upper_deg):
+    return f"""  <joint name="{name}" type="revolute">
+    <parent link="{parent}"/>
+    <child link="{child}"/>
+    <origin xyz="{fmt(xyz)}" rpy="0 0 0"/>
+    <axis xyz="{AXES[axis]}"/>
+    <limit lower="{lower_deg * DEG:.9g}" upper="{upper_deg * DEG:.9g}" effort="150" velocity="4"/>
+  </joint>
+"""
+
+
+def fixed(name, parent, child, xyz):
+    return f"""  <joint name="{name}" type="fixed">
+    <parent link="{parent}"/>
+    <child link="{child}"/>
+    <origin xyz="{fmt(xyz)}" rpy="0 0 0"/>
+  </joint>
+"""
+
+
+def mirror_limits(lo, hi, flip):
+    return (-hi, -lo) if flip else (lo, hi)
+
+
+def leg(side):
+    s = 1.0 if side == "L" else -1.0
+    p = f"{side}LEG"
+    # (joint offset in parent, axis, limits of the LEFT leg in degrees, mirrored for roll/yaw,
+    #  link mass, link CoM, link shape)
+    rows = [
+        ((0.0, s * 0.06, 0.0), "z", (-30, 45), True, 0.8, (0, 0, 0.03), ("box", (0.10, 0.08, 0.06))),
+        ((0.0, 0.0, 0.0), "x", (-20, 35), True, 1.2, (0, 0, 0), ("box", (0.12, 0.10, 0.10))),
+        ((0.0, 0.0, 0.0), "y", (-125, 42), False, 2.8, (0, 0, -0.15), ("cylinder", (0.06, 0.30))),
+        ((0.0, 0.0, -0.30), "y", (-2, 150), False, 1.6, (0, 0, -0.15), ("cylinder", (0.05, 0.30))),
+        ((0.0, 0.0, -0.30), "y", (-75, 42), False, 0.3, (0, 0, 0), ("box", (0.06, 0.06, 0.06))),
+        ((0.0, 0.0, 0.0), "x", (-20, 35), True, 0.8, (0.01, 0, -0.08), ("box", (0.2172, 0.138, 0.05))),
+    ]
+    out = []
+    parent = "WAIST"
+    for i, (xyz, axis, lim, mirrored, m, com, shape) in enumerate(rows):
+        lo, hi = mirror_limits(*lim, mirrored and side == "R")
+        child = f"{p}_LINK{i}"
+        out.append(link(child, m, com, shape))
+        out.append(joint(f"{p}_JOINT{i}", parent, child, xyz, axis, lo, hi))
+        parent = child
+    sole = "l_sole" if side == "L" else "r_sole"
+    out.append(frame_link(sole))
+    out.append(fixed(f"{p}_SOLE", parent, sole, (0, 0, -0.105)))
+    return out
+
+
+def arm(side):
+    s = 1.0 if side == "L" else -1.0
+    p = f"{side}ARM"
+    rows = [
+        ((0.0, s * 0.25, 0.34), "y", (-180, 60), False, 0.4, (0, 0, 0), ("box", (0.08, 0.08, 0.08))),
+        ((0.0, 0.0, 0.0), "x", (-10, 95), True, 1.3, (0, 0, -0.12), ("cylinder", (0.05, 0.25))),
+        ((0.0, 0.0, -0.25), "z", (-90, 90), True, 0.2, (0, 0, 0), ("box", (0.06, 0.06, 0.06))),
+        ((0.0, 0.0, 0.0), "y", (-135, 0), False, 1.0, (0, 0, -0.12), ("cylinder", (0.04, 0.25))),
+        ((0.0, 0.0, -0.25), "z", (-90, 90), True, 0.2, (0, 0, 0), ("box", (0.05, 0.05, 0.05))),
+        ((0.0, 0.0, 0.0), "y", (-90, 90), False, 0.5, (0, 0, -0.06), ("box", (0.06, 0.10, 0.12))),
+    ]
+    out = []
+    parent = "CHEST_LINK1"
+    for i, (xyz, axis, lim, mirrored, m, com, shape) in enumerate(rows):
+        lo, hi = mirror_limits(*lim, mirrored and side == "R")
+        child = f"{p}_LINK{i}"
+        out.append(link(child, m, com, shape))
+        out.append(joint(f"{p}_JOINT{i}", parent, child, xyz, axis, lo, hi))
+        parent = child
+    hand = "l_hand" if side == "L" else "r_hand"
+    out.append(frame_link(hand))
+    out.append(fixed(f"{p}_HAND", parent, hand, (0, 0, -0.10)))
+    return out
+
+
+def robot():
+    out = ['<?xml version="1.0"?>\n',
+           "<!-- Generated by config/robots/gen_hrp2.py; see config/robots/README.md. -->\n",
+           '<robot name="hrp2_footfall">\n']
+    out.append(link("WAIST", 8.0, (0, 0, 0.05), ("box", (0.18, 0.26, 0.15))))
+    out.append(link("CHEST_LINK0", 1.5, (0, 0, 0.03), ("box", (0.10, 0.10, 0.06))))
+    out.append(joint("CHEST_JOINT0", "WAIST", "CHEST_LINK0", (0, 0, 0.12), "z", -45, 45))
+    out.append(link("CHEST_LINK1", 23.5, (-0.03, 0, 0.27), ("box", (0.28, 0.34, 0.40))))
+    out.append(joint("CHEST_JOINT1", "CHEST_LINK0", "CHEST_LINK1", (0, 0, 0), "y", -5, 60))
+    out.append(link("HEAD_LINK0", 0.5, (0, 0, 0.03), ("box", (0.06, 0.06, 0.06))))
+    out.append(joint("HEAD_JOINT0", "CHEST_LINK1", "HEAD_LINK0", (0, 0, 0.45), "z", -45, 45))
+    out.append(link("HEAD_LINK1", 2.0, (0.02, 0, 0.08), ("box", (0.18, 0.16, 0.20))))
+    out.append(joint("HEAD_JOINT1", "HEAD_LINK0", "HEAD_LINK1", (0, 0, 0.06), "y", -30, 45))
+    for side in ("L", "R"):
+        out.extend(leg(side))
+    for side in ("L", "R"):
+        out.extend(arm(side))
+    out.append("</robot>\n")
+    return "".join(out)
+
+
+if __name__ == "__main__":
+    print(robot(), end="")

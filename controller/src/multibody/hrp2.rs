@@ -1,0 +1,73 @@
+//! The shipped HRP-2-like model (`config/robots/hrp2.urdf`, documented in
+//! `config/robots/README.md`) and its nominal walking posture.
+
+use nalgebra::DVector;
+
+use super::ik::{IkSettings, IkStatus, IkTarget, LegConfig, WholeBodyIk};
+use super::model::Model;
+
+/// URDF text of the shipped model, embedded at build time.
+pub const URDF: &str = include_str!("../../../config/robots/hrp2.urdf");
+
+/// CoM height of the nominal walking posture (DESIGN.md section 3), m.
+pub const COM_HEIGHT: f64 = 0.814;
+
+/// Lateral distance between the feet centres in the nominal posture, m.
+pub const FEET_DISTANCE: f64 = 0.2;
+
+/// HRP-2 half-sitting joint angles (degrees), the IK's starting guess and the upper-body posture:
+/// legs (hip pitch, knee, ankle pitch) -26, 50, -24; shoulders pitched 15, elbows -30, arms rolled
+/// 10 away from the body.
+const HALF_SITTING_DEG: [(&str, f64); 12] = [
+    ("LLEG_JOINT2", -26.0),
+    ("LLEG_JOINT3", 50.0),
+    ("LLEG_JOINT4", -24.0),
+    ("RLEG_JOINT2", -26.0),
+    ("RLEG_JOINT3", 50.0),
+    ("RLEG_JOINT4", -24.0),
+    ("LARM_JOINT0", 15.0),
+    ("LARM_JOINT1", 10.0),
+    ("LARM_JOINT3", -30.0),
+    ("RARM_JOINT0", 15.0),
+    ("RARM_JOINT1", -10.0),
+    ("RARM_JOINT3", -30.0),
+];
+
+/// Height of the waist above the soles in the half-sitting guess, m.
+const HALF_SITTING_WAIST_HEIGHT: f64 = 0.6487;
+
+/// Parses the shipped model.
+pub fn model() -> Model {
+    Model::from_urdf_str(URDF).expect("the shipped hrp2.urdf parses (tested)")
+}
+
+/// Half-sitting configuration: the IK's starting guess, with the upper-body posture that walking
+/// keeps.
+pub fn half_sitting(model: &Model) -> DVector<f64> {
+    let mut q = model.neutral();
+    q[2] = HALF_SITTING_WAIST_HEIGHT;
+    for (name, deg) in HALF_SITTING_DEG {
+        let k = model.joint_index(name).expect("shipped model has the half-sitting joints");
+        q[7 + k] = deg.to_radians();
+    }
+    q
+}
+
+/// IK target of the nominal walking posture: feet flat at `y = +-FEET_DISTANCE / 2`, CoM above
+/// their midpoint at [`COM_HEIGHT`], waist yaw zero.
+pub fn nominal_target() -> IkTarget {
+    let y = FEET_DISTANCE / 2.0;
+    IkTarget::new([0.0, 0.0, COM_HEIGHT], [0.0, y, 0.0, 0.0], [0.0, -y, 0.0, 0.0])
+}
+
+/// Nominal walking posture `q_nominal`: the IK solution of [`nominal_target`] from
+/// [`half_sitting`] (knees bent, CoM at 0.814 m, feet 0.2 m apart).
+pub fn nominal_posture(model: &Model) -> Result<DVector<f64>, IkStatus> {
+    let mut ik = WholeBodyIk::new(model, &LegConfig::hrp2(), IkSettings::default())
+        .expect("shipped model has two 6-DoF legs (tested)");
+    let mut q = half_sitting(model);
+    match ik.solve(model, &nominal_target(), &mut q) {
+        IkStatus::Converged { .. } => Ok(q),
+        failed => Err(failed),
+    }
+}

@@ -1,0 +1,260 @@
+//! Whole-body inverse kinematics for walking: CoM (3-D), both flat feet (6-D) and the waist
+//! orientation (roll = pitch = 0, yaw given), with the upper body held at its current posture.
+//!
+//! Unknowns: the base twist (6) and the two 6-DoF legs (12), so the task Jacobian is 18 x 18.
+//! Newton steps with damped least squares, `(J^T J + lambda I) dx = J^T e`, warm-started from the
+//! caller's `q`; joints are clamped to their limits after every step.
+
+use nalgebra::{DVector, Matrix3, SMatrix, SVector, Vector3};
+use thiserror::Error;
+
+use super::kinematics::{center_of_mass, forward_kinematics, frame_placement, joint_axis_world, Data};
+use super::model::Model;
+use super::spatial::{log3, matrix_to_quat, rot_axis, rot_z, skew};
+
+const NX: usize = 18;
+type Jac = SMatrix<f64, NX, NX>;
+type Vec18 = SVector<f64, NX>;
+
+/// Names of the two foot (sole) frames; each leg is the chain of revolute joints from the base to
+/// its foot, detected from the URDF.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LegConfig {
+    pub left_foot: String,
+    pub right_foot: String,
+}
+
+impl LegConfig {
+    /// The shipped HRP-2-like model (`config/robots/hrp2.urdf`).
+    pub fn hrp2() -> Self {
+        LegConfig { left_foot: "l_sole".into(), right_foot: "r_sole".into() }
+    }
+
+    /// Talos (`talos_reduced.urdf` of example-robot-data).
+    pub fn talos() -> Self {
+        LegConfig { left_foot: "left_sole_link".into(), right_foot: "right_sole_link".into() }
+    }
+}
+
+impl Default for LegConfig {
+    fn default() -> Self {
+        Self::hrp2()
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkSettings {
+    pub max_iterations: usize,
+    /// Convergence threshold on the infinity norm of the task error (m and rad).
+    pub tolerance: f64,
+    /// Levenberg damping `lambda`.
+    pub damping: f64,
+}
+
+impl Default for IkSettings {
+    fn default() -> Self {
+        IkSettings { max_iterations: 30, tolerance: 1e-10, damping: 1e-10 }
+    }
+}
+
+/// Walking IK target: CoM, flat feet as `[x, y, z, yaw]` of the sole frames, waist yaw.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkTarget {
+    pub com: [f64; 3],
+    pub left_foot: [f64; 4],
+    pub right_foot: [f64; 4],
+    pub waist_yaw: f64,
+}
+
+impl IkTarget {
+    /// Target with the waist yaw at the mean of the feet's yaws.
+    pub fn new(com: [f64; 3], left_foot: [f64; 4], right_foot: [f64; 4]) -> Self {
+        let (a, b) = (left_foot[3], right_foot[3]);
+        let waist_yaw = (a.sin() + b.sin()).atan2(a.cos() + b.cos());
+        IkTarget { com, left_foot, right_foot, waist_yaw }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum IkStatus {
+    Converged { iterations: usize, residual: f64 },
+    /// Iteration limit reached with no joint at a limit (target out of reach or singular).
+    NotConverged { iterations: usize, residual: f64 },
+    /// Iteration limit reached while `joint` was held at one of its limits.
+    JointLimit { joint: String, residual: f64 },
+}
+
+impl IkStatus {
+    pub fn is_converged(&self) -> bool {
+        matches!(self, IkStatus::Converged { .. })
+    }
+
+    pub fn residual(&self) -> f64 {
+        match self {
+            IkStatus::Converged { residual, .. }
+            | IkStatus::NotConverged { residual, .. }
+            | IkStatus::JointLimit { residual, .. } => *residual,
+        }
+    }
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum IkError {
+    #[error("foot frame `{0}` is not in the model")]
+    UnknownFrame(String),
+    #[error("the chain from the base to `{foot}` has {joints} revolute joints; the IK needs 6")]
+    LegChain { foot: String, joints: usize },
+}
+
+/// Whole-body walking IK for one model; holds its own workspace.
+#[derive(Debug, Clone)]
+pub struct WholeBodyIk {
+    settings: IkSettings,
+    feet: [usize; 2],
+    /// Bodies of each leg, from the hip to the ankle.
+    legs: [[usize; 6]; 2],
+    data: Data,
+}
+
+impl WholeBodyIk {
+    pub fn new(model: &Model, legs: &LegConfig, settings: IkSettings) -> Result<Self, IkError> {
+        let mut feet = [0; 2];
+        let mut chains = [[0; 6]; 2];
+        for (s, name) in [&legs.left_foot, &legs.right_foot].into_iter().enumerate() {
+            let f = model.frame_index(name).ok_or_else(|| IkError::UnknownFrame(name.clone()))?;
+            let mut chain = Vec::new();
+            let mut i = model.frames[f].body;
+            while i != 0 {
+                chain.push(i);
+                i = model.bodies[i].parent;
+            }
+            if chain.len() != 6 {
+                return Err(IkError::LegChain { foot: name.clone(), joints: chain.len() });
+            }
+            chain.reverse();
+            chains[s].copy_from_slice(&chain);
+            feet[s] = f;
+        }
+        Ok(WholeBodyIk { settings, feet, legs: chains, data: Data::new(model) })
+    }
+
+    /// Joint indices (`q[7 + k]`) of the left and right legs, hip first.
+    pub fn leg_joints(&self) -> [[usize; 6]; 2] {
+        self.legs.map(|l| l.map(|b| b - 1))
+    }
+
+    pub fn settings(&self) -> &IkSettings {
+        &self.settings
+    }
+
+    /// Solves in place: `q` is the warm start on entry and the solution (or the last iterate) on
+    /// exit. Only the base and the leg joints move.
+    pub fn solve(&mut self, model: &Model, target: &IkTarget, q: &mut DVector<f64>) -> IkStatus {
+        let mut clamped: Option<usize> = None;
+        let mut residual = f64::INFINITY;
+        for it in 0..=self.settings.max_iterations {
+            let (jac, e) = self.linearise(model, target, q);
+            residual = e.amax();
+            if !residual.is_finite() {
+                break;
+            }
+            if residual <= self.settings.tolerance {
+                return IkStatus::Converged { iterations: it, residual };
+            }
+            if it == self.settings.max_iterations {
+                break;
+            }
+            let jt = jac.transpose();
+            let mut h = jt * jac;
+            for k in 0..NX {
+                h[(k, k)] += self.settings.damping;
+            }
+            let Some(chol) = h.cholesky() else { break };
+            let dx = chol.solve(&(jt * e));
+            clamped = self.apply_step(model, q, &dx);
+        }
+        match clamped {
+            Some(b) => IkStatus::JointLimit {
+                joint: model.bodies[b].joint.as_ref().map(|j| j.name.clone()).unwrap_or_default(),
+                residual,
+            },
+            None => IkStatus::NotConverged { iterations: self.settings.max_iterations, residual },
+        }
+    }
+
+    /// Task Jacobian and error at `q`; rows: CoM, left foot (lin, ang), right foot (lin, ang),
+    /// waist orientation; columns: base twist (local), left leg, right leg.
+    fn linearise(&mut self, model: &Model, t: &IkTarget, q: &DVector<f64>) -> (Jac, Vec18) {
+        let d = &mut self.data;
+        forward_kinematics(model, d, q);
+        let c = center_of_mass(model, d);
+        let base = d.world_m_body[0];
+        let mut jac = Jac::zeros();
+        let mut e = Vec18::zeros();
+        set3(&mut e, 0, &(Vector3::from(t.com) - c));
+        put(&mut jac, 0, 0, &base.r);
+        put(&mut jac, 0, 3, &(-skew(&(c - base.p)) * base.r));
+        for (s, foot) in [t.left_foot, t.right_foot].iter().enumerate() {
+            let row = 3 + 6 * s;
+            let x = frame_placement(model, d, self.feet[s]);
+            set3(&mut e, row, &(Vector3::new(foot[0], foot[1], foot[2]) - x.p));
+            set3(&mut e, row + 3, &log3(&(rot_z(foot[3]) * x.r.transpose())));
+            put(&mut jac, row, 0, &base.r);
+            put(&mut jac, row, 3, &(-skew(&(x.p - base.p)) * base.r));
+            put(&mut jac, row + 3, 3, &base.r);
+            for (k, &b) in self.legs[s].iter().enumerate() {
+                let col = 6 + 6 * s + k;
+                let (a, o) = joint_axis_world(model, d, b);
+                let lin = a.cross(&(x.p - o));
+                let com = a.cross(&(d.subtree_moment[b] - d.subtree_mass[b] * o)) / model.total_mass;
+                for r in 0..3 {
+                    jac[(r, col)] = com[r];
+                    jac[(row + r, col)] = lin[r];
+                    jac[(row + 3 + r, col)] = a[r];
+                }
+            }
+        }
+        set3(&mut e, 15, &log3(&(rot_z(t.waist_yaw) * base.r.transpose())));
+        put(&mut jac, 15, 3, &base.r);
+        (jac, e)
+    }
+
+    /// `p += R dv`, `R <- R exp(dw)`, legs `+= dq` clamped; returns a body held at a limit.
+    fn apply_step(&self, model: &Model, q: &mut DVector<f64>, dx: &Vec18) -> Option<usize> {
+        let base = super::kinematics::base_placement(q);
+        let dp = base.r * Vector3::new(dx[0], dx[1], dx[2]);
+        let dw = Vector3::new(dx[3], dx[4], dx[5]);
+        let angle = dw.norm();
+        let r = if angle > 0.0 { base.r * rot_axis(&(dw / angle), angle) } else { base.r };
+        let quat = matrix_to_quat(&r);
+        for k in 0..3 {
+            q[k] += dp[k];
+        }
+        for k in 0..4 {
+            q[3 + k] = quat[k];
+        }
+        let mut clamped = None;
+        for s in 0..2 {
+            for (k, &b) in self.legs[s].iter().enumerate() {
+                let j = model.bodies[b].joint.as_ref().expect("leg body has a joint");
+                let v = q[6 + b] + dx[6 + 6 * s + k];
+                let c = v.clamp(j.lower, j.upper);
+                if c != v {
+                    clamped = Some(b);
+                }
+                q[6 + b] = c;
+            }
+        }
+        clamped
+    }
+}
+
+fn set3(e: &mut Vec18, row: usize, v: &Vector3<f64>) {
+    for r in 0..3 {
+        e[row + r] = v[r];
+    }
+}
+
+fn put(jac: &mut Jac, row: usize, col: usize, m: &Matrix3<f64>) {
+    jac.fixed_view_mut::<3, 3>(row, col).copy_from(m);
+}
