@@ -1,1 +1,122 @@
-fn main() {}
+//! `bridge`: record Footfall's Zenoh traffic to MCAP, replay it, inspect recordings.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use bridge::{read_info, record, replay, shutdown_signal, RecordOptions, ReplayOptions};
+use clap::{Parser, Subcommand};
+use footfall_link::{robot_key_expr, ZenohArgs};
+
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Record samples to an MCAP file until Ctrl-C or SIGTERM.
+    Record {
+        /// Output file.
+        #[arg(long, value_name = "FILE.mcap")]
+        out: PathBuf,
+        /// Key expression to record (repeatable); default `footfall/<robot>/**`.
+        #[arg(long, value_name = "KEYEXPR")]
+        key: Vec<String>,
+        /// Seconds between progress reports on stderr; 0 for none.
+        #[arg(long, value_name = "SECONDS", default_value_t = 5.0)]
+        progress: f64,
+        /// Do not count samples that fail footfall-link decoding.
+        #[arg(long)]
+        no_validate: bool,
+        #[command(flatten)]
+        zenoh: ZenohArgs,
+    },
+    /// Republish a recording with its recorded timing.
+    Replay {
+        file: PathBuf,
+        /// Speed factor; 0 for as fast as possible.
+        #[arg(long, default_value_t = 1.0)]
+        rate: f64,
+        /// Only replay keys intersecting this key expression (repeatable).
+        #[arg(long, value_name = "FILTER")]
+        key: Vec<String>,
+        /// Start over at the end until stopped.
+        #[arg(long = "loop")]
+        looped: bool,
+        /// Skip the first SECONDS of the recording.
+        #[arg(long, value_name = "SECONDS", default_value_t = 0.0)]
+        start: f64,
+        /// Wait at most SECONDS for subscribers before the first message.
+        #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+        wait: f64,
+        #[command(flatten)]
+        zenoh: ZenohArgs,
+    },
+    /// Print channels, schemas, counts and duration; works on files cut short by a crash.
+    Info {
+        file: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn seconds(s: f64) -> Result<Duration, String> {
+    Duration::try_from_secs_f64(s).map_err(|e| format!("invalid duration {s}: {e}"))
+}
+
+async fn run(command: Command) -> Result<(), String> {
+    match command {
+        Command::Record { out, key, progress, no_validate, zenoh } => {
+            let keys = if key.is_empty() { vec![robot_key_expr(&zenoh.robot)] } else { key };
+            let mut opts = RecordOptions::new(out, keys);
+            opts.progress_interval = (progress > 0.0).then(|| seconds(progress)).transpose()?;
+            opts.validate = !no_validate;
+            let session = zenoh.open().await.map_err(|e| e.to_string())?;
+            eprintln!("recording {} to {}", opts.keys.join(", "), opts.out.display());
+            let stats = record(&session, &opts, shutdown_signal()).await.map_err(|e| e.to_string())?;
+            eprint!("recorded {}: {stats}", opts.out.display());
+            let _ = session.close().await;
+        }
+        Command::Replay { file, rate, key, looped, start, wait, zenoh } => {
+            let opts = ReplayOptions { file, rate, keys: key, looped, start, wait: seconds(wait)? };
+            let session = zenoh.open().await.map_err(|e| e.to_string())?;
+            let stats = replay(&session, &opts, shutdown_signal()).await.map_err(|e| e.to_string())?;
+            eprintln!("replayed {} messages in {} pass(es)", stats.messages, stats.passes);
+            for (key, n) in &stats.channels {
+                eprintln!("  {n:>9}  {key}");
+            }
+            if let Some(e) = &stats.truncated {
+                eprintln!("file cut short: {e}");
+            }
+            for topic in &stats.skipped_channels {
+                eprintln!("skipped channel {topic:?}: not a key expression");
+            }
+            let _ = session.close().await;
+        }
+        Command::Info { file, json } => {
+            let info = read_info(&file).map_err(|e| e.to_string())?;
+            let text = if json { serde_json::to_string_pretty(&info).map_err(|e| e.to_string())? + "\n" } else { info.to_string() };
+            match std::io::stdout().lock().write_all(text.as_bytes()) {
+                Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => return Err(e.to_string()),
+                _ => {}
+            }
+        }
+    }
+    Ok(())
+}
+
+#[tokio::main]
+async fn main() -> ExitCode {
+    match run(Cli::parse().command).await {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("bridge: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,40 @@
+//! Footfall bridge: record a Zenoh namespace to MCAP, replay it, and inspect recordings.
+//!
+//! Recordings follow the Foxglove convention: one channel per key expression, message encoding
+//! `json`, schema encoding `jsonschema` with the schemas of [`footfall_link`]; keys that are not
+//! Footfall topics get a channel without schema. Times are nanoseconds since the Unix epoch.
+
+pub mod info;
+pub mod record;
+pub mod replay;
+
+use std::time::{SystemTime, UNIX_EPOCH};
+
+pub use info::{read_info, ChannelInfo, FileInfo, InfoError};
+pub use record::{record, ChannelStats, RecordError, RecordOptions, RecordStats, Recorder};
+pub use replay::{replay, ReplayError, ReplayOptions, ReplayStats};
+
+/// Channel metadata key holding the Zenoh encoding of the recorded samples.
+pub const ZENOH_ENCODING_KEY: &str = "zenoh.encoding";
+
+/// Nanoseconds since the Unix epoch.
+pub fn now_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// Resolves on Ctrl-C (SIGINT) or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).expect("install a SIGTERM handler");
+        tokio::select! {
+            _ = ctrl_c => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = ctrl_c.await;
+    }
+}
