@@ -2,7 +2,9 @@
 //!
 //! Zenoh callbacks only timestamp and queue samples; one writer thread owns the file, writes
 //! zstd chunks and closes the current chunk every [`RecordOptions::flush_interval`], so a killed
-//! recorder loses at most that much.
+//! recorder loses at most that much. Chunks are buffered in memory and written whole (the
+//! writer never seeks back to patch a chunk header), so a killed recorder leaves a file that
+//! ends at a chunk boundary, which linear readers in any language recover.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -131,6 +133,7 @@ impl Recorder {
         let file = File::create(&opts.out).map_err(|source| RecordError::Create { path: opts.out.clone(), source })?;
         let writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            .disable_seeking(true)
             .profile("")
             .library(concat!("footfall-bridge ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::with_capacity(1 << 20, file))?;
