@@ -11,8 +11,9 @@ use super::settings::ActiveSetSettings;
 use crate::qp::{QpProblem, QpSolution, QpStatus};
 use nalgebra::DVector;
 
-/// `n` is treated as dependent on the active normals when `|d2| <= DEPENDENCE_TOL |d|`, `d = J'n`.
-const DEPENDENCE_TOL: f64 = 1e-10;
+/// `n` is treated as dependent on the active normals when `|d2| <= DEPENDENCE_TOL |d|`, `d = J'n`
+/// (the rounding error of `d2` reaches `1e-11 |d|` when `H` has a condition number near `1e10`).
+const DEPENDENCE_TOL: f64 = 1e-8;
 /// A multiplier below `-DUAL_TOL (1 + max |u|)` is dropped when an active set is re-solved.
 const DUAL_TOL: f64 = 1e-10;
 
@@ -32,10 +33,11 @@ pub(crate) struct Workspace {
     w: Vec<f64>,
     normal: Vec<f64>,
     rhs: Vec<f64>,
-    /// Per constraint: 1-norm (scaling of violations) and 2-norm (ranking) of its normal.
-    norm1: Vec<f64>,
+    /// Per constraint: 2-norm of its normal (ranks violations as distances).
     norm2: Vec<f64>,
     active: Vec<bool>,
+    /// Sides found violated only within rounding of `a'x` and dependent on the active set.
+    ignored: Vec<bool>,
 }
 
 impl Workspace {
@@ -58,9 +60,9 @@ impl Workspace {
             w: vec![0.0; n],
             normal: vec![0.0; n],
             rhs: vec![0.0; n],
-            norm1: vec![1.0; m + n],
             norm2: vec![1.0; m + n],
             active: vec![false; m + n],
+            ignored: vec![false; 2 * (m + n)],
         }
     }
 
@@ -74,11 +76,9 @@ impl Workspace {
     /// Norms of the rows of `A` (bounds keep 1).
     pub(crate) fn prepare(&mut self, qp: &QpProblem) {
         let m = self.m;
-        self.norm1[..m].iter_mut().for_each(|v| *v = 0.0);
         self.norm2[..m].iter_mut().for_each(|v| *v = 0.0);
         for col in qp.a.column_iter() {
             for (i, &a) in col.iter().enumerate() {
-                self.norm1[i] += a.abs();
                 self.norm2[i] += a * a;
             }
         }
@@ -94,6 +94,17 @@ pub(crate) fn bounds(qp: &QpProblem, c: usize) -> (f64, f64) {
         (qp.lb[c], qp.ub[c])
     } else {
         (qp.xlb[c - m], qp.xub[c - m])
+    }
+}
+
+/// The bound of side `id` (`lo` or `hi`).
+#[inline]
+fn bounds_side(qp: &QpProblem, id: usize) -> f64 {
+    let (lo, hi) = bounds(qp, id / 2);
+    if id % 2 == 0 {
+        lo
+    } else {
+        hi
     }
 }
 
@@ -209,6 +220,7 @@ impl<'a> Engine<'a> {
     pub(crate) fn start(&mut self, j0: &[f64], warm: Option<&[usize]>) -> bool {
         self.f.reset(j0);
         self.ws.active.iter_mut().for_each(|a| *a = false);
+        self.ws.ignored.iter_mut().for_each(|a| *a = false);
         for c in 0..self.count() {
             if is_equality(self.qp, c) {
                 self.enter(2 * c);
@@ -281,15 +293,26 @@ impl<'a> Engine<'a> {
         self.ws.ax.gemv(1.0, &self.qp.a, &self.ws.x, 0.0);
     }
 
-    /// Scaled violation threshold of a side with bound `b` of constraint `c`.
+    /// `|a_c|' |x|`, the rounding scale of `a_c' x`.
+    fn abs_value(&self, c: usize) -> f64 {
+        let m = self.ws.m;
+        if c < m {
+            let a = &self.qp.a;
+            (0..self.ws.n).map(|j| (a[(c, j)] * self.ws.x[j]).abs()).sum()
+        } else {
+            self.ws.x[c - m].abs()
+        }
+    }
+
+    /// Accepted violation of a side with bound `b` and rounding scale `s`:
+    /// `feasibility_tol (1 + max(|b|, s))`. The iteration uses `s = 0`, which is never looser.
     #[inline]
-    fn threshold(&self, c: usize, b: f64, xinf: f64) -> f64 {
-        self.settings.feasibility_tol * (1.0 + b.abs().max(self.ws.norm1[c] * xinf))
+    fn threshold(&self, b: f64, s: f64) -> f64 {
+        self.settings.feasibility_tol * (1.0 + b.abs().max(s))
     }
 
     /// The inactive side violated the most (distance in `x`), with its (negative) slack.
     fn most_violated(&self) -> Option<(usize, f64)> {
-        let xinf = self.ws.x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         let mut best = None;
         let mut best_score = 0.0;
         for c in 0..self.count() {
@@ -300,7 +323,11 @@ impl<'a> Engine<'a> {
             let val = self.value(c);
             let norm = self.ws.norm2[c].max(f64::MIN_POSITIVE);
             for (id, viol, b) in [(2 * c, lo - val, lo), (2 * c + 1, val - hi, hi)] {
-                if b.is_finite() && viol > self.threshold(c, b, xinf) && viol / norm > best_score {
+                if b.is_finite()
+                    && viol > self.threshold(b, 0.0)
+                    && viol / norm > best_score
+                    && !self.ws.ignored[id]
+                {
                     best_score = viol / norm;
                     best = Some((id, -viol));
                 }
@@ -311,14 +338,16 @@ impl<'a> Engine<'a> {
 
     /// Largest violation of any constraint (active ones included) relative to its threshold.
     pub(crate) fn worst_violation_ratio(&self) -> f64 {
-        let xinf = self.ws.x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         let mut worst: f64 = 0.0;
         for c in 0..self.count() {
             let (lo, hi) = bounds(self.qp, c);
             let val = self.value(c);
-            for (viol, b) in [(lo - val, lo), (val - hi, hi)] {
-                if b.is_finite() {
-                    worst = worst.max(viol / self.threshold(c, b, xinf));
+            if lo - val > 0.0 || val - hi > 0.0 {
+                let s = self.abs_value(c);
+                for (viol, b) in [(lo - val, lo), (val - hi, hi)] {
+                    if b.is_finite() {
+                        worst = worst.max(viol / self.threshold(b, s));
+                    }
                 }
             }
         }
@@ -381,6 +410,12 @@ impl<'a> Engine<'a> {
                 return Err(QpStatus::NumericalFailure);
             }
             if t.is_infinite() {
+                // Dependent and unblocked: infeasible, unless the violation is rounding of `a'x`.
+                let c = id / 2;
+                if -slack <= self.threshold(bounds_side(self.qp, id), self.abs_value(c)) {
+                    self.ws.ignored[id] = true;
+                    return if u_new == 0.0 || self.resolve() { Ok(()) } else { Err(QpStatus::IterationLimit) };
+                }
                 return Err(QpStatus::Infeasible);
             }
             if !dependent {

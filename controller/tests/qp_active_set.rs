@@ -1,0 +1,948 @@
+//! The dense active-set solver: classic cases with known solutions, failure statuses, warm start,
+//! allocation-free solves, and cross-checks against Clarabel on thousands of seeded random QPs of
+//! the NMPC's size (run with `--release --nocapture` to see the figures).
+
+use footfall::qp::active_set::{ActiveSetSettings, ActiveSetSolver};
+use footfall::qp::kkt::{kkt_residuals, KktResiduals};
+use footfall::qp::{ClarabelSolver, QpProblem, QpSolution, QpSolver, QpStatus};
+use nalgebra::{DMatrix, DVector};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+// ---------------------------------------------------------------------------------------------
+// Allocation counter (per thread, only while armed).
+
+struct CountingAlloc;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+}
+
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if ARMED.try_with(|a| a.get()).unwrap_or(false) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        System.alloc(layout)
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        System.dealloc(ptr, layout)
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if ARMED.try_with(|a| a.get()).unwrap_or(false) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        System.realloc(ptr, layout, new_size)
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAlloc = CountingAlloc;
+
+/// Allocations made by `f` on this thread.
+fn allocations_in(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    ARMED.with(|a| a.set(true));
+    f();
+    ARMED.with(|a| a.set(false));
+    ALLOCATIONS.load(Ordering::Relaxed) - before
+}
+
+// ---------------------------------------------------------------------------------------------
+// Seeded PRNG (SplitMix64) and random QPs.
+
+struct Rng(u64);
+
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[0, 1)`.
+    fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+
+    fn below(&mut self, k: usize) -> usize {
+        (self.unit() * k as f64) as usize
+    }
+
+    /// Standard normal (Box-Muller).
+    fn normal(&mut self) -> f64 {
+        let u = 1.0 - self.unit();
+        let v = self.unit();
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
+}
+
+/// A dense QP: `H = M'M + 1e-5 I` with column scales `10^U(-2.5, 1.5)` (entries of `H` spanning
+/// about `1e-5..1e3`), rows of mixed scale (some sparse), a mix of two-sided, one-sided, free and
+/// equality rows and boxed, one-sided and free variables, all satisfied at a random `x0`; the cost
+/// pulls towards a point far from `x0`, so that many constraints are active.
+fn generic_qp(rng: &mut Rng, n: usize, m: usize) -> (QpProblem, DVector<f64>) {
+    let mut qp = QpProblem::new(n, m);
+    let k = n + 5;
+    let scales: Vec<f64> = (0..n).map(|_| 10f64.powf(rng.uniform(-2.5, 1.5))).collect();
+    let mm = DMatrix::from_fn(k, n, |_, j| rng.normal() * scales[j] / (k as f64).sqrt());
+    qp.h = mm.transpose() * &mm + DMatrix::identity(n, n) * 1e-5;
+    let x0 = DVector::from_fn(n, |_, _| rng.normal());
+    for i in 0..m {
+        let scale = 10f64.powf(rng.uniform(-1.0, 1.0));
+        if rng.unit() < 0.2 {
+            for _ in 0..3 + rng.below(3) {
+                let j = rng.below(n);
+                qp.a[(i, j)] = rng.normal() * scale;
+            }
+        } else {
+            for j in 0..n {
+                qp.a[(i, j)] = rng.normal() * scale;
+            }
+        }
+    }
+    let ax0 = &qp.a * &x0;
+    let mut equalities = 0;
+    for i in 0..m {
+        let norm = qp.a.row(i).norm();
+        let mut slack = || if rng.unit() < 0.2 { 0.0 } else { rng.normal().abs() * 0.5 * norm };
+        let (s1, s2) = (slack(), slack());
+        let kind = rng.unit();
+        let (lo, hi) = if kind < 0.03 && equalities < n / 4 {
+            equalities += 1;
+            (ax0[i], ax0[i])
+        } else if kind < 0.5 {
+            (ax0[i] - s1, ax0[i] + s2)
+        } else if kind < 0.72 {
+            (f64::NEG_INFINITY, ax0[i] + s2)
+        } else if kind < 0.94 {
+            (ax0[i] - s1, f64::INFINITY)
+        } else {
+            (f64::NEG_INFINITY, f64::INFINITY)
+        };
+        qp.lb[i] = lo;
+        qp.ub[i] = hi;
+    }
+    for j in 0..n {
+        let kind = rng.unit();
+        if kind < 0.5 {
+            qp.xlb[j] = x0[j] - rng.uniform(0.1, 2.0);
+            qp.xub[j] = x0[j] + rng.uniform(0.1, 2.0);
+        } else if kind < 0.6 {
+            qp.xub[j] = x0[j] + rng.uniform(0.0, 1.0);
+        } else if kind < 0.7 {
+            qp.xlb[j] = x0[j] - rng.uniform(0.0, 1.0);
+        }
+    }
+    let target = &x0 + DVector::from_fn(n, |_, _| 3.0 * rng.normal());
+    qp.g = -(&qp.h * target) + DVector::from_fn(n, |_, _| 1e-3 * rng.normal());
+    (qp, x0)
+}
+
+/// Either generator, the NMPC-like one with probability `p_nmpc`.
+fn random_qp(rng: &mut Rng, p_nmpc: f64) -> (QpProblem, DVector<f64>) {
+    if rng.unit() < p_nmpc {
+        nmpc_qp(rng)
+    } else {
+        let m = 80 + rng.below(141);
+        generic_qp(rng, 38, m)
+    }
+}
+
+/// Makes `qp` infeasible: row 0 becomes a positive combination of rows with an upper bound,
+/// bounded below by the same combination of those bounds plus a margin.
+fn make_infeasible(rng: &mut Rng, qp: &mut QpProblem) {
+    let n = qp.n();
+    let uppers: Vec<usize> = (1..qp.m()).filter(|&i| qp.ub[i].is_finite()).collect();
+    let mut row = DVector::zeros(n);
+    let mut bound = 0.0;
+    for _ in 0..2 + rng.below(3) {
+        let i = uppers[rng.below(uppers.len())];
+        let lambda = rng.uniform(0.2, 2.0);
+        row += qp.a.row(i).transpose() * lambda;
+        bound += lambda * qp.ub[i];
+    }
+    qp.a.set_row(0, &row.transpose());
+    qp.lb[0] = bound + 0.05 * (1.0 + bound.abs());
+    qp.ub[0] = f64::INFINITY;
+}
+
+/// A QP with the structure of the NMPC's (DESIGN.md sections 1-3): `U = [X, Fx, Y, Fy, Theta]`,
+/// 38 variables, the LIPM cost with `alpha, beta, gamma = 2.5, 1e3, 1e-5` for a random support
+/// schedule, and the linearised CoP (4 rows per sample), reachability (5 per step), orientation and
+/// obstacle rows at a random plan `u0`; right-hand sides keep `u0` feasible with random margins
+/// (some zero), step 0 is pinned when at most two samples remain, and the cost pulls away from `u0`.
+fn nmpc_qp(rng: &mut Rng) -> (QpProblem, DVector<f64>) {
+    const N: usize = 16;
+    let (t, h, grav) = (0.1, 0.814, 9.81);
+    let (alpha, beta, gamma) = (2.5, 1e3, 1e-5);
+    let (ix, ifx, iy, ify, ith) = (0, N, N + 2, 2 * N + 2, 2 * N + 4);
+    let n = 2 * N + 6;
+    let n_rem = 1 + rng.below(8);
+    let step_of = |i: usize| if i < n_rem { None } else if i < n_rem + 8 { Some(0) } else { Some(1) };
+    let pvu = DMatrix::from_fn(N, N, |i, j| if j <= i { (2.0 * (i - j) as f64 + 1.0) * t * t / 2.0 } else { 0.0 });
+    let pzu = DMatrix::from_fn(N, N, |i, j| {
+        let d = (i - j.min(i)) as f64;
+        if j <= i { (3.0 * d * d + 3.0 * d + 1.0) * t.powi(3) / 6.0 - t * h / grav } else { 0.0 }
+    });
+    let v = DMatrix::from_fn(N, 2, |i, j| if step_of(i) == Some(j) { 1.0 } else { 0.0 });
+    let qxx = pvu.transpose() * &pvu * alpha + pzu.transpose() * &pzu * beta + DMatrix::identity(N, N) * gamma;
+    let qxf = -(pzu.transpose() * &v) * beta;
+    let mut qff = v.transpose() * &v * beta;
+    let counts: Vec<f64> = (0..2).map(|j| v.column(j).sum()).collect();
+    for j in 0..2 {
+        if counts[j] == 0.0 {
+            qff[(j, j)] = 1.0;
+        }
+    }
+    let mut qp = QpProblem::new(n, 0);
+    for o in [ix, iy] {
+        qp.h.view_mut((o, o), (N, N)).copy_from(&qxx);
+        qp.h.view_mut((o, o + N), (N, 2)).copy_from(&qxf);
+        qp.h.view_mut((o + N, o), (2, N)).copy_from(&qxf.transpose());
+        qp.h.view_mut((o + N, o + N), (2, 2)).copy_from(&qff);
+    }
+    for j in 0..2 {
+        qp.h[(ith + j, ith + j)] = alpha * counts[j].max(1.0);
+    }
+    // A plan u0 and the current support foot (position f_k, yaw th_k).
+    let th_k = rng.uniform(-3.0, 3.0);
+    let side = if rng.unit() < 0.5 { 1.0 } else { -1.0 };
+    let (c, s) = (th_k.cos(), th_k.sin());
+    let mut u0 = DVector::zeros(n);
+    for i in 0..N {
+        u0[ix + i] = rng.normal();
+        u0[iy + i] = rng.normal();
+    }
+    let mut prev = (rng.normal(), rng.normal(), th_k);
+    for j in 0..2 {
+        let (lx, ly) = (rng.uniform(-0.2, 0.2), -side * (if j == 0 { 1.0 } else { -1.0 }) * rng.uniform(0.2, 0.3));
+        let (cp, sp) = (prev.2.cos(), prev.2.sin());
+        u0[ifx + j] = prev.0 + cp * lx - sp * ly;
+        u0[ify + j] = prev.1 + sp * lx + cp * ly;
+        u0[ith + j] = prev.2 + rng.uniform(-0.17, 0.17);
+        prev = (u0[ifx + j], u0[ify + j], u0[ith + j]);
+    }
+    let fk = (u0[ifx] - (c * 0.0 - s * -side * 0.2), u0[ify] - (s * 0.0 + c * -side * 0.2));
+    let mut rows: Vec<(DVector<f64>, f64, f64)> = Vec::new();
+    let zx = &pzu * u0.rows(ix, N);
+    let zy = &pzu * u0.rows(iy, N);
+    for i in 0..N {
+        let (fx, fy, th, foot) = match step_of(i) {
+            None => (fk.0, fk.1, th_k, None),
+            Some(j) => (u0[ifx + j], u0[ify + j], u0[ith + j], Some(j)),
+        };
+        let (c, s) = (th.cos(), th.sin());
+        let (ex, ey) = (zx[i] - fx, zy[i] - fy);
+        // Foot-frame CoP: (c ex + s ey, -s ex + c ey), its derivatives along x, y and theta.
+        for (gx, gy, gth) in [(c, s, -s * ex + c * ey), (-s, c, -c * ex - s * ey)] {
+            for sign in [1.0, -1.0] {
+                let mut a = DVector::zeros(n);
+                for k in 0..N {
+                    a[ix + k] = sign * gx * pzu[(i, k)];
+                    a[iy + k] = sign * gy * pzu[(i, k)];
+                }
+                if let Some(j) = foot {
+                    a[ifx + j] = -sign * gx;
+                    a[ify + j] = -sign * gy;
+                    a[ith + j] = sign * gth;
+                }
+                rows.push((a, f64::NEG_INFINITY, 0.0));
+            }
+        }
+    }
+    let polygon = [(-0.28, -0.2), (-0.2, -0.3), (0.0, -0.4), (0.2, -0.3), (0.28, -0.2)];
+    for j in 0..2 {
+        for e in 0..4 {
+            let (p, q) = (polygon[e], polygon[e + 1]);
+            let (nx, ny) = (q.1 - p.1, -(q.0 - p.0));
+            let mut a = DVector::zeros(n);
+            let pth = if j == 0 { th_k } else { u0[ith] };
+            let (c, s) = (pth.cos(), pth.sin());
+            // n' R(pth)^T (f_j - f_prev) <= b, with its derivatives.
+            let (gx, gy) = (nx * c + ny * -s, nx * s + ny * c);
+            a[ifx + j] = gx;
+            a[ify + j] = gy;
+            if j == 1 {
+                a[ifx] = -gx;
+                a[ify] = -gy;
+                a[ith] = rng.normal() * 0.1;
+            }
+            rows.push((a, f64::NEG_INFINITY, 0.0));
+        }
+    }
+    for j in 0..2 {
+        let mut a = DVector::zeros(n);
+        a[ith + j] = 1.0;
+        if j == 1 {
+            a[ith] = -1.0;
+        }
+        rows.push((a, -0.17, 0.17));
+    }
+    for _ in 0..rng.below(4) {
+        let (j, phi) = (rng.below(2), rng.uniform(0.0, std::f64::consts::TAU));
+        let mut a = DVector::zeros(n);
+        a[ifx + j] = 2.0 * 0.63 * phi.cos();
+        a[ify + j] = 2.0 * 0.63 * phi.sin();
+        rows.push((a, 0.0, f64::INFINITY));
+    }
+    // Right-hand sides: u0 feasible, margins random, some zero (active at u0).
+    let m = rows.len();
+    let mut full = QpProblem::new(n, m);
+    full.h = qp.h;
+    for (i, (a, lo, hi)) in rows.into_iter().enumerate() {
+        full.a.set_row(i, &a.transpose());
+        let val = a.dot(&u0);
+        let norm = a.norm();
+        let mut margin = || if rng.unit() < 0.25 { 0.0 } else { rng.uniform(0.0, 0.05) * norm };
+        full.lb[i] = if lo.is_finite() { val + lo - margin() } else { lo };
+        full.ub[i] = if hi.is_finite() { val + hi + margin() } else { hi };
+        if lo.is_finite() && hi.is_finite() {
+            full.lb[i] = val - margin().max(0.01);
+            full.ub[i] = val + margin().max(0.01);
+        }
+    }
+    if n_rem <= 2 {
+        for k in [ifx, ify] {
+            full.xlb[k] = u0[k];
+            full.xub[k] = u0[k];
+        }
+    }
+    if rng.unit() < 0.5 {
+        for k in (ix..ix + N).chain(iy..iy + N) {
+            full.xlb[k] = u0[k] - 3.0;
+            full.xub[k] = u0[k] + 3.0;
+        }
+    }
+    let mut pull = DVector::zeros(n);
+    for k in 0..n {
+        pull[k] = if k < ifx || (iy..ify).contains(&k) { 2.0 } else { 0.15 } * rng.normal();
+    }
+    full.g = -(&full.h * (&u0 + pull));
+    (full, u0)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Checks.
+
+fn solve(solver: &mut dyn QpSolver, qp: &QpProblem) -> QpSolution {
+    let mut sol = QpSolution::new(qp.n(), qp.m());
+    solver.solve(qp, &mut sol);
+    sol
+}
+
+fn assert_close(a: &DVector<f64>, b: &[f64], tol: f64) {
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(b) {
+        assert!((x - y).abs() <= tol, "{a} differs from {b:?}");
+    }
+}
+
+/// A solved QP with KKT residuals below `1e-8`.
+fn assert_kkt(qp: &QpProblem, sol: &QpSolution) -> KktResiduals {
+    assert_eq!(sol.status, QpStatus::Solved);
+    let kkt = kkt_residuals(qp, sol);
+    assert!(kkt.max() < 1e-8, "KKT residuals too large: {kkt:?}");
+    kkt
+}
+
+fn rel_diff(a: &DVector<f64>, b: &DVector<f64>) -> f64 {
+    (a - b).amax() / (1.0 + a.amax().max(b.amax()))
+}
+
+/// Worst figures of a cross-check run.
+#[derive(Default, Debug)]
+struct Worst {
+    solved: usize,
+    infeasible: usize,
+    /// `ClarabelSolver` not `Solved`/`Infeasible` (its own `1e-6` feasibility check failed).
+    clarabel_failed: usize,
+    /// Relative objective difference to `ClarabelSolver`, and `x` difference (for information).
+    objective: f64,
+    x_clarabel: f64,
+    /// Relative `x` difference to the tight reference where within `1e-6`.
+    x_reference: f64,
+    /// Cases beyond `1e-6` explained by the reference's suboptimality (see `cross_check`).
+    x_explained: usize,
+    no_reference: usize,
+    kkt: KktResiduals,
+    changes: usize,
+    active: usize,
+}
+
+impl Worst {
+    fn add_kkt(&mut self, k: &KktResiduals) {
+        let w = &mut self.kkt;
+        w.stationarity = w.stationarity.max(k.stationarity);
+        w.primal = w.primal.max(k.primal);
+        w.complementarity = w.complementarity.max(k.complementarity);
+        w.dual_sign = w.dual_sign.max(k.dual_sign);
+        w.stationarity_abs = w.stationarity_abs.max(k.stationarity_abs);
+        w.primal_abs = w.primal_abs.max(k.primal_abs);
+    }
+}
+
+/// Solves `qp` with our solver and `ClarabelSolver` (and, when ours solves, the tight reference):
+/// - the statuses agree (where `ClarabelSolver` reaches a verdict; its failures are counted);
+/// - a solution has KKT residuals below `1e-8` and its objective agrees with Clarabel's to `1e-6`;
+/// - `x` agrees with the reference's to `1e-6` (relative), or the difference is the reference's
+///   suboptimality: at the optimum `x*` of a strictly convex QP, every feasible `x` has
+///   `f(x) - f(x*) >= 1/2 |x - x*|_H^2`, which fails for our `x` if it is not the optimum and the
+///   reference's is.
+fn cross_check(ours: &mut ActiveSetSolver, clarabel: &mut ClarabelSolver, qp: &QpProblem, worst: &mut Worst, tag: &str) {
+    let a = solve(ours, qp);
+    let b = solve(clarabel, qp);
+    let clarabel_verdict = matches!(b.status, QpStatus::Solved | QpStatus::Infeasible);
+    if clarabel_verdict {
+        assert_eq!(a.status, b.status, "{tag}: active set {:?}, Clarabel {:?}", a.status, b.status);
+    } else {
+        worst.clarabel_failed += 1;
+    }
+    match a.status {
+        QpStatus::Solved => {
+            let kkt = assert_kkt(qp, &a);
+            worst.add_kkt(&kkt);
+            if clarabel_verdict {
+                let df = (a.objective - b.objective).abs() / (1.0 + a.objective.abs());
+                assert!(df <= 1e-6, "{tag}: objective differs from Clarabel's by {df:e}");
+                worst.objective = worst.objective.max(df);
+                worst.x_clarabel = worst.x_clarabel.max(rel_diff(&a.x, &b.x));
+            }
+            match reference::solve(qp) {
+                Some(xr) => {
+                    let dx = rel_diff(&a.x, &xr);
+                    if dx <= 1e-6 {
+                        worst.x_reference = worst.x_reference.max(dx);
+                    } else {
+                        let e = &xr - &a.x;
+                        let gap = qp.objective(&xr) - a.objective;
+                        let curvature = 0.5 * e.dot(&(&qp.h * &e));
+                        let slack = 1e-12 * (1.0 + a.objective.abs()) + 1e-6 * qp.max_violation(&xr);
+                        assert!(
+                            curvature <= gap * (1.0 + 1e-3) + slack,
+                            "{tag}: x differs from the reference by {dx:e}, not explained (gap {gap:e}, curvature {curvature:e})"
+                        );
+                        worst.x_explained += 1;
+                    }
+                }
+                None => worst.no_reference += 1,
+            }
+            worst.solved += 1;
+            worst.changes = worst.changes.max(ours.last_active_set_changes());
+            worst.active = worst.active.max(ours.last_active_set_size());
+        }
+        QpStatus::Infeasible => {
+            assert!(clarabel_verdict || reference::solve(qp).is_none(), "{tag}: infeasible for us only");
+            worst.infeasible += 1
+        }
+        s => panic!("{tag}: unexpected status {s:?}"),
+    }
+}
+
+fn count(release: usize) -> usize {
+    if cfg!(debug_assertions) {
+        release / 20
+    } else {
+        release
+    }
+}
+
+fn cold_solver() -> ActiveSetSolver {
+    ActiveSetSolver::with_settings(ActiveSetSettings { warm_start: false, ..Default::default() }).unwrap()
+}
+
+// ---------------------------------------------------------------------------------------------
+// Classic cases.
+
+fn small(h: &[f64], g: &[f64], a: &[&[f64]], lb: &[f64], ub: &[f64]) -> QpProblem {
+    let n = g.len();
+    let mut qp = QpProblem::new(n, a.len());
+    qp.h = DMatrix::from_row_slice(n, n, h);
+    qp.g = DVector::from_column_slice(g);
+    for (i, row) in a.iter().enumerate() {
+        qp.a.set_row(i, &DMatrix::from_row_slice(1, n, row).row(0));
+    }
+    qp.lb = DVector::from_column_slice(lb);
+    qp.ub = DVector::from_column_slice(ub);
+    qp
+}
+
+const INF: f64 = f64::INFINITY;
+
+#[test]
+fn unconstrained_minimiser() {
+    let qp = small(&[4.0, 1.0, 1.0, 2.0], &[1.0, 1.0], &[], &[], &[]);
+    let mut s = ActiveSetSolver::new();
+    let sol = solve(&mut s, &qp);
+    assert_kkt(&qp, &sol);
+    // H x = -g: x = -(1/7) [1 -1; -1 4] [1; 1] = [0, -3/7]
+    assert_close(&sol.x, &[-1.0 / 7.0, -3.0 / 7.0], 1e-14);
+    assert_eq!(s.last_active_set_changes(), 0);
+    assert!((sol.objective - 0.5 * sol.x.dot(&qp.g)).abs() < 1e-14);
+}
+
+#[test]
+fn equality_constrained() {
+    // min 1/2 |x|^2  s.t.  x1 + x2 = 1, and a free row.
+    let qp = small(&[1.0, 0.0, 0.0, 1.0], &[0.0, 0.0], &[&[1.0, 1.0], &[1.0, -1.0]], &[1.0, -INF], &[1.0, INF]);
+    let sol = solve(&mut ActiveSetSolver::new(), &qp);
+    assert_kkt(&qp, &sol);
+    assert_close(&sol.x, &[0.5, 0.5], 1e-14);
+    assert_close(&sol.y, &[-0.5, 0.0], 1e-14);
+    assert!((sol.objective - 0.25).abs() < 1e-14);
+}
+
+#[test]
+fn equality_bounds_and_one_sided_rows() {
+    // min (x1 - 2)^2 + (x2 - 2)^2 + x3^2, x3 pinned at 1 by its bounds, x1 + x2 <= 2, x1 - x2 >= 1.
+    let mut qp = small(
+        &[2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 2.0],
+        &[-4.0, -4.0, 0.0],
+        &[&[1.0, 1.0, 0.0], &[1.0, -1.0, 0.0]],
+        &[-INF, 1.0],
+        &[2.0, INF],
+    );
+    qp.xlb[2] = 1.0;
+    qp.xub[2] = 1.0;
+    let sol = solve(&mut ActiveSetSolver::new(), &qp);
+    assert_kkt(&qp, &sol);
+    // Both rows active: x = (1.5, 0.5); H x + g = (-1, -3) = -(y1 + y2, y1 - y2): y = (2, -1).
+    assert_close(&sol.x, &[1.5, 0.5, 1.0], 1e-13);
+    assert_close(&sol.y, &[2.0, -1.0], 1e-13);
+    assert_close(&sol.z, &[0.0, 0.0, -2.0], 1e-13);
+}
+
+#[test]
+fn degenerate_vertex() {
+    // Three constraints through the solution (0.5, 0.5) in two dimensions.
+    let qp = small(
+        &[2.0, 0.0, 0.0, 2.0],
+        &[-2.0, -2.0],
+        &[&[1.0, 1.0], &[1.0, 0.0], &[0.0, 1.0], &[1.0, 2.0]],
+        &[-INF, -INF, -INF, -INF],
+        &[1.0, 0.5, 0.5, 1.5],
+    );
+    let sol = solve(&mut ActiveSetSolver::new(), &qp);
+    assert_kkt(&qp, &sol);
+    assert_close(&sol.x, &[0.5, 0.5], 1e-14);
+    assert!(sol.y.iter().all(|&y| y >= 0.0));
+}
+
+#[test]
+fn redundant_active_rows() {
+    // The same active row three times (scaled), and a redundant pair of equalities.
+    let qp = small(
+        &[2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 2.0],
+        &[-2.0, -2.0, 0.0],
+        &[&[1.0, 1.0, 0.0], &[1.0, 1.0, 0.0], &[2.0, 2.0, 0.0], &[0.0, 0.0, 1.0], &[0.0, 0.0, 3.0]],
+        &[-INF, -INF, -INF, 0.25, 0.75],
+        &[1.0, 1.0, 2.0, 0.25, 0.75],
+    );
+    let sol = solve(&mut ActiveSetSolver::new(), &qp);
+    assert_kkt(&qp, &sol);
+    assert_close(&sol.x, &[0.5, 0.5, 0.25], 1e-14);
+    // The three rows share the multiplier 1: y0 + y1 + 2 y2 = 1.
+    assert!((sol.y[0] + sol.y[1] + 2.0 * sol.y[2] - 1.0).abs() < 1e-14);
+}
+
+#[test]
+fn inconsistent_redundant_equalities_are_infeasible() {
+    let qp = small(&[1.0, 0.0, 0.0, 1.0], &[0.0, 0.0], &[&[1.0, 1.0], &[2.0, 2.0]], &[1.0, 3.0], &[1.0, 3.0]);
+    let sol = solve(&mut ActiveSetSolver::new(), &qp);
+    assert_eq!(sol.status, QpStatus::Infeasible);
+}
+
+#[test]
+fn nearly_unbounded_direction_made_bounded_by_bounds() {
+    // Curvature 1e-8 along x2 and a pull of 1: the unconstrained minimiser is at x2 = 1e8; the bound
+    // x2 <= 1 and the row x1 - x2 >= -3 hold it.
+    let mut qp = small(&[1.0, 0.0, 0.0, 1e-8], &[1.0, -1.0], &[&[1.0, -1.0]], &[-3.0], &[INF]);
+    qp.xub[1] = 1.0;
+    let sol = solve(&mut ActiveSetSolver::new(), &qp);
+    assert_kkt(&qp, &sol);
+    assert_close(&sol.x, &[-1.0, 1.0], 1e-14);
+    assert!((sol.z[1] - (1.0 - 1e-8)).abs() < 1e-14);
+    // Without the bound the row binds instead: x1 = x2 - 3 with x1 = -1 + y, x2 pulled up.
+    qp.xub[1] = INF;
+    let sol = solve(&mut ActiveSetSolver::new(), &qp);
+    assert_kkt(&qp, &sol);
+    assert!((sol.x[0] - sol.x[1] + 3.0).abs() < 1e-12);
+}
+
+#[test]
+fn infeasible_problems() {
+    // x >= 1 by bounds, x1 + x2 <= 1 by a row.
+    let mut qp = small(&[1.0, 0.0, 0.0, 1.0], &[0.0, 0.0], &[&[1.0, 1.0]], &[-INF], &[1.0]);
+    qp.xlb.fill(1.0);
+    assert_eq!(solve(&mut ActiveSetSolver::new(), &qp).status, QpStatus::Infeasible);
+    assert_eq!(solve(&mut ClarabelSolver::new(), &qp).status, QpStatus::Infeasible);
+    // Crossed bounds.
+    let mut qp = small(&[1.0, 0.0, 0.0, 1.0], &[0.0, 0.0], &[&[1.0, 1.0]], &[2.0], &[1.0]);
+    assert_eq!(solve(&mut ActiveSetSolver::new(), &qp).status, QpStatus::Infeasible);
+    qp.lb[0] = INF;
+    qp.ub[0] = INF;
+    assert_eq!(solve(&mut ActiveSetSolver::new(), &qp).status, QpStatus::Infeasible);
+    // A zero row that cannot hold.
+    let qp = small(&[1.0, 0.0, 0.0, 1.0], &[0.0, 0.0], &[&[0.0, 0.0]], &[1.0], &[INF]);
+    assert_eq!(solve(&mut ActiveSetSolver::new(), &qp).status, QpStatus::Infeasible);
+}
+
+#[test]
+fn iteration_limit() {
+    let mut rng = Rng(7);
+    let (qp, _) = generic_qp(&mut rng, 38, 200);
+    let mut s = ActiveSetSolver::new();
+    let full = solve(&mut s, &qp);
+    assert_eq!(full.status, QpStatus::Solved);
+    assert!(s.last_active_set_changes() > 4);
+    let settings = ActiveSetSettings { max_iterations: 3, warm_start: false, ..Default::default() };
+    let mut s = ActiveSetSolver::with_settings(settings).unwrap();
+    let sol = solve(&mut s, &qp);
+    assert_eq!(sol.status, QpStatus::IterationLimit);
+    assert_eq!(sol.iterations, 3);
+}
+
+#[test]
+fn invalid_input_is_a_numerical_failure() {
+    let good = small(&[2.0, 0.0, 0.0, 2.0], &[1.0, 1.0], &[&[1.0, 1.0]], &[-1.0], &[1.0]);
+    let mut s = ActiveSetSolver::new();
+    assert_eq!(solve(&mut s, &good).status, QpStatus::Solved);
+    let mut bad = good.clone();
+    bad.g[0] = f64::NAN;
+    assert_eq!(solve(&mut s, &bad).status, QpStatus::NumericalFailure);
+    let mut bad = good.clone();
+    bad.a[(0, 1)] = f64::INFINITY;
+    assert_eq!(solve(&mut s, &bad).status, QpStatus::NumericalFailure);
+    let mut bad = good.clone();
+    bad.lb[0] = f64::NAN;
+    assert_eq!(solve(&mut s, &bad).status, QpStatus::NumericalFailure);
+    // Singular and indefinite Hessians (with a new version, as the caller must).
+    let mut bad = good.clone();
+    bad.h = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
+    bad.hessian_version = 1;
+    assert_eq!(solve(&mut s, &bad).status, QpStatus::NumericalFailure);
+    bad.h = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -1.0]);
+    bad.hessian_version = 2;
+    assert_eq!(solve(&mut s, &bad).status, QpStatus::NumericalFailure);
+    // Dimension mismatches, of the problem and of the output.
+    let mut bad = good.clone();
+    bad.xub = DVector::zeros(3);
+    assert_eq!(solve(&mut s, &bad).status, QpStatus::NumericalFailure);
+    let mut out = QpSolution::new(2, 2);
+    assert_eq!(s.solve(&good, &mut out), QpStatus::NumericalFailure);
+    assert_eq!(out.status, QpStatus::NumericalFailure);
+    // And the solver still works afterwards.
+    let sol = solve(&mut s, &good);
+    assert_kkt(&good, &sol);
+    assert_close(&sol.x, &[-0.5, -0.5], 1e-14);
+}
+
+#[test]
+fn settings_are_validated() {
+    assert!(ActiveSetSettings::default().validate().is_ok());
+    let bad = [
+        ActiveSetSettings { max_iterations: 0, ..Default::default() },
+        ActiveSetSettings { feasibility_tol: 0.0, ..Default::default() },
+        ActiveSetSettings { feasibility_tol: f64::NAN, ..Default::default() },
+        ActiveSetSettings { stationarity_tol: 2.0, ..Default::default() },
+    ];
+    for s in bad {
+        let err = s.validate().unwrap_err();
+        assert!(ActiveSetSolver::with_settings(s).is_err());
+        assert!(err.to_string().contains(err.field));
+    }
+}
+
+#[test]
+fn hessian_factor_follows_the_version() {
+    let mut qp = small(&[2.0, 0.0, 0.0, 2.0], &[-2.0, -2.0], &[&[1.0, 1.0]], &[-INF], &[1.0]);
+    let mut s = ActiveSetSolver::new();
+    assert_close(&solve(&mut s, &qp).x, &[0.5, 0.5], 1e-14);
+    // A new Hessian with a new version.
+    qp.h = DMatrix::from_row_slice(2, 2, &[2.0, 0.0, 0.0, 6.0]);
+    qp.hessian_version += 1;
+    let sol = solve(&mut s, &qp);
+    assert_kkt(&qp, &sol);
+    // min (x1^2 - 2 x1) + (3 x2^2 - 2 x2) on x1 + x2 = 1: x1 = 0.75, x2 = 0.25.
+    assert_close(&sol.x, &[0.75, 0.25], 1e-14);
+    // A different size with the same version is refactorised too.
+    let mut qp3 = small(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], &[1.0, 2.0, 3.0], &[], &[], &[]);
+    qp3.hessian_version = qp.hessian_version;
+    assert_close(&solve(&mut s, &qp3).x, &[-1.0, -2.0, -3.0], 1e-14);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Warm start and allocations.
+
+/// A sequence of QPs drifting slowly from `base` (feasible at `x0`), as between NMPC iterations:
+/// `A` and `g` move a little each step, the bounds follow so that `x0` stays feasible.
+fn drifting(rng: &mut Rng, (base, x0): &(QpProblem, DVector<f64>), steps: usize) -> Vec<QpProblem> {
+    let mut qp = base.clone();
+    let mut out = Vec::new();
+    for _ in 0..steps {
+        let shift = 1e-3 * (1.0 + qp.g.amax());
+        for v in qp.g.iter_mut() {
+            *v += shift * rng.normal();
+        }
+        let before = &qp.a * x0;
+        for i in 0..qp.m() {
+            for j in 0..qp.n() {
+                qp.a[(i, j)] *= 1.0 + 1e-3 * rng.normal();
+            }
+        }
+        let moved = &qp.a * x0 - before;
+        qp.lb += &moved;
+        qp.ub += &moved;
+        out.push(qp.clone());
+    }
+    out
+}
+
+#[test]
+fn warm_start_agrees_with_cold_and_changes_less() {
+    let mut rng = Rng(11);
+    let (mut warm_changes, mut cold_changes, mut hot) = (0, 0, 0);
+    let mut total = 0;
+    for k in 0..count(200) {
+        let base = if k % 2 == 0 { generic_qp(&mut rng, 38, 150) } else { nmpc_qp(&mut rng) };
+        let mut warm = ActiveSetSolver::new();
+        let mut cold = cold_solver();
+        for qp in drifting(&mut rng, &base, 10) {
+            let a = solve(&mut warm, &qp);
+            let b = solve(&mut cold, &qp);
+            assert_eq!(a.status, b.status);
+            if a.status == QpStatus::Solved {
+                assert_kkt(&qp, &a);
+                assert!(rel_diff(&a.x, &b.x) < 1e-8, "warm and cold differ by {:e}", rel_diff(&a.x, &b.x));
+                warm_changes += warm.last_active_set_changes();
+                cold_changes += cold.last_active_set_changes();
+                hot += warm.last_solve_was_hot() as usize;
+                total += 1;
+            }
+        }
+    }
+    eprintln!(
+        "warm start: {total} solves, {hot} hot, active-set changes per solve warm {:.2} cold {:.2}",
+        warm_changes as f64 / total as f64,
+        cold_changes as f64 / total as f64
+    );
+    assert!(total > count(200) * 8);
+    assert!(warm_changes * 3 < cold_changes);
+}
+
+#[test]
+fn reset_and_set_warm_start_forget_the_warm_start() {
+    let mut rng = Rng(5);
+    let (qp, _) = nmpc_qp(&mut rng);
+    let mut s = ActiveSetSolver::new();
+    solve(&mut s, &qp);
+    let cold = s.last_active_set_changes();
+    assert!(cold > 0);
+    solve(&mut s, &qp);
+    assert!(s.last_solve_was_hot());
+    assert_eq!(s.last_active_set_changes(), 0);
+    s.reset();
+    solve(&mut s, &qp);
+    assert!(!s.last_solve_was_hot());
+    assert_eq!(s.last_active_set_changes(), cold);
+    s.set_warm_start(false);
+    solve(&mut s, &qp);
+    assert!(!s.last_solve_was_hot());
+}
+
+#[test]
+fn solve_does_not_allocate_after_the_first_call() {
+    let mut rng = Rng(3);
+    let base = generic_qp(&mut rng, 38, 200);
+    let seq = drifting(&mut rng, &base, 20);
+    let mut s = ActiveSetSolver::new();
+    let mut sol = QpSolution::new(38, 200);
+    s.solve(&seq[0], &mut sol);
+    let mut statuses = Vec::with_capacity(seq.len());
+    let n = allocations_in(|| {
+        for (k, qp) in seq.iter().enumerate() {
+            let mut qp_ref = qp;
+            let changed;
+            if k == 10 {
+                // A Hessian change mid-way: refactorised in place.
+                let mut q = qp.clone();
+                q.hessian_version += 1;
+                changed = q;
+                qp_ref = &changed;
+            }
+            statuses.push(s.solve(qp_ref, &mut sol));
+        }
+    });
+    assert!(statuses.iter().all(|&s| s == QpStatus::Solved), "{statuses:?}");
+    // The one clone above allocates (its matrices); the solver must not.
+    assert!(n <= 8, "{n} allocations in {} solves", seq.len());
+    let mut qp = seq[5].clone();
+    qp.hessian_version = 99;
+    assert_eq!(allocations_in(|| { s.solve(&qp, &mut sol); }), 0);
+    assert_eq!(allocations_in(|| { s.solve(&seq[6], &mut sol); }), 0);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Cross-checks against Clarabel.
+
+#[test]
+fn random_dense_qps_agree_with_clarabel() {
+    let mut rng = Rng(2024);
+    let mut ours = cold_solver();
+    let mut clarabel = ClarabelSolver::new();
+    let mut worst = Worst::default();
+    for k in 0..count(3000) {
+        let m = 80 + rng.below(141);
+        let (qp, _) = generic_qp(&mut rng, 38, m);
+        cross_check(&mut ours, &mut clarabel, &qp, &mut worst, &format!("generic {k}"));
+    }
+    eprintln!("generic: {worst:#?}");
+    assert_eq!(worst.solved, count(3000));
+    assert!(worst.clarabel_failed * 50 < count(3000) && worst.no_reference * 50 < count(3000));
+}
+
+#[test]
+fn nmpc_like_qps_agree_with_clarabel() {
+    let mut rng = Rng(77);
+    let mut ours = cold_solver();
+    let mut clarabel = ClarabelSolver::new();
+    let mut worst = Worst::default();
+    for k in 0..count(3000) {
+        let (qp, _) = nmpc_qp(&mut rng);
+        cross_check(&mut ours, &mut clarabel, &qp, &mut worst, &format!("nmpc {k}"));
+    }
+    eprintln!("nmpc-like: {worst:#?}");
+    assert_eq!(worst.solved, count(3000));
+    assert!(worst.clarabel_failed * 50 < count(3000) && worst.no_reference * 50 < count(3000));
+    assert!(worst.x_explained * 20 < count(3000));
+}
+
+#[test]
+fn warm_started_sequences_agree_with_clarabel() {
+    let mut rng = Rng(31);
+    let mut ours = ActiveSetSolver::new();
+    let mut clarabel = ClarabelSolver::new();
+    let mut worst = Worst::default();
+    for k in 0..count(100) {
+        let base = random_qp(&mut rng, 0.5);
+        for (step, qp) in drifting(&mut rng, &base, 10).iter().enumerate() {
+            cross_check(&mut ours, &mut clarabel, qp, &mut worst, &format!("sequence {k} step {step}"));
+        }
+    }
+    eprintln!("warm-started sequences: {worst:#?}");
+    assert_eq!(worst.solved, count(100) * 10);
+}
+
+#[test]
+fn infeasible_random_qps_are_infeasible_for_both() {
+    let mut rng = Rng(99);
+    let mut ours = ActiveSetSolver::new();
+    let mut clarabel = ClarabelSolver::new();
+    let mut worst = Worst::default();
+    for k in 0..count(1000) {
+        let (mut qp, _) = random_qp(&mut rng, 0.0);
+        make_infeasible(&mut rng, &mut qp);
+        cross_check(&mut ours, &mut clarabel, &qp, &mut worst, &format!("infeasible {k}"));
+    }
+    eprintln!("infeasible: {worst:#?}");
+    assert_eq!(worst.infeasible, count(1000));
+}
+
+// ---------------------------------------------------------------------------------------------
+// A tight-tolerance Clarabel reference for comparing `x`: `ClarabelSolver` stops at a gap of
+// `1e-8`, which on these Hessians (eigenvalues down to `1e-5`) leaves `x` accurate to about `1e-4`.
+
+mod reference {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+    use footfall::qp::QpProblem;
+    use nalgebra::DVector;
+
+    /// `Some(x)` when Clarabel solves `qp` to gaps and residuals of `1e-12` (equalities as a zero
+    /// cone, infinite sides left out); `None` otherwise.
+    pub fn solve(qp: &QpProblem) -> Option<DVector<f64>> {
+        let (n, m) = (qp.n(), qp.m());
+        let mut p_col = vec![0];
+        let (mut p_row, mut p_val) = (vec![], vec![]);
+        for j in 0..n {
+            for i in 0..=j {
+                p_row.push(i);
+                p_val.push(0.5 * (qp.h[(i, j)] + qp.h[(j, i)]));
+            }
+            p_col.push(p_row.len());
+        }
+        let p = CscMatrix::new(n, n, p_col, p_row, p_val);
+        // Constraint rows as (coefficients, rhs) of `a'x <= b`; equalities first.
+        let mut eq: Vec<(Vec<f64>, f64)> = vec![];
+        let mut ineq: Vec<(Vec<f64>, f64)> = vec![];
+        let row = |c: usize, sign: f64| -> Vec<f64> {
+            if c < m {
+                (0..n).map(|j| sign * qp.a[(c, j)]).collect()
+            } else {
+                (0..n).map(|j| if j == c - m { sign } else { 0.0 }).collect()
+            }
+        };
+        for c in 0..m + n {
+            let (lo, hi) = if c < m { (qp.lb[c], qp.ub[c]) } else { (qp.xlb[c - m], qp.xub[c - m]) };
+            if lo == hi {
+                eq.push((row(c, 1.0), hi));
+                continue;
+            }
+            if hi.is_finite() {
+                ineq.push((row(c, 1.0), hi));
+            }
+            if lo.is_finite() {
+                ineq.push((row(c, -1.0), -lo));
+            }
+        }
+        let (ne, ni) = (eq.len(), ineq.len());
+        let rows: Vec<_> = eq.into_iter().chain(ineq).collect();
+        let mut a_col = vec![0];
+        let (mut a_row, mut a_val) = (vec![], vec![]);
+        for j in 0..n {
+            for (i, (r, _)) in rows.iter().enumerate() {
+                if r[j] != 0.0 {
+                    a_row.push(i);
+                    a_val.push(r[j]);
+                }
+            }
+            a_col.push(a_row.len());
+        }
+        let a = CscMatrix::new(rows.len(), n, a_col, a_row, a_val);
+        let b: Vec<f64> = rows.iter().map(|r| r.1).collect();
+        let mut cones = vec![];
+        if ne > 0 {
+            cones.push(SupportedConeT::ZeroConeT(ne));
+        }
+        if ni > 0 {
+            cones.push(SupportedConeT::NonnegativeConeT(ni));
+        }
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .max_iter(400)
+            .tol_gap_abs(1e-12)
+            .tol_gap_rel(1e-12)
+            .tol_feas(1e-12)
+            .tol_ktratio(1e-10)
+            .build()
+            .ok()?;
+        let q: Vec<f64> = qp.g.iter().copied().collect();
+        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).ok()?;
+        solver.solve();
+        match solver.solution.status {
+            SolverStatus::Solved => Some(DVector::from_column_slice(&solver.solution.x)),
+            _ => None,
+        }
+    }
+}
