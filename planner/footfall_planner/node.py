@@ -206,7 +206,7 @@ class PlannerNode:
             self.step(now)
             if now >= next_publish:
                 self._publish_map()
-                if self.replanner.plan is not None:
+                if self.replanner.plan is not None or self.replanner.last_error:
                     self._publish_waypoints()
                 next_publish = now + self.publish_period
             if now >= next_status:

@@ -40,6 +40,7 @@ class PlannerConfig:
     goal_tolerance: float = 0.1
     max_escape: float = 0.5
     retry_period: float = 1.0
+    max_retry_period: float = 30.0
     attempts: int = 3
     seed: int | None = None
 
@@ -301,6 +302,7 @@ class Replanner:
         self.replans = 0
         self._pending: str | None = None
         self._failed_at: float | None = None
+        self._failures = 0
         self._seed_offset = 0
 
     def set_obstacles(self, obstacles: Obstacles, bounds: Bounds | None = None) -> bool:
@@ -346,6 +348,7 @@ class Replanner:
         if self._pending is None:
             self._pending = reason
         self._failed_at = None
+        self._failures = 0
 
     @property
     def pending(self) -> str | None:
@@ -354,17 +357,24 @@ class Replanner:
             return "no plan yet"
         return self._pending
 
+    def retry_wait(self) -> float:
+        """Seconds to wait after the last failure before retrying."""
+        if self._failures == 0:
+            return 0.0
+        return min(self.config.max_retry_period, self.config.retry_period * 2 ** (self._failures - 1))
+
     def update(self, now: float | None = None) -> Plan | None:
         """Replan if due and possible; return the new plan, or None if nothing changed.
 
-        Raises :class:`PlanningError` when a due replan fails; after a failure the same request is
-        retried at most every ``retry_period`` seconds until the inputs change.
+        Raises :class:`PlanningError` when a due replan fails. Until the map or goal changes, a failed
+        request is retried after ``retry_period`` seconds, doubling after every further failure up
+        to ``max_retry_period``.
         """
         now = time.monotonic() if now is None else now
         reason = self.pending
         if reason is None or self.goal is None or self.pose is None or self.obstacles is None:
             return None
-        if self._failed_at is not None and now - self._failed_at < self.config.retry_period:
+        if self._failed_at is not None and now - self._failed_at < self.retry_wait():
             return None
         planner = Planner(self.bounds, self.obstacles, self.config)
         seed = None if self.config.seed is None else self.config.seed + self._seed_offset
@@ -375,9 +385,10 @@ class Replanner:
             self.plan = None
             self.last_error = str(e)
             self._failed_at = now
+            self._failures += 1
             self._pending = reason
             raise
         log.info("replanned (%s): %d waypoints, %.2f m, %.1f ms", reason, len(plan.waypoints), plan.length, plan.planning_time * 1e3)
-        self.plan, self.last_error, self._pending, self._failed_at = plan, None, None, None
+        self.plan, self.last_error, self._pending, self._failed_at, self._failures = plan, None, None, None, 0
         self.replans += 1
         return plan

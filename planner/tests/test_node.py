@@ -308,5 +308,7 @@ def test_node_publishes_an_empty_plan_for_an_unreachable_goal(probe, start_node,
     message = probe.wait("plan/waypoints", lambda m: m["goal"]["x"] == c.x, resend=lambda: probe.put("goal", goal))
     schemas.validate("waypoints", message)
     assert message["waypoints"] == []
+    again = probe.wait("plan/waypoints", lambda m: m["header"]["seq"] > message["header"]["seq"])
+    assert again["waypoints"] == [] and again["goal"] == message["goal"]
     assert "planning failed (goal changed): goal" in node.wait_log("planning failed")
     assert node.interrupt() == 0

@@ -204,7 +204,7 @@ def test_replanner_replans_when_straying(default_map):
     assert r.deviation() == 0.0 and r.pending is None
 
 
-def test_replanner_failure_is_retried_only_after_the_retry_period(default_map):
+def test_replanner_failure_is_retried_with_backoff(default_map):
     r = make_replanner(default_map, retry_period=1.0)
     c = default_map.obstacles.circles[0]
     r.set_goal(Pose(c.x, c.y))
@@ -214,7 +214,13 @@ def test_replanner_failure_is_retried_only_after_the_retry_period(default_map):
     assert r.update(10.5) is None
     with pytest.raises(PlanningError):
         r.update(11.1)
+    assert r.retry_wait() == 2.0
+    assert r.update(13.0) is None
+    with pytest.raises(PlanningError):
+        r.update(13.2)
+    assert r.retry_wait() == 4.0
     r.set_goal(default_map.goal)
+    assert r.retry_wait() == 0.0
     assert r.update(11.2) is not None and r.last_error is None
 
 
