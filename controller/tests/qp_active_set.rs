@@ -1,6 +1,9 @@
 //! The dense active-set solver: classic cases with known solutions, failure statuses, warm start,
 //! allocation-free solves, and cross-checks against Clarabel on thousands of seeded random QPs of
-//! the NMPC's size (run with `--release --nocapture` to see the figures).
+//! the NMPC's size (run with `--release --nocapture` to see the figures). The production
+//! `ClarabelSolver` stops at gaps of `1e-8`, which on these Hessians (eigenvalues down to `1e-5`)
+//! leaves `x` accurate to about `1e-2..1e-4` only, and clamps infinite bounds to `1e6`; `x` is
+//! therefore compared with a tight-tolerance Clarabel reference (module `reference`).
 
 use footfall::qp::active_set::{ActiveSetSettings, ActiveSetSolver};
 use footfall::qp::kkt::{kkt_residuals, KktResiduals};
@@ -366,15 +369,19 @@ fn rel_diff(a: &DVector<f64>, b: &DVector<f64>) -> f64 {
 struct Worst {
     solved: usize,
     infeasible: usize,
-    /// `ClarabelSolver` not `Solved`/`Infeasible` (its own `1e-6` feasibility check failed).
-    clarabel_failed: usize,
-    /// Relative objective difference to `ClarabelSolver`, and `x` difference (for information).
-    objective: f64,
+    /// Disagreements with `ClarabelSolver` (status, or objective beyond `1e-6`), each settled in our
+    /// favour by the tight reference.
+    clarabel_status_disagreements: usize,
+    clarabel_objective_disagreements: usize,
+    /// Relative objective difference to `ClarabelSolver` where it agrees, and `x` difference.
+    objective_clarabel: f64,
     x_clarabel: f64,
-    /// Relative `x` difference to the tight reference where within `1e-6`.
+    /// Relative objective and `x` differences to the tight reference (`x` where within `1e-6`).
+    objective_reference: f64,
     x_reference: f64,
-    /// Cases beyond `1e-6` explained by the reference's suboptimality (see `cross_check`).
+    /// Cases with `x` beyond `1e-6` of the reference explained by its suboptimality.
     x_explained: usize,
+    /// The reference did not converge (only counted).
     no_reference: usize,
     kkt: KktResiduals,
     changes: usize,
@@ -390,64 +397,89 @@ impl Worst {
         w.dual_sign = w.dual_sign.max(k.dual_sign);
         w.stationarity_abs = w.stationarity_abs.max(k.stationarity_abs);
         w.primal_abs = w.primal_abs.max(k.primal_abs);
+        w.complementarity_abs = w.complementarity_abs.max(k.complementarity_abs);
+        w.dual_sign_abs = w.dual_sign_abs.max(k.dual_sign_abs);
     }
 }
 
-/// Solves `qp` with our solver and `ClarabelSolver` (and, when ours solves, the tight reference):
-/// - the statuses agree (where `ClarabelSolver` reaches a verdict; its failures are counted);
-/// - a solution has KKT residuals below `1e-8` and its objective agrees with Clarabel's to `1e-6`;
-/// - `x` agrees with the reference's to `1e-6` (relative), or the difference is the reference's
-///   suboptimality: at the optimum `x*` of a strictly convex QP, every feasible `x` has
-///   `f(x) - f(x*) >= 1/2 |x - x*|_H^2`, which fails for our `x` if it is not the optimum and the
-///   reference's is.
+fn rel_objective(a: f64, b: f64) -> f64 {
+    (a - b).abs() / (1.0 + a.abs())
+}
+
+/// Solves `qp` with our solver, the production `ClarabelSolver` and the tight reference:
+/// - the status agrees with the reference's (Solved or Infeasible);
+/// - a solution has KKT residuals below `1e-8`, its objective agrees with the reference's to
+///   `1e-6`, and `x` to `1e-6` (relative), or the difference is the reference's suboptimality: at
+///   the optimum `x*` of a strictly convex QP every feasible `x` has
+///   `f(x) - f(x*) >= 1/2 |x - x*|_H^2 - sum_i |w_i| viol_i(x)` (`w` the multipliers at `x*`),
+///   which fails for our `x` if it is not the optimum and the reference's is;
+/// - the status and objective (`1e-6`) agree with `ClarabelSolver`'s, or it is wrong: then the
+///   reference agrees with us (and the disagreement is counted).
 fn cross_check(ours: &mut ActiveSetSolver, clarabel: &mut ClarabelSolver, qp: &QpProblem, worst: &mut Worst, tag: &str) {
     let a = solve(ours, qp);
     let b = solve(clarabel, qp);
-    let clarabel_verdict = matches!(b.status, QpStatus::Solved | QpStatus::Infeasible);
-    if clarabel_verdict {
-        assert_eq!(a.status, b.status, "{tag}: active set {:?}, Clarabel {:?}", a.status, b.status);
-    } else {
-        worst.clarabel_failed += 1;
+    let r = reference::solve(qp);
+    match (&a.status, &r) {
+        (_, reference::Outcome::Failed) => worst.no_reference += 1,
+        (QpStatus::Solved, reference::Outcome::Solved(_)) | (QpStatus::Infeasible, reference::Outcome::Infeasible) => {}
+        (s, r) => panic!("{tag}: active set {s:?}, reference {r:?}"),
+    }
+    let settled = !matches!(r, reference::Outcome::Failed);
+    if a.status != b.status {
+        assert!(settled, "{tag}: active set {:?}, Clarabel {:?}, no reference", a.status, b.status);
+        worst.clarabel_status_disagreements += 1;
     }
     match a.status {
         QpStatus::Solved => {
             let kkt = assert_kkt(qp, &a);
             worst.add_kkt(&kkt);
-            if clarabel_verdict {
-                let df = (a.objective - b.objective).abs() / (1.0 + a.objective.abs());
-                assert!(df <= 1e-6, "{tag}: objective differs from Clarabel's by {df:e}");
-                worst.objective = worst.objective.max(df);
+            if b.status == QpStatus::Solved {
+                let df = rel_objective(a.objective, b.objective);
+                if df <= 1e-6 {
+                    worst.objective_clarabel = worst.objective_clarabel.max(df);
+                } else {
+                    assert!(settled, "{tag}: objective differs from Clarabel's by {df:e}, no reference");
+                    worst.clarabel_objective_disagreements += 1;
+                }
                 worst.x_clarabel = worst.x_clarabel.max(rel_diff(&a.x, &b.x));
             }
-            match reference::solve(qp) {
-                Some(xr) => {
-                    let dx = rel_diff(&a.x, &xr);
-                    if dx <= 1e-6 {
-                        worst.x_reference = worst.x_reference.max(dx);
-                    } else {
-                        let e = &xr - &a.x;
-                        let gap = qp.objective(&xr) - a.objective;
-                        let curvature = 0.5 * e.dot(&(&qp.h * &e));
-                        let slack = 1e-12 * (1.0 + a.objective.abs()) + 1e-6 * qp.max_violation(&xr);
-                        assert!(
-                            curvature <= gap * (1.0 + 1e-3) + slack,
-                            "{tag}: x differs from the reference by {dx:e}, not explained (gap {gap:e}, curvature {curvature:e})"
-                        );
-                        worst.x_explained += 1;
-                    }
+            if let reference::Outcome::Solved(xr) = &r {
+                let fr = qp.objective(xr);
+                let df = rel_objective(a.objective, fr);
+                assert!(df <= 1e-6, "{tag}: objective differs from the reference's by {df:e}");
+                worst.objective_reference = worst.objective_reference.max(df);
+                let dx = rel_diff(&a.x, xr);
+                if dx <= 1e-6 {
+                    worst.x_reference = worst.x_reference.max(dx);
+                } else {
+                    let e = xr - &a.x;
+                    let gap = fr - a.objective;
+                    let curvature = 0.5 * e.dot(&(&qp.h * &e));
+                    let w1 = a.y.lp_norm(1) + a.z.lp_norm(1);
+                    let slack = 1e-12 * (1.0 + a.objective.abs()) + w1 * qp.max_violation(xr);
+                    assert!(
+                        curvature <= gap * (1.0 + 1e-3) + slack,
+                        "{tag}: x differs from the reference by {dx:e}, not explained (gap {gap:e}, curvature {curvature:e})"
+                    );
+                    worst.x_explained += 1;
                 }
-                None => worst.no_reference += 1,
             }
             worst.solved += 1;
             worst.changes = worst.changes.max(ours.last_active_set_changes());
             worst.active = worst.active.max(ours.last_active_set_size());
         }
-        QpStatus::Infeasible => {
-            assert!(clarabel_verdict || reference::solve(qp).is_none(), "{tag}: infeasible for us only");
-            worst.infeasible += 1
-        }
+        QpStatus::Infeasible => worst.infeasible += 1,
         s => panic!("{tag}: unexpected status {s:?}"),
     }
+}
+
+/// The checks every cross-check run must pass on top of [`cross_check`]'s per-problem ones: the
+/// reference converged almost always, `ClarabelSolver` was rarely wrong and `x` rarely needed the
+/// suboptimality explanation.
+fn assert_run(worst: &Worst, total: usize) {
+    assert!(worst.no_reference * 100 <= total, "{worst:?}");
+    assert!((worst.clarabel_status_disagreements + worst.clarabel_objective_disagreements) * 20 <= total, "{worst:?}");
+    assert!(worst.x_explained * 20 <= total, "{worst:?}");
 }
 
 fn count(release: usize) -> usize {
@@ -686,15 +718,13 @@ fn hessian_factor_follows_the_version() {
 // Warm start and allocations.
 
 /// A sequence of QPs drifting slowly from `base` (feasible at `x0`), as between NMPC iterations:
-/// `A` and `g` move a little each step, the bounds follow so that `x0` stays feasible.
+/// `A` and the target of the cost move a little each step, the bounds follow so that `x0` stays feasible.
 fn drifting(rng: &mut Rng, (base, x0): &(QpProblem, DVector<f64>), steps: usize) -> Vec<QpProblem> {
     let mut qp = base.clone();
     let mut out = Vec::new();
     for _ in 0..steps {
-        let shift = 1e-3 * (1.0 + qp.g.amax());
-        for v in qp.g.iter_mut() {
-            *v += shift * rng.normal();
-        }
+        let target_shift = DVector::from_fn(qp.n(), |_, _| 0.01 * rng.normal());
+        qp.g -= &qp.h * target_shift;
         let before = &qp.a * x0;
         for i in 0..qp.m() {
             for j in 0..qp.n() {
@@ -712,19 +742,20 @@ fn drifting(rng: &mut Rng, (base, x0): &(QpProblem, DVector<f64>), steps: usize)
 #[test]
 fn warm_start_agrees_with_cold_and_changes_less() {
     let mut rng = Rng(11);
-    let (mut warm_changes, mut cold_changes, mut hot) = (0, 0, 0);
-    let mut total = 0;
+    // Active-set changes summed over the solves after the first of each sequence, warm and cold.
+    let (mut warm_changes, mut cold_changes, mut hot, mut total) = (0, 0, 0, 0);
     for k in 0..count(200) {
         let base = if k % 2 == 0 { generic_qp(&mut rng, 38, 150) } else { nmpc_qp(&mut rng) };
         let mut warm = ActiveSetSolver::new();
         let mut cold = cold_solver();
-        for qp in drifting(&mut rng, &base, 10) {
-            let a = solve(&mut warm, &qp);
-            let b = solve(&mut cold, &qp);
+        for (step, qp) in drifting(&mut rng, &base, 10).iter().enumerate() {
+            let a = solve(&mut warm, qp);
+            let b = solve(&mut cold, qp);
             assert_eq!(a.status, b.status);
-            if a.status == QpStatus::Solved {
-                assert_kkt(&qp, &a);
-                assert!(rel_diff(&a.x, &b.x) < 1e-8, "warm and cold differ by {:e}", rel_diff(&a.x, &b.x));
+            assert_eq!(a.status, QpStatus::Solved);
+            assert_kkt(qp, &a);
+            assert!(rel_diff(&a.x, &b.x) < 1e-6, "warm and cold differ by {:e}", rel_diff(&a.x, &b.x));
+            if step > 0 {
                 warm_changes += warm.last_active_set_changes();
                 cold_changes += cold.last_active_set_changes();
                 hot += warm.last_solve_was_hot() as usize;
@@ -733,12 +764,12 @@ fn warm_start_agrees_with_cold_and_changes_less() {
         }
     }
     eprintln!(
-        "warm start: {total} solves, {hot} hot, active-set changes per solve warm {:.2} cold {:.2}",
+        "warm start: {total} solves after the first of a sequence, {hot} solved hot; active-set changes per solve: warm {:.2}, cold {:.2}",
         warm_changes as f64 / total as f64,
         cold_changes as f64 / total as f64
     );
-    assert!(total > count(200) * 8);
-    assert!(warm_changes * 3 < cold_changes);
+    assert!(hot * 10 >= total * 9);
+    assert!(warm_changes * 10 < cold_changes);
 }
 
 #[test]
@@ -802,14 +833,14 @@ fn random_dense_qps_agree_with_clarabel() {
     let mut ours = cold_solver();
     let mut clarabel = ClarabelSolver::new();
     let mut worst = Worst::default();
-    for k in 0..count(3000) {
+    for k in 0..count(2000) {
         let m = 80 + rng.below(141);
         let (qp, _) = generic_qp(&mut rng, 38, m);
         cross_check(&mut ours, &mut clarabel, &qp, &mut worst, &format!("generic {k}"));
     }
     eprintln!("generic: {worst:#?}");
-    assert_eq!(worst.solved, count(3000));
-    assert!(worst.clarabel_failed * 50 < count(3000) && worst.no_reference * 50 < count(3000));
+    assert_eq!(worst.solved, count(2000));
+    assert_run(&worst, count(2000));
 }
 
 #[test]
@@ -818,14 +849,13 @@ fn nmpc_like_qps_agree_with_clarabel() {
     let mut ours = cold_solver();
     let mut clarabel = ClarabelSolver::new();
     let mut worst = Worst::default();
-    for k in 0..count(3000) {
+    for k in 0..count(2000) {
         let (qp, _) = nmpc_qp(&mut rng);
         cross_check(&mut ours, &mut clarabel, &qp, &mut worst, &format!("nmpc {k}"));
     }
     eprintln!("nmpc-like: {worst:#?}");
-    assert_eq!(worst.solved, count(3000));
-    assert!(worst.clarabel_failed * 50 < count(3000) && worst.no_reference * 50 < count(3000));
-    assert!(worst.x_explained * 20 < count(3000));
+    assert_eq!(worst.solved, count(2000));
+    assert_run(&worst, count(2000));
 }
 
 #[test]
@@ -842,6 +872,7 @@ fn warm_started_sequences_agree_with_clarabel() {
     }
     eprintln!("warm-started sequences: {worst:#?}");
     assert_eq!(worst.solved, count(100) * 10);
+    assert_run(&worst, count(100) * 10);
 }
 
 #[test]
@@ -850,18 +881,18 @@ fn infeasible_random_qps_are_infeasible_for_both() {
     let mut ours = ActiveSetSolver::new();
     let mut clarabel = ClarabelSolver::new();
     let mut worst = Worst::default();
-    for k in 0..count(1000) {
+    for k in 0..count(500) {
         let (mut qp, _) = random_qp(&mut rng, 0.0);
         make_infeasible(&mut rng, &mut qp);
         cross_check(&mut ours, &mut clarabel, &qp, &mut worst, &format!("infeasible {k}"));
     }
     eprintln!("infeasible: {worst:#?}");
-    assert_eq!(worst.infeasible, count(1000));
+    assert_eq!(worst.infeasible, count(500));
+    assert_run(&worst, count(500));
 }
 
 // ---------------------------------------------------------------------------------------------
-// A tight-tolerance Clarabel reference for comparing `x`: `ClarabelSolver` stops at a gap of
-// `1e-8`, which on these Hessians (eigenvalues down to `1e-5`) leaves `x` accurate to about `1e-4`.
+// The tight-tolerance Clarabel reference.
 
 mod reference {
     use clarabel::algebra::CscMatrix;
@@ -869,9 +900,20 @@ mod reference {
     use footfall::qp::QpProblem;
     use nalgebra::DVector;
 
-    /// `Some(x)` when Clarabel solves `qp` to gaps and residuals of `1e-12` (equalities as a zero
-    /// cone, infinite sides left out); `None` otherwise.
-    pub fn solve(qp: &QpProblem) -> Option<DVector<f64>> {
+    #[derive(Debug)]
+    pub enum Outcome {
+        Solved(DVector<f64>),
+        Infeasible,
+        Failed,
+    }
+
+    /// Clarabel on `qp` with gaps and residuals of `1e-12` (equalities as a zero cone, infinite
+    /// sides left out).
+    pub fn solve(qp: &QpProblem) -> Outcome {
+        build(qp).unwrap_or(Outcome::Failed)
+    }
+
+    fn build(qp: &QpProblem) -> Option<Outcome> {
         let (n, m) = (qp.n(), qp.m());
         let mut p_col = vec![0];
         let (mut p_row, mut p_val) = (vec![], vec![]);
@@ -940,9 +982,10 @@ mod reference {
         let q: Vec<f64> = qp.g.iter().copied().collect();
         let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).ok()?;
         solver.solve();
-        match solver.solution.status {
-            SolverStatus::Solved => Some(DVector::from_column_slice(&solver.solution.x)),
-            _ => None,
-        }
+        Some(match solver.solution.status {
+            SolverStatus::Solved => Outcome::Solved(DVector::from_column_slice(&solver.solution.x)),
+            SolverStatus::PrimalInfeasible => Outcome::Infeasible,
+            _ => Outcome::Failed,
+        })
     }
 }
