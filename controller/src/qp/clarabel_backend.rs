@@ -8,7 +8,7 @@ use super::{data_is_valid, QpProblem, QpSolution, QpSolver, QpStatus};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
-/// Magnitude that stands in for an infinite bound (the interior-point method needs finite data).
+/// Bounds at or beyond this magnitude are treated as infinite.
 pub const INFINITE_BOUND: f64 = 1e6;
 
 pub struct ClarabelSolver {
@@ -39,7 +39,9 @@ impl ClarabelSolver {
         Self { settings, solver: None, dims: (0, 0), p_vals: vec![], a_vals: vec![], q: vec![], b: vec![] }
     }
 
-    /// Copies the problem into the column-major value arrays of the fixed patterns.
+    /// Copies the problem into the column-major value arrays of the fixed patterns. A side of a
+    /// row (or bound) that is infinite becomes the trivial `0 <= 1`, which keeps the pattern and
+    /// the scaling of the interior-point iterates.
     fn fill(&mut self, qp: &QpProblem) {
         let (n, m) = (qp.n(), qp.m());
         self.p_vals.clear();
@@ -48,25 +50,26 @@ impl ClarabelSolver {
                 self.p_vals.push(0.5 * (qp.h[(i, j)] + qp.h[(j, i)]));
             }
         }
+        let finite = |v: f64| v.is_finite() && v.abs() < INFINITE_BOUND;
         self.a_vals.clear();
         for j in 0..n {
             for i in 0..m {
-                self.a_vals.push(qp.a[(i, j)]);
+                self.a_vals.push(if finite(qp.ub[i]) { qp.a[(i, j)] } else { 0.0 });
             }
             for i in 0..m {
-                self.a_vals.push(-qp.a[(i, j)]);
+                self.a_vals.push(if finite(qp.lb[i]) { -qp.a[(i, j)] } else { 0.0 });
             }
-            self.a_vals.push(1.0);
-            self.a_vals.push(-1.0);
+            self.a_vals.push(if finite(qp.xub[j]) { 1.0 } else { 0.0 });
+            self.a_vals.push(if finite(qp.xlb[j]) { -1.0 } else { 0.0 });
         }
         self.q.clear();
         self.q.extend(qp.g.iter());
-        let clamp = |v: f64| v.clamp(-INFINITE_BOUND, INFINITE_BOUND);
+        let side = |v: f64, sign: f64| if finite(v) { sign * v } else { 1.0 };
         self.b.clear();
-        self.b.extend(qp.ub.iter().map(|&v| clamp(v)));
-        self.b.extend(qp.lb.iter().map(|&v| -clamp(v)));
-        self.b.extend(qp.xub.iter().map(|&v| clamp(v)));
-        self.b.extend(qp.xlb.iter().map(|&v| -clamp(v)));
+        self.b.extend(qp.ub.iter().map(|&v| side(v, 1.0)));
+        self.b.extend(qp.lb.iter().map(|&v| side(v, -1.0)));
+        self.b.extend(qp.xub.iter().map(|&v| side(v, 1.0)));
+        self.b.extend(qp.xlb.iter().map(|&v| side(v, -1.0)));
     }
 
     fn build(&mut self, n: usize, m: usize) -> Option<DefaultSolver<f64>> {

@@ -1,0 +1,172 @@
+//! The LIPM template model driven by CoM jerk (eq. 1-3) and its preview matrices.
+//!
+//! Per axis the state is `c^ = (c, c', c'')`; with a piecewise constant jerk over periods `T`,
+//! sample `i = 0..N-1` is the state after `i + 1` periods:
+//!
+//! ```text
+//! C = Pps c^ + Ppu X'''     C' = Pvs c^ + Pvu X'''     Z = Pzs c^ + Pzu X'''
+//! ```
+//!
+//! with the CoP `z = c - (h/g) c''` (eq. 3). Within a period the CoP is a cubic in time, so the
+//! constraint is also imposed on the two inner Bézier control points of that cubic: a convex
+//! polygon that holds all four control points holds the whole continuous CoP curve.
+
+use nalgebra::{DMatrix, DVector};
+
+/// CoM state on one axis: position, velocity, acceleration.
+pub type AxisState = [f64; 3];
+
+/// Exact integration of one axis over `tau` seconds of constant `jerk` (eq. 1-2).
+pub fn integrate(c: AxisState, jerk: f64, tau: f64) -> AxisState {
+    let (t2, t3) = (tau * tau, tau * tau * tau);
+    [c[0] + c[1] * tau + c[2] * t2 / 2.0 + jerk * t3 / 6.0, c[1] + c[2] * tau + jerk * t2 / 2.0, c[2] + jerk * tau]
+}
+
+/// CoP of a state, `z = c - (h/g) c''`.
+pub fn cop(c: AxisState, h_over_g: f64) -> f64 {
+    c[0] - h_over_g * c[2]
+}
+
+/// A quantity linear in the current state and the jerks: `value = s . c^ + a . X'''`.
+#[derive(Debug, Clone)]
+pub struct LinearMap {
+    /// `rows x 3` state coefficients.
+    pub state: DMatrix<f64>,
+    /// `rows x N` jerk coefficients.
+    pub jerk: DMatrix<f64>,
+}
+
+impl LinearMap {
+    fn zeros(rows: usize, n: usize) -> Self {
+        Self { state: DMatrix::zeros(rows, 3), jerk: DMatrix::zeros(rows, n) }
+    }
+
+    /// Row `r` evaluated at state `c` (jerk part excluded).
+    pub fn constant(&self, r: usize, c: &AxisState) -> f64 {
+        self.state[(r, 0)] * c[0] + self.state[(r, 1)] * c[1] + self.state[(r, 2)] * c[2]
+    }
+
+    /// Row `r` evaluated at state `c` and jerks `u` (a slice of length N).
+    pub fn eval(&self, r: usize, c: &AxisState, u: &[f64]) -> f64 {
+        let mut v = self.constant(r, c);
+        for (j, uj) in u.iter().enumerate() {
+            v += self.jerk[(r, j)] * uj;
+        }
+        v
+    }
+
+    /// All rows at once into `out`.
+    pub fn eval_all(&self, c: &AxisState, u: &DVector<f64>, out: &mut DVector<f64>) {
+        out.gemv(1.0, &self.jerk, u, 0.0);
+        for r in 0..out.len() {
+            out[r] += self.constant(r, c);
+        }
+    }
+}
+
+/// Preview matrices for `N` samples of period `T` and CoM height `h`.
+#[derive(Debug, Clone)]
+pub struct Preview {
+    pub n: usize,
+    pub period: f64,
+    pub h_over_g: f64,
+    /// CoM position at the samples (Pps, Ppu).
+    pub position: LinearMap,
+    /// CoM velocity at the samples (Pvs, Pvu).
+    pub velocity: LinearMap,
+    /// CoP at the samples (Pzs, Pzu).
+    pub cop: LinearMap,
+    /// CoP Bézier points of period `i`: rows `3i` (first inner), `3i+1` (second inner), `3i+2` (end = sample `i`).
+    pub cop_points: LinearMap,
+}
+
+impl Preview {
+    pub fn new(n: usize, period: f64, com_height: f64, gravity: f64) -> Self {
+        let t = period;
+        let hg = com_height / gravity;
+        let mut position = LinearMap::zeros(n, n);
+        let mut velocity = LinearMap::zeros(n, n);
+        let mut acceleration = LinearMap::zeros(n, n);
+        let mut cop = LinearMap::zeros(n, n);
+        for i in 0..n {
+            let k = (i + 1) as f64 * t;
+            position.state.row_mut(i).copy_from_slice(&[1.0, k, k * k / 2.0]);
+            velocity.state.row_mut(i).copy_from_slice(&[0.0, 1.0, k]);
+            acceleration.state.row_mut(i).copy_from_slice(&[0.0, 0.0, 1.0]);
+            cop.state.row_mut(i).copy_from_slice(&[1.0, k, k * k / 2.0 - hg]);
+            for j in 0..=i {
+                let d = (i - j) as f64;
+                let ppu = (3.0 * d * d + 3.0 * d + 1.0) * t * t * t / 6.0;
+                position.jerk[(i, j)] = ppu;
+                velocity.jerk[(i, j)] = (2.0 * d + 1.0) * t * t / 2.0;
+                acceleration.jerk[(i, j)] = t;
+                cop.jerk[(i, j)] = ppu - t * hg;
+            }
+        }
+        let mut cop_points = LinearMap::zeros(3 * n, n);
+        for i in 0..n {
+            // State at the start of period i: the current state for i = 0, else sample i - 1.
+            let (mut xs, mut vs, mut as_) = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]);
+            let (mut xj, mut vj, mut aj) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+            if i > 0 {
+                for c in 0..3 {
+                    xs[c] = position.state[(i - 1, c)];
+                    vs[c] = velocity.state[(i - 1, c)];
+                    as_[c] = acceleration.state[(i - 1, c)];
+                }
+                for j in 0..n {
+                    xj[j] = position.jerk[(i - 1, j)];
+                    vj[j] = velocity.jerk[(i - 1, j)];
+                    aj[j] = acceleration.jerk[(i - 1, j)];
+                }
+            }
+            // z(s) on the period: c0 + c1 s + ..., c0 = x - hg a, c1 = v - hg j, c2 = a / 2;
+            // Bézier points P1 = c0 + c1 T/3, P2 = c0 + 2 c1 T/3 + c2 T^2/3.
+            for (row, (w1, w2)) in [(3 * i, (t / 3.0, 0.0)), (3 * i + 1, (2.0 * t / 3.0, t * t / 6.0))] {
+                for c in 0..3 {
+                    cop_points.state[(row, c)] = xs[c] - hg * as_[c] + w1 * vs[c] + w2 * as_[c];
+                }
+                for j in 0..n {
+                    cop_points.jerk[(row, j)] = xj[j] - hg * aj[j] + w1 * vj[j] + w2 * aj[j];
+                }
+                cop_points.jerk[(row, i)] -= w1 * hg;
+            }
+            for c in 0..3 {
+                cop_points.state[(3 * i + 2, c)] = cop.state[(i, c)];
+            }
+            for j in 0..n {
+                cop_points.jerk[(3 * i + 2, j)] = cop.jerk[(i, j)];
+            }
+        }
+        Self { n, period, h_over_g: hg, position, velocity, cop, cop_points }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn preview_matches_integration() {
+        let p = Preview::new(16, 0.1, 0.814, 9.81);
+        let c0 = [0.1, 0.2, -0.3];
+        let jerks: Vec<f64> = (0..16).map(|i| (i as f64 * 0.7).sin()).collect();
+        let u = DVector::from_vec(jerks.clone());
+        let mut c = c0;
+        for i in 0..16 {
+            // Inner Bézier points against the cubic evaluated at 1/3 and 2/3 of the period.
+            let z = |s: f64| cop(integrate(c, jerks[i], s * 0.1), p.h_over_g);
+            let (b0, b3) = (z(0.0), z(1.0));
+            let (b1, b2) = (p.cop_points.eval(3 * i, &c0, u.as_slice()), p.cop_points.eval(3 * i + 1, &c0, u.as_slice()));
+            for s in [0.25, 0.5, 0.8] {
+                let bez = (1.0 - s).powi(3) * b0 + 3.0 * s * (1.0 - s).powi(2) * b1 + 3.0 * s * s * (1.0 - s) * b2 + s.powi(3) * b3;
+                assert!((bez - z(s)).abs() < 1e-12, "period {i} s {s}");
+            }
+            c = integrate(c, jerks[i], 0.1);
+            assert!((p.position.eval(i, &c0, u.as_slice()) - c[0]).abs() < 1e-12);
+            assert!((p.velocity.eval(i, &c0, u.as_slice()) - c[1]).abs() < 1e-12);
+            assert!((p.cop.eval(i, &c0, u.as_slice()) - cop(c, p.h_over_g)).abs() < 1e-12);
+            assert!((p.cop_points.eval(3 * i + 2, &c0, u.as_slice()) - cop(c, p.h_over_g)).abs() < 1e-12);
+        }
+    }
+}

@@ -1,0 +1,337 @@
+//! Parameters of the walking pattern generator: one documented struct per concern, HRP-2 defaults
+//! (DESIGN.md section 3), loaded from TOML and validated with errors that name the offending key.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// A configuration that could not be loaded; the message names the key at fault.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum ConfigError {
+    #[error("malformed configuration: {0}")]
+    Parse(String),
+    #[error("invalid value for `{key}`: {reason}")]
+    Invalid { key: String, reason: String },
+}
+
+fn invalid(key: &str, reason: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid { key: key.to_string(), reason: reason.into() }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, format!("must be a finite number > 0, got {v}")))
+    }
+}
+
+/// Robot geometry and the LIPM height.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobotSettings {
+    pub name: String,
+    /// CoM height above the ground `h` (m), constant in the LIPM.
+    pub com_height: f64,
+    pub gravity: f64,
+    pub mass: f64,
+    pub foot_length: f64,
+    pub foot_width: f64,
+    /// Nominal lateral distance between the ankles (m).
+    pub feet_distance: f64,
+}
+
+impl Default for RobotSettings {
+    fn default() -> Self {
+        Self {
+            name: "hrp2".into(),
+            com_height: 0.814,
+            gravity: 9.81,
+            mass: 58.0,
+            foot_length: 0.2172,
+            foot_width: 0.1380,
+            feet_distance: 0.2,
+        }
+    }
+}
+
+/// The CoP region of one foot (eq. 9): a box about the ankle, the foot less its security margins.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SupportPolygonSettings {
+    pub half_length: f64,
+    pub half_width: f64,
+}
+
+impl Default for SupportPolygonSettings {
+    fn default() -> Self {
+        Self { half_length: 0.0186, half_width: 0.019 }
+    }
+}
+
+/// Where the swing foot may land (eq. 14) and how much it may turn (eq. 16).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReachabilitySettings {
+    /// Convex polygon (counter-clockwise or clockwise) in the frame of a LEFT support foot, where
+    /// the right foot may land; the right support uses its mirror image (y negated).
+    pub vertices: Vec<[f64; 2]>,
+    /// Largest yaw change between consecutive steps, `theta_max` (rad).
+    pub theta_max: f64,
+}
+
+impl Default for ReachabilitySettings {
+    fn default() -> Self {
+        Self {
+            vertices: vec![[-0.28, -0.2], [-0.2, -0.3], [0.0, -0.4], [0.2, -0.3], [0.28, -0.2]],
+            theta_max: 0.17,
+        }
+    }
+}
+
+/// Sampling of the preview and of the output.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TimingSettings {
+    /// Output (control) period (s).
+    pub control_period: f64,
+    /// NMPC sampling period `T` (s); the NMPC is recomputed once per period.
+    pub sample_period: f64,
+    /// Preview length `N` in samples.
+    pub horizon: usize,
+    /// Samples per step (the first of them is double support in the output).
+    pub samples_per_step: usize,
+    /// Double-support samples before the first single support when starting.
+    pub start_double_support_samples: usize,
+}
+
+impl Default for TimingSettings {
+    fn default() -> Self {
+        Self {
+            control_period: 0.005,
+            sample_period: 0.1,
+            horizon: 16,
+            samples_per_step: 8,
+            start_double_support_samples: 4,
+        }
+    }
+}
+
+impl TimingSettings {
+    /// `T_step`.
+    pub fn step_period(&self) -> f64 {
+        self.sample_period * self.samples_per_step as f64
+    }
+
+    /// Output samples per NMPC sample.
+    pub fn substeps(&self) -> usize {
+        (self.sample_period / self.control_period).round() as usize
+    }
+
+    /// Previewed steps `nf`.
+    pub fn previewed_steps(&self) -> usize {
+        self.horizon / self.samples_per_step
+    }
+}
+
+/// How the linear velocity is tracked in the cost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VelocityTracking {
+    /// The mean CoM velocity over one step, `(c_i - c_{i-8}) / T_step` (DESIGN.md 7.2), default.
+    MeanOverStep,
+    /// The paper's instantaneous CoM velocity at every sample (J1 of eq. 5).
+    Instantaneous,
+}
+
+/// Cost weights of eq. 5.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GainSettings {
+    /// Velocity tracking weight `alpha` (also the yaw tracking weight).
+    pub alpha: f64,
+    /// CoP centring weight `beta`.
+    pub beta: f64,
+    /// Jerk weight `gamma`.
+    pub gamma: f64,
+    /// Weight of the pull of a step not yet in the window to its nominal place (DESIGN.md 7.3).
+    pub unseen_step_weight: f64,
+    /// Weight of a pull of every previewed step to its nominal place (0 = the paper's cost). A
+    /// small pull keeps the gait centred: with velocity tracking alone, the lateral offset of the
+    /// first step persists (DESIGN.md 7.11).
+    pub step_nominal_weight: f64,
+    pub velocity_tracking: VelocityTracking,
+}
+
+impl Default for GainSettings {
+    fn default() -> Self {
+        Self { alpha: 2.5, beta: 1e3, gamma: 1e-5, unseen_step_weight: 1.0, step_nominal_weight: 0.0, velocity_tracking: VelocityTracking::MeanOverStep }
+    }
+}
+
+/// Circular obstacles (eq. 18).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObstacleSettings {
+    /// Security margin `m` added to each radius (m): the keep-out radius is `R + m`.
+    pub security_margin: f64,
+    /// Obstacles the QP has rows for (its size is fixed); extra obstacles are rejected.
+    pub max_obstacles: usize,
+}
+
+impl Default for ObstacleSettings {
+    fn default() -> Self {
+        Self { security_margin: 0.4, max_obstacles: 8 }
+    }
+}
+
+/// Commands beyond these are rejected.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LimitSettings {
+    pub vx_max: f64,
+    pub vy_max: f64,
+    pub wz_max: f64,
+}
+
+impl Default for LimitSettings {
+    fn default() -> Self {
+        Self { vx_max: 0.4, vy_max: 0.25, wz_max: 0.4 }
+    }
+}
+
+/// Swing foot trajectory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SwingSettings {
+    pub height: f64,
+}
+
+impl Default for SwingSettings {
+    fn default() -> Self {
+        Self { height: 0.05 }
+    }
+}
+
+/// QP backend selection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    Clarabel,
+    ActiveSet,
+}
+
+/// The real-time iteration and its fallbacks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SolverSettings {
+    pub backend: Backend,
+    /// Step 0 is pinned when this many samples or fewer remain before its touchdown (DESIGN.md 7.9).
+    pub pin_samples: usize,
+    /// Consecutive QP failures after which the reference velocity is set to zero (step in place).
+    pub max_consecutive_fallbacks: usize,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        Self { backend: Backend::Clarabel, pin_samples: 2, max_consecutive_fallbacks: 3 }
+    }
+}
+
+/// Everything the walking pattern generator needs.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WpgSettings {
+    pub robot: RobotSettings,
+    pub support_polygon: SupportPolygonSettings,
+    pub reachability: ReachabilitySettings,
+    pub timing: TimingSettings,
+    pub gains: GainSettings,
+    pub obstacles: ObstacleSettings,
+    pub limits: LimitSettings,
+    pub swing: SwingSettings,
+    pub solver: SolverSettings,
+}
+
+impl WpgSettings {
+    /// Parses and validates a TOML document (missing keys take the HRP-2 defaults).
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        let s: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let r = &self.robot;
+        positive("robot.com_height", r.com_height)?;
+        positive("robot.gravity", r.gravity)?;
+        positive("robot.mass", r.mass)?;
+        positive("robot.foot_length", r.foot_length)?;
+        positive("robot.foot_width", r.foot_width)?;
+        positive("robot.feet_distance", r.feet_distance)?;
+        let p = &self.support_polygon;
+        positive("support_polygon.half_length", p.half_length)?;
+        positive("support_polygon.half_width", p.half_width)?;
+        if p.half_length > r.foot_length / 2.0 {
+            return Err(invalid("support_polygon.half_length", "larger than half the foot length"));
+        }
+        if p.half_width > r.foot_width / 2.0 {
+            return Err(invalid("support_polygon.half_width", "larger than half the foot width"));
+        }
+        let v = &self.reachability.vertices;
+        if v.len() < 3 || v.iter().flatten().any(|x| !x.is_finite()) {
+            return Err(invalid("reachability.vertices", "needs at least 3 finite vertices"));
+        }
+        if crate::geometry::ConvexPolygon::from_vertices(v).is_none() {
+            return Err(invalid("reachability.vertices", "not a convex polygon with non-zero area"));
+        }
+        let th = self.reachability.theta_max;
+        if !(th.is_finite() && th > 0.0 && th < std::f64::consts::FRAC_PI_2) {
+            return Err(invalid("reachability.theta_max", format!("must be in (0, pi/2), got {th}")));
+        }
+        let t = &self.timing;
+        positive("timing.control_period", t.control_period)?;
+        positive("timing.sample_period", t.sample_period)?;
+        let ratio = t.sample_period / t.control_period;
+        if (ratio - ratio.round()).abs() > 1e-9 || ratio.round() < 1.0 {
+            return Err(invalid("timing.control_period", "sample_period must be a whole multiple of it"));
+        }
+        if t.samples_per_step < 2 {
+            return Err(invalid("timing.samples_per_step", "must be at least 2"));
+        }
+        if t.horizon < t.samples_per_step || t.horizon % t.samples_per_step != 0 {
+            return Err(invalid("timing.horizon", "must be a positive multiple of timing.samples_per_step"));
+        }
+        if t.horizon > 64 || t.previewed_steps() > 8 {
+            return Err(invalid("timing.horizon", "at most 64 samples and 8 previewed steps"));
+        }
+        if t.start_double_support_samples == 0 || t.start_double_support_samples >= t.horizon {
+            return Err(invalid("timing.start_double_support_samples", "must be in 1..horizon"));
+        }
+        let g = &self.gains;
+        positive("gains.alpha", g.alpha)?;
+        positive("gains.beta", g.beta)?;
+        positive("gains.gamma", g.gamma)?;
+        positive("gains.unseen_step_weight", g.unseen_step_weight)?;
+        if !(g.step_nominal_weight.is_finite() && g.step_nominal_weight >= 0.0) {
+            return Err(invalid("gains.step_nominal_weight", "must be finite and >= 0"));
+        }
+        let o = &self.obstacles;
+        if !(o.security_margin.is_finite() && o.security_margin >= 0.0) {
+            return Err(invalid("obstacles.security_margin", "must be finite and >= 0"));
+        }
+        if o.max_obstacles > 64 {
+            return Err(invalid("obstacles.max_obstacles", "at most 64"));
+        }
+        positive("limits.vx_max", self.limits.vx_max)?;
+        positive("limits.vy_max", self.limits.vy_max)?;
+        positive("limits.wz_max", self.limits.wz_max)?;
+        let h = self.swing.height;
+        if !(h.is_finite() && (0.0..0.5).contains(&h)) {
+            return Err(invalid("swing.height", "must be in [0, 0.5) m"));
+        }
+        if self.solver.pin_samples >= t.samples_per_step {
+            return Err(invalid("solver.pin_samples", "must be smaller than timing.samples_per_step"));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,713 @@
+//! The walking pattern generator: one real-time iteration of the Gauss-Newton SQP per NMPC sample
+//! (eq. 21-22), the support schedule with starting and stopping, fallbacks, and the 5 ms output.
+
+use crate::formulation::{Formulation, IterationData, Layout, Obstacle};
+use crate::geometry::{Pose2, Side};
+use crate::lipm::{self, AxisState};
+use crate::qp::{active_set::ActiveSetSolver, ClarabelSolver, QpProblem, QpSolution, QpSolver, QpStatus};
+use crate::schedule::{Schedule, Support};
+use crate::settings::{Backend, WpgSettings};
+use crate::swing::{swing_height, Quintic};
+use nalgebra::DVector;
+use std::time::Instant;
+use thiserror::Error;
+
+/// A command or obstacle set that was refused; the previous one stays in force.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum InputError {
+    #[error("command component `{axis}` is not finite ({value})")]
+    NonFinite { axis: &'static str, value: f64 },
+    #[error("command component `{axis}` = {value} exceeds the limit {limit}")]
+    OutOfRange { axis: &'static str, value: f64, limit: f64 },
+    #[error("obstacle {index} is malformed: {reason}")]
+    BadObstacle { index: usize, reason: String },
+    #[error("obstacle {index} covers the current support foot (distance {distance:.3} m < keep-out radius {keep_out:.3} m)")]
+    ObstacleOnSupportFoot { index: usize, distance: f64, keep_out: f64 },
+    #[error("{count} obstacles given, the QP has rows for at most {max}")]
+    TooManyObstacles { count: usize, max: usize },
+    #[error("initial state is invalid: {0}")]
+    BadInitialState(String),
+}
+
+/// Where the robot starts: both feet flat, the CoM at rest above `com` (default: between the feet).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InitialState {
+    pub left: Pose2,
+    pub right: Pose2,
+    pub com: Option<[f64; 2]>,
+}
+
+impl InitialState {
+    /// Feet side by side at the nominal distance, facing `yaw`, around `(x, y)`.
+    pub fn standing(x: f64, y: f64, yaw: f64, feet_distance: f64) -> Self {
+        let c = Pose2::new(x, y, yaw);
+        let l = c.to_world([0.0, feet_distance / 2.0]);
+        let r = c.to_world([0.0, -feet_distance / 2.0]);
+        Self { left: Pose2::new(l[0], l[1], yaw), right: Pose2::new(r[0], r[1], yaw), com: None }
+    }
+}
+
+/// Phase of the walk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// At rest in double support.
+    Standing,
+    /// Double-support samples before the first single support.
+    Starting,
+    Walking,
+    /// Every sample in double support: the CoM comes to rest between the feet.
+    Stopping,
+}
+
+impl Mode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::Standing => "standing",
+            Mode::Starting => "starting",
+            Mode::Walking => "walking",
+            Mode::Stopping => "stopping",
+        }
+    }
+}
+
+/// Which contact carries the robot at an output sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SupportLabel {
+    Left,
+    Right,
+    Double,
+}
+
+impl SupportLabel {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SupportLabel::Left => "left",
+            SupportLabel::Right => "right",
+            SupportLabel::Double => "double",
+        }
+    }
+}
+
+/// One 5 ms output sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct OutputSample {
+    pub t: f64,
+    /// CoM position (z is the constant LIPM height), velocity and acceleration.
+    pub com: [f64; 3],
+    pub com_vel: [f64; 2],
+    pub com_acc: [f64; 2],
+    pub cop: [f64; 2],
+    /// Feet as `[x, y, z, yaw]` (flat: no roll or pitch).
+    pub left: [f64; 4],
+    pub right: [f64; 4],
+    pub support: Option<SupportLabel>,
+}
+
+/// Why an iteration did not apply a fresh QP solution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FallbackReason {
+    /// The QP did not solve (its status says why): the shifted previous plan is applied.
+    QpFailed(QpStatus),
+    /// The QP "solved" but its solution was not finite.
+    NonFiniteSolution,
+}
+
+impl FallbackReason {
+    pub fn describe(&self) -> String {
+        match self {
+            FallbackReason::QpFailed(s) => format!("qp_{}", s.as_str()),
+            FallbackReason::NonFiniteSolution => "non_finite_solution".into(),
+        }
+    }
+}
+
+/// A footstep that touched down.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LandedStep {
+    pub t: f64,
+    pub side: Side,
+    pub pose: Pose2,
+    /// The support foot it was placed from.
+    pub from: Pose2,
+}
+
+/// What one NMPC iteration did.
+#[derive(Debug, Clone)]
+pub struct IterationReport {
+    pub t: f64,
+    pub mode: Mode,
+    pub backend: &'static str,
+    pub qp_status: QpStatus,
+    pub qp_iterations: usize,
+    pub solve_us: f64,
+    pub fallback: Option<FallbackReason>,
+    /// The reference velocity was forced to zero after repeated failures.
+    pub safe_mode: bool,
+    /// Samples left on the current support before the next touchdown.
+    pub remaining: usize,
+    pub landed: Option<LandedStep>,
+}
+
+/// Counters over the whole run.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct Counters {
+    pub iterations: u64,
+    pub fallbacks: u64,
+    pub qp_failures: u64,
+    pub primary_failures: u64,
+    pub safe_mode_iterations: u64,
+    pub rejected_commands: u64,
+    pub rejected_obstacles: u64,
+}
+
+/// Recovered after this many consecutive successful solves in safe mode.
+const SAFE_MODE_RECOVERY: usize = 8;
+/// Stopping waits for the feet to be side by side, or for this many steps.
+const STOP_MAX_STEPS: usize = 6;
+
+/// The walking pattern generator. Plain data: no threads, no I/O, deterministic.
+pub struct Wpg {
+    pub settings: WpgSettings,
+    formulation: Formulation,
+    layout: Layout,
+    qp: QpProblem,
+    solution: QpSolution,
+    primary: Box<dyn QpSolver>,
+    secondary: Option<Box<dyn QpSolver>>,
+    data: IterationData,
+    /// Current plan `U` and the shifted guess `U0`.
+    u: DVector<f64>,
+    u0: DVector<f64>,
+    mode: Mode,
+    t: f64,
+    com_x: AxisState,
+    com_y: AxisState,
+    /// Ground poses of the feet (the swing foot's last or next contact).
+    feet: [Pose2; 2],
+    /// Swing state of the moving foot: x, y, yaw polynomials and the foot's current state.
+    swing_state: [[f64; 3]; 3],
+    command: [f64; 3],
+    obstacles: Vec<Obstacle>,
+    double_support: usize,
+    remaining: usize,
+    start: Support,
+    consecutive_failures: usize,
+    safe_mode_successes: usize,
+    safe_mode: bool,
+    steps_since_stop_request: usize,
+    counters: Counters,
+    output: Vec<OutputSample>,
+}
+
+fn side_index(s: Side) -> usize {
+    match s {
+        Side::Left => 0,
+        Side::Right => 1,
+    }
+}
+
+impl Wpg {
+    pub fn new(settings: WpgSettings, initial: InitialState) -> Result<Self, crate::settings::ConfigError> {
+        settings.validate()?;
+        let formulation = Formulation::new(&settings);
+        let layout = formulation.layout;
+        let qp = formulation.new_qp();
+        let solution = QpSolution::new(qp.n(), qp.m());
+        let (primary, secondary): (Box<dyn QpSolver>, Option<Box<dyn QpSolver>>) = match settings.solver.backend {
+            Backend::Clarabel => (Box::new(ClarabelSolver::new()), None),
+            Backend::ActiveSet => (Box::new(ActiveSetSolver::default()), Some(Box::new(ClarabelSolver::new()))),
+        };
+        let n = settings.timing.horizon;
+        let sps = settings.timing.samples_per_step;
+        let ok = initial.left.is_finite() && initial.right.is_finite() && initial.com.is_none_or(|c| c.iter().all(|v| v.is_finite()));
+        if !ok {
+            return Err(crate::settings::ConfigError::Invalid { key: "initial".into(), reason: "non-finite initial state".into() });
+        }
+        let com = initial.com.unwrap_or([(initial.left.x + initial.right.x) / 2.0, (initial.left.y + initial.right.y) / 2.0]);
+        let schedule = Schedule {
+            horizon: n,
+            samples_per_step: sps,
+            previewed_steps: layout.nf,
+            double_support: n,
+            remaining: sps,
+            start: Support::Double,
+        };
+        let data = IterationData {
+            schedule,
+            com_x: [com[0], 0.0, 0.0],
+            com_y: [com[1], 0.0, 0.0],
+            support: initial.right,
+            support_side: Side::Right,
+            other: initial.left,
+            velocity_ref: vec![[0.0; 2]; n],
+            command: [0.0; 3],
+            past_com: vec![com; sps],
+            obstacles: Vec::with_capacity(settings.obstacles.max_obstacles),
+            pin_first_step: false,
+        };
+        let nv = layout.variables();
+        let mut wpg = Self {
+            formulation,
+            layout,
+            qp,
+            solution,
+            primary,
+            secondary,
+            data,
+            u: DVector::zeros(nv),
+            u0: DVector::zeros(nv),
+            mode: Mode::Standing,
+            t: 0.0,
+            com_x: [com[0], 0.0, 0.0],
+            com_y: [com[1], 0.0, 0.0],
+            feet: [initial.left, initial.right],
+            swing_state: [[0.0; 3]; 3],
+            command: [0.0; 3],
+            obstacles: Vec::with_capacity(settings.obstacles.max_obstacles),
+            double_support: n,
+            remaining: sps,
+            start: Support::Double,
+            consecutive_failures: 0,
+            safe_mode_successes: 0,
+            safe_mode: false,
+            steps_since_stop_request: 0,
+            counters: Counters::default(),
+            output: vec![OutputSample::default(); settings.timing.substeps()],
+            settings,
+        };
+        wpg.set_support(Side::Right);
+        Ok(wpg)
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+    pub fn time(&self) -> f64 {
+        self.t
+    }
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+    pub fn command(&self) -> [f64; 3] {
+        self.command
+    }
+    pub fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+    pub fn com_state(&self) -> (AxisState, AxisState) {
+        (self.com_x, self.com_y)
+    }
+    pub fn feet(&self) -> (Pose2, Pose2) {
+        (self.feet[0], self.feet[1])
+    }
+    pub fn support(&self) -> (Side, Pose2) {
+        (self.data.support_side, self.data.support)
+    }
+    pub fn formulation(&self) -> &Formulation {
+        &self.formulation
+    }
+    pub fn layout(&self) -> Layout {
+        self.layout
+    }
+    /// The current plan `U`.
+    pub fn plan(&self) -> &DVector<f64> {
+        &self.u
+    }
+    /// The last QP handed to the solver (for recording and cross-checks).
+    pub fn last_qp(&self) -> &QpProblem {
+        &self.qp
+    }
+    /// The data of the last iteration.
+    pub fn last_data(&self) -> &IterationData {
+        &self.data
+    }
+    /// The 5 ms output of the last iteration.
+    pub fn output(&self) -> &[OutputSample] {
+        &self.output
+    }
+
+    /// Previewed steps of the current plan with their side and touchdown time.
+    pub fn planned_steps(&self) -> impl Iterator<Item = (Side, Pose2, f64)> + '_ {
+        let sched = &self.data.schedule;
+        let period = self.settings.timing.sample_period;
+        let walking = !sched.all_double();
+        (0..self.layout.nf).filter(move |_| walking).map(move |j| {
+            let land = (sched.double_support + sched.remaining + j * sched.samples_per_step) as f64 * period;
+            (self.data.step_side(j), self.layout.step(&self.u, j), self.t + land)
+        })
+    }
+
+    /// Sets the robot-frame reference velocity `[vx, vy, wz]` (the paper's input).
+    pub fn set_command(&mut self, cmd: [f64; 3]) -> Result<(), InputError> {
+        let lim = &self.settings.limits;
+        let names = ["vx", "vy", "wz"];
+        let limits = [lim.vx_max, lim.vy_max, lim.wz_max];
+        for k in 0..3 {
+            if !cmd[k].is_finite() {
+                self.counters.rejected_commands += 1;
+                return Err(InputError::NonFinite { axis: names[k], value: cmd[k] });
+            }
+            if cmd[k].abs() > limits[k] {
+                self.counters.rejected_commands += 1;
+                return Err(InputError::OutOfRange { axis: names[k], value: cmd[k], limit: limits[k] });
+            }
+        }
+        self.command = cmd;
+        Ok(())
+    }
+
+    /// Replaces the obstacle set. Refused (and the old set kept) if an obstacle is malformed, covers
+    /// the current support foot, or there are more than the QP has rows for.
+    pub fn set_obstacles(&mut self, obstacles: &[Obstacle]) -> Result<(), InputError> {
+        let max = self.settings.obstacles.max_obstacles;
+        let result = self.check_obstacles(obstacles, max);
+        match result {
+            Ok(()) => {
+                self.obstacles.clear();
+                self.obstacles.extend_from_slice(obstacles);
+                Ok(())
+            }
+            Err(e) => {
+                self.counters.rejected_obstacles += 1;
+                Err(e)
+            }
+        }
+    }
+
+    fn check_obstacles(&self, obstacles: &[Obstacle], max: usize) -> Result<(), InputError> {
+        if obstacles.len() > max {
+            return Err(InputError::TooManyObstacles { count: obstacles.len(), max });
+        }
+        let margin = self.settings.obstacles.security_margin;
+        for (index, o) in obstacles.iter().enumerate() {
+            if !(o.x.is_finite() && o.y.is_finite() && o.radius.is_finite()) {
+                return Err(InputError::BadObstacle { index, reason: "non-finite value".into() });
+            }
+            if o.radius <= 0.0 || o.radius > 100.0 {
+                return Err(InputError::BadObstacle { index, reason: format!("radius {} outside (0, 100] m", o.radius) });
+            }
+            let s = self.data.support;
+            let distance = ((s.x - o.x).powi(2) + (s.y - o.y).powi(2)).sqrt();
+            let keep_out = o.radius + margin;
+            if distance < keep_out {
+                return Err(InputError::ObstacleOnSupportFoot { index, distance, keep_out });
+            }
+        }
+        Ok(())
+    }
+
+    fn set_support(&mut self, side: Side) {
+        self.data.support_side = side;
+        self.data.support = self.feet[side_index(side)];
+        self.data.other = self.feet[side_index(side.other())];
+    }
+
+    fn command_is_zero(&self) -> bool {
+        self.command.iter().all(|v| v.abs() < 1e-9)
+    }
+
+    /// Mode changes decided at the start of an iteration.
+    fn update_mode(&mut self) {
+        let n = self.settings.timing.horizon;
+        let sps = self.settings.timing.samples_per_step;
+        match self.mode {
+            Mode::Standing | Mode::Stopping if !self.command_is_zero() => {
+                // Swing first the foot on the side of the motion.
+                let [_, vy, wz] = self.command;
+                let first_swing = if vy > 1e-9 || (vy.abs() <= 1e-9 && wz > 1e-9) { Side::Left } else { Side::Right };
+                self.set_support(first_swing.other());
+                self.mode = Mode::Starting;
+                self.double_support = self.settings.timing.start_double_support_samples;
+                self.remaining = sps;
+                self.start = Support::Double;
+                self.steps_since_stop_request = 0;
+            }
+            Mode::Stopping => {
+                let at_rest = self.com_x[1].abs().max(self.com_y[1].abs()) < 1e-3 && self.com_x[2].abs().max(self.com_y[2].abs()) < 1e-2;
+                if at_rest {
+                    self.mode = Mode::Standing;
+                }
+            }
+            _ => {}
+        }
+        if matches!(self.mode, Mode::Standing | Mode::Stopping) {
+            self.double_support = n;
+            self.start = Support::Double;
+        }
+    }
+
+    /// Fills the iteration data from the current state.
+    fn prepare(&mut self) {
+        let n = self.settings.timing.horizon;
+        let period = self.settings.timing.sample_period;
+        let effective = if self.safe_mode || matches!(self.mode, Mode::Standing | Mode::Stopping) { [0.0; 3] } else { self.command };
+        let d = &mut self.data;
+        d.schedule.double_support = self.double_support.min(n);
+        d.schedule.remaining = self.remaining;
+        d.schedule.start = self.start;
+        d.com_x = self.com_x;
+        d.com_y = self.com_y;
+        d.command = effective;
+        let (l, r) = (self.feet[0].yaw, self.feet[1].yaw);
+        let heading = l + (r - l) / 2.0;
+        for i in 0..n {
+            let psi = heading + effective[2] * (i + 1) as f64 * period;
+            let (s, c) = psi.sin_cos();
+            d.velocity_ref[i] = [c * effective[0] - s * effective[1], s * effective[0] + c * effective[1]];
+        }
+        d.obstacles.clear();
+        d.obstacles.extend_from_slice(&self.obstacles);
+        d.pin_first_step = self.mode == Mode::Walking && self.double_support == 0 && self.remaining <= self.settings.solver.pin_samples;
+        // Unseen steps start at their nominal place (DESIGN.md 7.3).
+        for j in 0..self.layout.nf {
+            if d.schedule.samples_in_step(j) == 0 {
+                let nom = self.formulation.nominal_step(d, &self.u0, j);
+                self.layout.set_step(&mut self.u0, j, nom);
+            }
+        }
+    }
+
+    /// One NMPC iteration: solve, apply the first jerk for one period with the 5 ms output, advance.
+    /// `forces` holds an external force on the CoM (N) for each output sample of the period (may be empty).
+    pub fn step(&mut self, forces: &[[f64; 2]]) -> IterationReport {
+        self.update_mode();
+        self.prepare();
+        self.formulation.build_qp(&self.data, &self.u0, &mut self.qp);
+        let started = Instant::now();
+        let mut status = self.primary.solve(&self.qp, &mut self.solution);
+        let mut backend = self.primary.name();
+        if status != QpStatus::Solved {
+            self.counters.primary_failures += 1;
+            if let Some(sec) = self.secondary.as_mut() {
+                status = sec.solve(&self.qp, &mut self.solution);
+                backend = sec.name();
+            }
+        }
+        let solve_us = started.elapsed().as_secs_f64() * 1e6;
+        let mut fallback = None;
+        if status == QpStatus::Solved {
+            if self.solution.x.iter().all(|v| v.is_finite()) {
+                self.u.copy_from(&self.u0);
+                self.u += &self.solution.x;
+            } else {
+                fallback = Some(FallbackReason::NonFiniteSolution);
+            }
+        } else {
+            fallback = Some(FallbackReason::QpFailed(status));
+        }
+        if fallback.is_some() {
+            self.u.copy_from(&self.u0);
+            self.counters.fallbacks += 1;
+            self.counters.qp_failures += u64::from(status != QpStatus::Solved);
+            self.consecutive_failures += 1;
+            self.safe_mode_successes = 0;
+            if self.consecutive_failures >= self.settings.solver.max_consecutive_fallbacks {
+                self.safe_mode = true;
+            }
+        } else {
+            self.consecutive_failures = 0;
+            if self.safe_mode {
+                self.safe_mode_successes += 1;
+                if self.safe_mode_successes >= SAFE_MODE_RECOVERY {
+                    self.safe_mode = false;
+                }
+            }
+        }
+        if self.safe_mode {
+            self.counters.safe_mode_iterations += 1;
+        }
+        self.counters.iterations += 1;
+        let report_mode = self.mode;
+        let report_remaining = self.remaining;
+        self.emit_output(forces);
+        let landed = self.advance();
+        self.shift(landed.is_some());
+        IterationReport {
+            t: self.t - self.settings.timing.sample_period,
+            mode: report_mode,
+            backend,
+            qp_status: status,
+            qp_iterations: self.solution.iterations,
+            solve_us,
+            fallback,
+            safe_mode: self.safe_mode,
+            remaining: report_remaining,
+            landed,
+        }
+    }
+
+    /// The swing phase of the current period, if a foot swings: `(foot, target, start, end)` in
+    /// seconds since the touchdown of the current support.
+    fn swing_window(&self) -> Option<(usize, Pose2)> {
+        if self.mode != Mode::Walking || self.double_support > 0 {
+            return None;
+        }
+        let target = self.layout.step(&self.u, 0);
+        Some((side_index(self.data.support_side.other()), target))
+    }
+
+    fn emit_output(&mut self, forces: &[[f64; 2]]) {
+        let tm = &self.settings.timing;
+        let (period, sps, sub) = (tm.sample_period, tm.samples_per_step, tm.substeps());
+        let dt = period / sub as f64;
+        let hg = self.formulation.preview.h_over_g;
+        let mass = self.settings.robot.mass;
+        let (jx, jy) = (self.u[self.layout.jerk_x(0)], self.u[self.layout.jerk_y(0)]);
+        let (cx0, cy0) = (self.com_x, self.com_y);
+        // Push: extra CoM acceleration integrated into position and velocity (not the jerk state).
+        let (mut px, mut py) = ([0.0f64; 2], [0.0f64; 2]);
+        let t_step = tm.step_period();
+        let ds_time = period;
+        let phase0 = if self.mode == Mode::Walking && self.double_support == 0 { (sps - self.remaining) as f64 * period } else { 0.0 };
+        let swing = self.swing_window();
+        let swing_polys = swing.map(|(foot, target)| {
+            let tau0 = phase0.max(ds_time);
+            let left = (t_step - tau0).max(1e-9);
+            let st = &self.swing_state;
+            let _ = foot;
+            (
+                Quintic::new(st[0][0], st[0][1], st[0][2], target.x, left),
+                Quintic::new(st[1][0], st[1][1], st[1][2], target.y, left),
+                Quintic::new(st[2][0], st[2][1], st[2][2], target.yaw, left),
+                tau0,
+            )
+        });
+        for s in 0..sub {
+            let tau = (s + 1) as f64 * dt;
+            let f = forces.get(s).copied().unwrap_or([0.0; 2]);
+            for (pa, fa) in [(&mut px, f[0]), (&mut py, f[1])] {
+                let a = fa / mass;
+                pa[0] += pa[1] * dt + 0.5 * a * dt * dt;
+                pa[1] += a * dt;
+            }
+            let mut cx = lipm::integrate(cx0, jx, tau);
+            let mut cy = lipm::integrate(cy0, jy, tau);
+            cx[0] += px[0];
+            cx[1] += px[1];
+            cy[0] += py[0];
+            cy[1] += py[1];
+            let out = &mut self.output[s];
+            out.t = self.t + tau;
+            out.com = [cx[0], cy[0], self.settings.robot.com_height];
+            out.com_vel = [cx[1], cy[1]];
+            out.com_acc = [cx[2], cy[2]];
+            out.cop = [lipm::cop(cx, hg), lipm::cop(cy, hg)];
+            let phase = phase0 + tau;
+            let mut feet = [
+                [self.feet[0].x, self.feet[0].y, 0.0, self.feet[0].yaw],
+                [self.feet[1].x, self.feet[1].y, 0.0, self.feet[1].yaw],
+            ];
+            let mut single = false;
+            if let (Some((foot, _)), Some((qx, qy, qth, tau0))) = (swing, swing_polys.as_ref()) {
+                if phase > ds_time + 1e-12 {
+                    single = true;
+                    let sl = phase - tau0;
+                    let (x, y, th) = (qx.eval(sl), qy.eval(sl), qth.eval(sl));
+                    let z = swing_height(self.settings.swing.height, (phase - ds_time) / (t_step - ds_time));
+                    feet[foot] = [x[0], y[0], z, th[0]];
+                    if s == sub - 1 {
+                        self.swing_state = [x, y, th];
+                    }
+                }
+            }
+            out.left = feet[0];
+            out.right = feet[1];
+            out.support = Some(if single {
+                match self.data.support_side {
+                    Side::Left => SupportLabel::Left,
+                    Side::Right => SupportLabel::Right,
+                }
+            } else {
+                SupportLabel::Double
+            });
+        }
+        let last = self.output[sub - 1];
+        self.com_x = [last.com[0], last.com_vel[0], last.com_acc[0]];
+        self.com_y = [last.com[1], last.com_vel[1], last.com_acc[1]];
+        if swing.is_none() || phase0 + period <= ds_time + 1e-12 {
+            // The swing foot has not lifted yet: it starts from rest at its ground pose.
+            let other = self.feet[side_index(self.data.support_side.other())];
+            self.swing_state = [[other.x, 0.0, 0.0], [other.y, 0.0, 0.0], [other.yaw, 0.0, 0.0]];
+        }
+    }
+
+    /// Advances time and the schedule; handles touchdown and stopping.
+    fn advance(&mut self) -> Option<LandedStep> {
+        let sps = self.settings.timing.samples_per_step;
+        self.t += self.settings.timing.sample_period;
+        for k in 0..sps - 1 {
+            self.data.past_com[k] = self.data.past_com[k + 1];
+        }
+        self.data.past_com[sps - 1] = [self.com_x[0], self.com_y[0]];
+        match self.mode {
+            Mode::Standing | Mode::Stopping => None,
+            Mode::Starting => {
+                self.double_support -= 1;
+                if self.double_support == 0 {
+                    self.mode = Mode::Walking;
+                }
+                None
+            }
+            Mode::Walking => {
+                self.start = Support::Current;
+                self.remaining -= 1;
+                if self.remaining > 0 {
+                    return None;
+                }
+                let side = self.data.support_side.other();
+                let mut pose = self.layout.step(&self.u, 0);
+                if !pose.is_finite() {
+                    pose = self.feet[side_index(side)];
+                }
+                let from = self.data.support;
+                self.feet[side_index(side)] = pose;
+                self.set_support(side);
+                self.remaining = sps;
+                self.start = Support::Previous;
+                let landed = LandedStep { t: self.t, side, pose, from };
+                if self.command_is_zero() && !self.safe_mode {
+                    self.steps_since_stop_request += 1;
+                    let rel = from.to_local([pose.x, pose.y]);
+                    let d = self.settings.robot.feet_distance;
+                    let side_by_side = rel[0].abs() < 0.03 && (rel[1].abs() - d).abs() < 0.03 && (pose.yaw - from.yaw).abs() < 0.05;
+                    let slow = self.com_x[1].hypot(self.com_y[1]) < 0.1;
+                    if (side_by_side && slow && self.steps_since_stop_request >= 2) || self.steps_since_stop_request >= STOP_MAX_STEPS {
+                        self.mode = Mode::Stopping;
+                        self.double_support = self.settings.timing.horizon;
+                    }
+                } else {
+                    self.steps_since_stop_request = 0;
+                }
+                Some(landed)
+            }
+        }
+    }
+
+    /// Shifts the plan by one sample (and one step after a touchdown) into the next guess `U0`
+    /// (DESIGN.md 7.4).
+    fn shift(&mut self, touchdown: bool) {
+        let l = self.layout;
+        let n = l.n;
+        self.u0.copy_from(&self.u);
+        for i in 0..n {
+            let k = (i + 1).min(n - 1);
+            self.u0[l.jerk_x(i)] = self.u[l.jerk_x(k)];
+            self.u0[l.jerk_y(i)] = self.u[l.jerk_y(k)];
+        }
+        if touchdown {
+            let nf = l.nf;
+            for j in 0..nf - 1 {
+                let p = l.step(&self.u, j + 1);
+                l.set_step(&mut self.u0, j, p);
+            }
+            // New last step: mirror the last pair in the frame of its second step.
+            let (a, b) = if nf >= 2 { (l.step(&self.u, nf - 2), l.step(&self.u, nf - 1)) } else { (self.data.other, l.step(&self.u, 0)) };
+            let rel = b.to_local([a.x, a.y]);
+            let c = b.to_world([-rel[0], rel[1]]);
+            l.set_step(&mut self.u0, nf - 1, Pose2::new(c[0], c[1], 2.0 * b.yaw - a.yaw));
+        }
+    }
+}
