@@ -201,6 +201,33 @@ class Planner:
             f"{self.config.attempts} attempt(s): {last_error}"
         )
 
+    def _merge_corners(self, a: Point, b: Point, c: Point, d: Point) -> Point | None:
+        """One clear vertex replacing the close corners ``b``, ``c`` of ``a-b-c-d``, or None.
+
+        Tries where the lines ``ab`` and ``dc`` meet (outside the corners), then the midpoint.
+        """
+        candidates = []
+        x = _line_intersection(a, b, d, c)
+        if x is not None and math.dist(x, b) <= self.config.max_spacing:
+            candidates.append(x)
+        candidates.append(((b[0] + c[0]) / 2, (b[1] + c[1]) / 2))
+        for m in candidates:
+            if self.point_valid(m) and self.segment_valid(a, m) and self.segment_valid(m, d):
+                return m
+        return None
+
+    def _stretch(self, fixed: Point, near: Point, other: Point) -> Point:
+        """Move ``near`` away from the endpoint ``fixed`` to ``min_spacing`` along their line, if
+        both segments stay clear; else return it unchanged."""
+        d = math.dist(fixed, near)
+        if d >= self.config.min_spacing or d == 0.0:
+            return near
+        k = self.config.min_spacing / d
+        q = (fixed[0] + (near[0] - fixed[0]) * k, fixed[1] + (near[1] - fixed[1]) * k)
+        if self.point_valid(q) and self.segment_valid(fixed, q) and self.segment_valid(q, other):
+            return q
+        return near
+
     def _solve(self, origin: Point, goal: Pose) -> list[Point] | None:
         space = ob.SE2StateSpace()
         bounds = ob.RealVectorBounds(2)
@@ -250,11 +277,33 @@ class Planner:
                 del pts[i]
             else:
                 i += 1
+        i = 1
+        while i < len(pts) - 2:
+            merged = None
+            if math.dist(pts[i], pts[i + 1]) < self.config.min_spacing:
+                merged = self._merge_corners(pts[i - 1], pts[i], pts[i + 1], pts[i + 2])
+            if merged is not None:
+                pts[i : i + 2] = [merged]
+            else:
+                i += 1
+        if len(pts) > 2:
+            pts[1] = self._stretch(pts[0], pts[1], pts[2])
+            pts[-2] = self._stretch(pts[-1], pts[-2], pts[-3])
         out = [pts[0]]
         for a, b in zip(pts, pts[1:]):
             n = max(1, math.ceil(math.dist(a, b) / self.config.max_spacing - 1e-9))
             out.extend((a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n) for k in range(1, n + 1))
         return out
+
+
+def _line_intersection(a: Point, b: Point, c: Point, d: Point) -> Point | None:
+    """Intersection of the lines ``ab`` and ``cd``, or None if parallel."""
+    rx, ry, sx, sy = b[0] - a[0], b[1] - a[1], d[0] - c[0], d[1] - c[1]
+    den = rx * sy - ry * sx
+    if abs(den) < 1e-12:
+        return None
+    t = ((c[0] - a[0]) * sy - (c[1] - a[1]) * sx) / den
+    return (a[0] + t * rx, a[1] + t * ry)
 
 
 class _SegmentValidator(ob.MotionValidator):

@@ -62,11 +62,14 @@ def test_every_shipped_map_gets_a_collision_free_path(shipped_map):
     assert straight < plan.length < 3 * straight
 
 
-def test_many_seeds_stay_clear_on_every_map(shipped_map):
+def test_many_seeds_stay_clear_and_coarse_on_every_map(shipped_map):
     planner = Planner(shipped_map.bounds, shipped_map.obstacles, CONFIG)
     for seed in range(2, 12):
         plan = planner.plan(shipped_map.start, shipped_map.goal, seed=seed)
         assert dense_min_clearance(plan, shipped_map.obstacles) >= CLEARANCE - 1e-9, seed
+        gaps = [math.dist(a, b) for a, b in zip(plan.polyline, plan.polyline[1:])]
+        # Coarse: close corners are merged, dropped or stretched where that stays clear.
+        assert 0.3 <= min(gaps) and max(gaps) <= CONFIG.max_spacing + 1e-9, (seed, gaps)
 
 
 def test_waypoint_yaws_follow_the_path(default_map):
