@@ -6,8 +6,16 @@
 //! Horizon and preview: the filter sees one step of reference (160 samples of 5 ms, Sec. V-A),
 //! and the preview controller looks 0.8 s ahead (160 samples), the same one step. Beyond the
 //! window the ZMP error is unknown; it is taken as zero, so the correction relaxes to zero
-//! instead of extrapolating an error nobody computed. The correction starts from `dc = 0` at the
-//! first sample: that sample is the robot's current state and cannot be changed.
+//! instead of extrapolating an error nobody computed. Gains are Kajita's (`Q_e = 1`, `R = 1e-6`).
+//!
+//! The correction is one continuous signal: a call whose first sample falls on a sample of the
+//! previous call's window (the NMPC advancing by 100 ms) resumes the preview controller from its
+//! state there (`dc`, its rates and the error sum); otherwise, or after [`DynamicFilter::reset`],
+//! it starts from `dc = 0`. Restarting from rest every window instead makes the controller kick
+//! the CoM at the window start to catch up with the previewed error, which on the test walk
+//! doubles the ZMP error instead of cutting it. The pattern generator should therefore keep its
+//! own (uncorrected) state; if it is re-initialised from `c~`, call `reset` before each window so
+//! the correction is not applied twice.
 
 use nalgebra::{DVector, Matrix3, Matrix4, Vector3, Vector4};
 use thiserror::Error;
@@ -124,17 +132,18 @@ impl PreviewController {
         self.gp.len()
     }
 
-    /// Tracks `zref` from state `x0`; writes the state `(c, c', c'')` at every sample.
-    pub fn track(&self, zref: &[f64], x0: [f64; 3], tail: PreviewTail, out: &mut [[f64; 3]]) {
+    /// Tracks `zref` from `init`; writes the controller state at every sample (before that
+    /// sample's input is applied).
+    pub fn track(&self, zref: &[f64], init: PreviewState, tail: PreviewTail, out: &mut [PreviewState]) {
         let n = zref.len();
         let last = match tail {
             PreviewTail::HoldLast => zref.last().copied().unwrap_or(0.0),
             PreviewTail::Zero => 0.0,
         };
-        let mut x = Vector3::from(x0);
-        let mut sum_e = 0.0;
+        let mut x = Vector3::from(init.x);
+        let mut sum_e = init.sum_e;
         for k in 0..n {
-            out[k] = [x[0], x[1], x[2]];
+            out[k] = PreviewState { x: [x[0], x[1], x[2]], sum_e };
             sum_e += self.c.dot(&x) - zref[k];
             let mut u = -self.gi * sum_e - self.gx.dot(&x);
             for (j, g) in self.gp.iter().enumerate() {
@@ -144,6 +153,13 @@ impl PreviewController {
             x = self.a * x + self.b * u;
         }
     }
+}
+
+/// State of a [`PreviewController`]: `x = (c, c', c'')` and the running sum of ZMP errors.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PreviewState {
+    pub x: [f64; 3],
+    pub sum_e: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -159,6 +175,8 @@ pub struct FilterSettings {
     pub horizon: usize,
     pub qe: f64,
     pub r: f64,
+    /// ZMP error assumed past the end of the window.
+    pub tail: PreviewTail,
     pub legs: LegConfig,
     pub ik: IkSettings,
     /// Warm start of the first IK and the upper-body posture kept throughout; `None` uses the
@@ -176,6 +194,7 @@ impl Default for FilterSettings {
             horizon: 160,
             qe: 1.0,
             r: 1e-6,
+            tail: PreviewTail::Zero,
             legs: LegConfig::hrp2(),
             ik: IkSettings::default(),
             initial_posture: None,
@@ -245,7 +264,8 @@ pub struct DynamicFilter {
     /// Tangent differences between consecutive samples, divided by `T`.
     diffs: Vec<DVector<f64>>,
     dz: [Vec<f64>; 2],
-    dc: [Vec<[f64; 3]>; 2],
+    dc: [Vec<PreviewState>; 2],
+    last_dc: [Vec<PreviewState>; 2],
     /// Times and configurations of the last call's corrected trajectory, for warm starts.
     last_t: Vec<f64>,
     last_q: Vec<DVector<f64>>,
@@ -276,7 +296,8 @@ impl DynamicFilter {
             data: Data::new(&model),
             diffs: vec![DVector::zeros(model.nv()); n],
             dz: [vec![0.0; n], vec![0.0; n]],
-            dc: [vec![[0.0; 3]; n], vec![[0.0; 3]; n]],
+            dc: [vec![PreviewState::default(); n], vec![PreviewState::default(); n]],
+            last_dc: [vec![PreviewState::default(); n], vec![PreviewState::default(); n]],
             last_t: Vec::with_capacity(n),
             last_q: vec![posture.clone(); n],
             passes,
@@ -313,11 +334,13 @@ impl DynamicFilter {
         out.ik_failures.clear();
         let warm = self.warm_start(reference[0].t);
         self.pass(0, reference, warm, &mut out.ik_failures);
+        let resume = warm.filter(|&i| (self.last_t[i] - reference[0].t).abs() < 0.5 * self.settings.period);
         for axis in 0..2 {
             for k in 0..n {
                 self.dz[axis][k] = reference[k].zmp[axis] - self.passes[0].zmp[k][axis];
             }
-            self.preview.track(&self.dz[axis][..n], [0.0; 3], PreviewTail::Zero, &mut self.dc[axis][..n]);
+            let init = resume.map_or(PreviewState::default(), |i| self.last_dc[axis][i]);
+            self.preview.track(&self.dz[axis][..n], init, self.settings.tail, &mut self.dc[axis][..n]);
         }
         self.pass(1, reference, None, &mut out.ik_failures);
         self.write_output(reference, out);
@@ -326,7 +349,16 @@ impl DynamicFilter {
         for k in 0..n {
             self.last_q[k].copy_from(&self.passes[1].q[k]);
         }
+        for axis in 0..2 {
+            let (src, dst) = (&self.dc[axis], &mut self.last_dc[axis]);
+            dst[..n].copy_from_slice(&src[..n]);
+        }
         Ok(())
+    }
+
+    /// Forgets the previous call: the next window starts from `dc = 0` and the nominal posture.
+    pub fn reset(&mut self) {
+        self.last_t.clear();
     }
 
     fn reserve(&mut self, n: usize) {
@@ -347,7 +379,8 @@ impl DynamicFilter {
         }
         for axis in 0..2 {
             self.dz[axis].resize(n, 0.0);
-            self.dc[axis].resize(n, [0.0; 3]);
+            self.dc[axis].resize(n, PreviewState::default());
+            self.last_dc[axis].resize(n, PreviewState::default());
         }
     }
 
@@ -372,8 +405,8 @@ impl DynamicFilter {
                 }
                 &mut p0.q[k]
             } else {
-                com[0] += self.dc[0][k][0];
-                com[1] += self.dc[1][k][0];
+                com[0] += self.dc[0][k].x[0];
+                com[1] += self.dc[1][k].x[0];
                 p1.q[k].copy_from(&p0.q[k]);
                 &mut p1.q[k]
             };
@@ -396,7 +429,7 @@ impl DynamicFilter {
         out.corrected_com_vel.clear();
         out.corrected_com_acc.clear();
         for (k, s) in reference.iter().enumerate() {
-            let (dx, dy) = (self.dc[0][k], self.dc[1][k]);
+            let (dx, dy) = (self.dc[0][k].x, self.dc[1][k].x);
             out.corrected_com.push([s.com[0] + dx[0], s.com[1] + dy[0], s.com[2]]);
             out.corrected_com_vel.push([s.com_vel[0] + dx[1], s.com_vel[1] + dy[1], s.com_vel[2]]);
             out.corrected_com_acc.push([s.com_acc[0] + dx[2], s.com_acc[1] + dy[2], s.com_acc[2]]);

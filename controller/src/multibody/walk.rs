@@ -2,7 +2,7 @@
 //! without the NMPC: fixed footsteps, ZMP in the support foot (linear transfer in double
 //! support), CoM from Kajita's preview controller, swing feet by 5th-order polynomials.
 
-use crate::filter::{FilterError, PreviewController, PreviewTail, ReferenceSample};
+use crate::filter::{FilterError, PreviewController, PreviewState, PreviewTail, ReferenceSample};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WalkParams {
@@ -37,7 +37,7 @@ impl Default for WalkParams {
             double_support: 0.1,
             feet_distance: super::hrp2::FEET_DISTANCE,
             swing_height: 0.05,
-            stand_before: 1.0,
+            stand_before: 2.0,
             stand_after: 1.5,
             preview: 1.6,
         }
@@ -129,10 +129,10 @@ pub fn straight_walk(p: &WalkParams) -> Result<Vec<ReferenceSample>, FilterError
     }
     let preview = (p.preview / p.period).round() as usize;
     let pc = PreviewController::new(p.period, p.com_height, p.gravity, preview, 1.0, 1e-6)?;
-    let mut state = vec![[0.0; 3]; n];
+    let mut state = vec![PreviewState::default(); n];
     for axis in 0..2 {
-        pc.track(&zmp[axis], [0.0; 3], PreviewTail::HoldLast, &mut state);
-        for (s, x) in samples.iter_mut().zip(&state) {
+        pc.track(&zmp[axis], PreviewState::default(), PreviewTail::HoldLast, &mut state);
+        for (s, PreviewState { x, .. }) in samples.iter_mut().zip(&state) {
             s.com[axis] = x[0];
             s.com_vel[axis] = x[1];
             s.com_acc[axis] = x[2];
