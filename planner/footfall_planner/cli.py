@@ -39,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, help="seed OMPL's random numbers for repeatable plans")
     g.add_argument("--plan-once", action="store_true", help="plan from the map's start to its goal, print the waypoints message as JSON, exit (no Zenoh)")
     z = p.add_argument_group("zenoh")
-    z.add_argument("-c", "--config", metavar="FILE", help="Zenoh configuration file (JSON5)")
+    z.add_argument("-c", "--config", "--zenoh", dest="config", metavar="FILE", help="Zenoh configuration file (JSON5), loaded first")
     z.add_argument("-m", "--mode", choices=["peer", "client", "router"], help="Zenoh session mode")
     z.add_argument("-e", "--connect", action="append", default=[], metavar="ENDPOINT", help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
     z.add_argument("-l", "--listen", action="append", default=[], metavar="ENDPOINT", help="endpoint to listen on (repeatable)")
@@ -51,7 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def zenoh_config(args):
-    """A ``zenoh.Config`` from the Zenoh flags, like Zenoh's own tools."""
+    """A ``zenoh.Config`` from the Zenoh flags, like Zenoh's own tools; timestamping is switched on
+    (as in every Footfall node) so that samples carry the publisher's time."""
     import zenoh
 
     conf = zenoh.Config.from_file(args.config) if args.config else zenoh.Config()
@@ -63,6 +64,7 @@ def zenoh_config(args):
         conf.insert_json5("listen/endpoints", json.dumps(args.listen))
     if args.no_multicast_scouting:
         conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("timestamping/enabled", "true")
     return conf
 
 

@@ -85,7 +85,7 @@ class PlannerNode:
     def start(self) -> None:
         """Declare the publishers and subscribers."""
         for topic in ("goal", "plan/waypoints", "map/obstacles"):
-            self._publishers[topic] = self.session.declare_publisher(self.key(topic))
+            self._publishers[topic] = self.session.declare_publisher(self.key(topic), encoding=zenoh.Encoding.APPLICATION_JSON)
         remote = zenoh.Locality.REMOTE
         self._subscribers = [
             self.session.declare_subscriber(self.key("state"), self._callback("state", self._on_state)),

@@ -19,12 +19,13 @@ def test_zenoh_flags_build_the_session_config():
     assert json.loads(conf.get_json("connect/endpoints")) == ["tcp/127.0.0.1:17598", "tcp/127.0.0.1:17599"]
     assert json.loads(conf.get_json("listen/endpoints")) == ["tcp/127.0.0.1:17597"]
     assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(conf.get_json("timestamping/enabled")) is True
 
 
 def test_zenoh_config_file_then_flags(tmp_path):
     path = tmp_path / "zenoh.json5"
     path.write_text('{ mode: "peer", scouting: { multicast: { enabled: false } }, connect: { endpoints: ["tcp/127.0.0.1:17596"] } }')
-    conf = zenoh_config(build_parser().parse_args(["--config", str(path), "--mode", "router"]))
+    conf = zenoh_config(build_parser().parse_args(["--zenoh", str(path), "--mode", "router"]))
     assert json.loads(conf.get_json("mode")) == "router"
     assert json.loads(conf.get_json("connect/endpoints")) == ["tcp/127.0.0.1:17596"]
     assert json.loads(conf.get_json("scouting/multicast/enabled")) is False

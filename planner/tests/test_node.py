@@ -41,6 +41,8 @@ class Probe:
         self.headers = Headers()
         self.queues = {t: queue.Queue() for t in TOPICS}
         self.counts = {t: 0 for t in TOPICS}
+        self.encodings: set[str] = set()
+        self.untimestamped = 0
         self._subs = [
             self.session.declare_subscriber(f"{self.prefix}/{t}", self._recorder(t), allowed_origin=zenoh.Locality.REMOTE)
             for t in TOPICS
@@ -51,6 +53,8 @@ class Probe:
 
     def _recorder(self, topic):
         def record(sample):
+            self.encodings.add(str(sample.encoding))
+            self.untimestamped += sample.timestamp is None
             self.counts[topic] += 1
             self.queues[topic].put(sample.payload.to_bytes())
 
@@ -206,6 +210,7 @@ def test_node_plans_to_a_published_goal_and_replans_when_straying(probe, start_n
     assert dense_min_clearance(new_plan, default_map.obstacles) >= CLEARANCE - 1e-9
     assert "replanned (strayed" in node.wait_log("replanned (strayed")
 
+    assert probe.encodings == {"application/json"} and probe.untimestamped == 0
     assert node.interrupt() == 0
     log = node.log()
     assert "planner node stopped" in log and "session closed" in log
