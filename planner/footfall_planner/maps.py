@@ -115,8 +115,8 @@ def parse_map(data: dict, name: str = "map") -> WorldMap:
     start = _pose(_table(data, "start", name), f"{name}.start") if "start" in data else None
     goal = _pose(_table(data, "goal", name), f"{name}.goal") if "goal" in data else None
     frame = data.get("frame", "world")
-    if not isinstance(frame, str):
-        raise MapError(f"{name}.frame: expected a string")
+    if frame != "world":
+        raise MapError(f"{name}.frame: only \"world\" is supported, got {frame!r}")
     return WorldMap(
         name=str(data.get("name", name)),
         bounds=bounds,

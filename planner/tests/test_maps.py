@@ -44,6 +44,7 @@ y = [-1.0, 1.0]
     "extra, match",
     [
         ("[extras]\na = 1", "unknown keys"),
+        ("[start]\nx = 1.0\ny = 0.0\n[circles]\nx = 1", "expected a table|lists"),
         ("[bounds.z]\nq = 1", "unknown keys"),
         ("[[circles]]\nx = 1.0\ny = 0.0\nradius = -0.2", "radius"),
         ("[[circles]]\nx = 1.0\ny = 0.0", "radius"),
@@ -56,6 +57,11 @@ y = [-1.0, 1.0]
 def test_bad_maps_are_rejected(extra, match):
     with pytest.raises(MapError, match=match):
         parse_map(tomllib.loads(BASE + extra), "bad")
+
+
+def test_frame_other_than_world_is_rejected():
+    with pytest.raises(MapError, match="frame"):
+        parse_map(tomllib.loads('frame = "base"\n' + BASE), "bad")
 
 
 def test_bad_bounds_are_rejected():
