@@ -78,6 +78,29 @@ def strict_loads(payload: bytes | str):
     return value
 
 
+def inline_refs(schema: dict) -> dict:
+    """The schema with every plain local ``{"$ref": "#/$defs/NAME"}`` replaced by its definition.
+
+    Same meaning, about twice as fast to validate with ``jsonschema`` (states arrive every 5 ms).
+    Other references are kept, and so is ``$defs``, so they still resolve.
+    """
+    defs = schema.get("$defs", {})
+
+    def walk(node, depth=0):
+        if isinstance(node, dict):
+            ref = node.get("$ref")
+            if len(node) == 1 and isinstance(ref, str) and ref.startswith("#/$defs/") and depth < 32:
+                name = ref[len("#/$defs/"):]
+                if name in defs and "/" not in name:
+                    return walk(defs[name], depth + 1)
+            return {k: walk(v, depth) for k, v in node.items()}
+        if isinstance(node, list):
+            return [walk(v, depth) for v in node]
+        return node
+
+    return walk(schema)
+
+
 class SchemaSet:
     """Validators for the message schemas in one directory."""
 
@@ -92,7 +115,7 @@ class SchemaSet:
                 raise FileNotFoundError(f"schema file {path} is missing") from e
             cls = jsonschema.validators.validator_for(schema)
             cls.check_schema(schema)
-            self._validators[name] = cls(schema)
+            self._validators[name] = cls(inline_refs(schema))
 
     def validate(self, name: str, message) -> None:
         """Raise :class:`MessageError` if ``message`` does not match schema ``name``."""

@@ -128,3 +128,69 @@ def test_encode_refuses_invalid_messages(schemas):
         schemas.encode("goal", {"header": Headers().next("goal"), "x": 1.0, "y": 2.0})
     with pytest.raises(MessageError, match="non-finite"):
         schemas.encode("goal", goal_message(Pose(math.nan, 0.0, 0.0), Headers().next("goal")))
+
+
+def _mutations(message, rng, n):
+    """Random structural and type mutations of a valid message."""
+    import copy
+
+    replacements = [None, True, "x", -1, 0, 1.5, -0.5, [], {}, [1, 2], 2**60]
+
+    def paths(node, prefix=()):
+        yield prefix
+        if isinstance(node, dict):
+            for k, v in node.items():
+                yield from paths(v, prefix + (k,))
+        elif isinstance(node, list):
+            for i, v in enumerate(node):
+                yield from paths(v, prefix + (i,))
+
+    all_paths = [p for p in paths(message) if p]
+    for _ in range(n):
+        m = copy.deepcopy(message)
+        path = rng.choice(all_paths)
+        parent = m
+        for key in path[:-1]:
+            parent = parent[key]
+        action = rng.random()
+        if action < 0.3 and isinstance(parent, dict):
+            del parent[path[-1]]
+        elif action < 0.4 and isinstance(parent, dict):
+            parent["extra"] = 1
+        else:
+            parent[path[-1]] = rng.choice(replacements)
+        yield m
+
+
+def test_inlined_schemas_agree_with_the_files(schemas, default_map):
+    import random
+
+    import jsonschema
+
+    plan = Planner(default_map.bounds, default_map.obstacles, PlannerConfig(seed=1)).plan(default_map.start, default_map.goal)
+    h = Headers()
+    valid = {
+        "robot_state": state(),
+        "goal": goal_message(Pose(1.0, 2.0, 0.5), h.next("goal")),
+        "waypoints": waypoints_message(default_map.goal, plan, h.next("plan/waypoints")),
+        "obstacle_map": obstacle_map_message(
+            Obstacles(default_map.obstacles.circles, (Polygon(((0.0, 0.0), (1.0, 0.0), (0.5, 1.0))),)), h.next("map/obstacles")
+        ),
+    }
+    rng = random.Random(11)
+    for name, message in valid.items():
+        original = json.loads((SCHEMA_DIR / f"{name}.schema.json").read_text())
+        reference = jsonschema.validators.validator_for(original)(original)
+        assert reference.is_valid(message)
+        disagreements = rejected = 0
+        for m in _mutations(message, rng, 300):
+            expected = reference.is_valid(m)
+            rejected += not expected
+            try:
+                schemas.validate(name, m)
+                got = True
+            except MessageError:
+                got = False
+            disagreements += got != expected
+        assert disagreements == 0, name
+        assert rejected > 100, name
