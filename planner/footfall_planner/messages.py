@@ -120,7 +120,13 @@ class SchemaSet:
     def validate(self, name: str, message) -> None:
         """Raise :class:`MessageError` if ``message`` does not match schema ``name``."""
         _check_finite(message)
-        error = jsonschema.exceptions.best_match(self._validators[name].iter_errors(message))
+        self._check(name, message)
+
+    def _check(self, name: str, message) -> None:
+        validator = self._validators[name]
+        if validator.is_valid(message):
+            return
+        error = jsonschema.exceptions.best_match(validator.iter_errors(message))
         if error is not None:
             where = "/".join(str(p) for p in error.absolute_path) or "(root)"
             raise MessageError(f"{name} schema: at {where}: {error.message}")
@@ -128,7 +134,7 @@ class SchemaSet:
     def decode(self, name: str, payload: bytes | str) -> dict:
         """Parse and validate a payload against schema ``name``."""
         message = strict_loads(payload)
-        self.validate(name, message)
+        self._check(name, message)
         return message
 
     def encode(self, name: str, message: dict) -> bytes:
