@@ -227,8 +227,3 @@ class PlannerNode:
             state = "waiting for " + ", ".join(missing) if missing else "no plan yet"
         log.info("status: %s; %d replans; %s", self.counters.summary(), r.replans, state)
 
-
-def peers_connected(session: zenoh.Session) -> bool:
-    """True if the session sees at least one peer or router."""
-    info = session.info
-    return bool(list(info.peers_zid()) or list(info.routers_zid()))
