@@ -1,4 +1,56 @@
+//! One dynamic-filter pass on the shipped model: a one-step window (160 samples of 5 ms), i.e.
+//! 2 x 160 whole-body IK solves, finite differences and 2 x 160 RNEA, plus the preview controller.
+//! Windows advance by 100 ms along the test walk, as the NMPC would feed them.
+//!
+//! `cargo bench -p controller --no-default-features --bench filter -- --warm-up-time 1 --measurement-time 5`
+
+use std::time::{Duration, Instant};
+
 use criterion::{criterion_group, criterion_main, Criterion};
-fn bench(_c: &mut Criterion) {}
-criterion_group!(benches, bench);
+use footfall::filter::{DynamicFilter, FilterOutput, FilterSettings};
+use footfall::multibody::hrp2;
+use footfall::multibody::walk::{straight_walk, WalkParams};
+
+fn bench(c: &mut Criterion) {
+    let walk = straight_walk(&WalkParams::default()).expect("walk");
+    let mut filter = DynamicFilter::new(hrp2::model(), FilterSettings::default()).expect("filter");
+    let horizon = filter.settings().horizon;
+    let starts: Vec<usize> = (0..=walk.len() - horizon).step_by(20).collect();
+    let mut out = FilterOutput::default();
+    let mut next = 0;
+    let mut times = Vec::new();
+    c.bench_function("dynamic filter pass (160 samples)", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                let s = starts[next % starts.len()];
+                if next % starts.len() == 0 {
+                    filter.reset();
+                }
+                next += 1;
+                let t0 = Instant::now();
+                filter.filter_into(&walk[s..s + horizon], &mut out).expect("filter");
+                let dt = t0.elapsed();
+                times.push(dt);
+                total += dt;
+            }
+            total
+        })
+    });
+    times.sort();
+    let pct = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
+    println!(
+        "dynamic filter pass: {} timed passes, median {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+        times.len(),
+        pct(0.5).as_secs_f64() * 1e3,
+        pct(0.99).as_secs_f64() * 1e3,
+        times.last().unwrap().as_secs_f64() * 1e3
+    );
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = bench
+}
 criterion_main!(benches);

@@ -2,15 +2,18 @@
 //! orientation (roll = pitch = 0, yaw given), with the upper body held at its current posture.
 //!
 //! Unknowns: the base twist (6) and the two 6-DoF legs (12), so the task Jacobian is 18 x 18.
-//! Newton steps with damped least squares, `(J^T J + lambda I) dx = J^T e`, warm-started from the
-//! caller's `q`; joints are clamped to their limits after every step.
+//! Newton steps `J dx = e` (LU), falling back to damped least squares
+//! `(J^T J + lambda I) dx = J^T e` when `J` is singular, warm-started from the caller's `q`;
+//! joints are clamped to their limits after every step. Only the legs move, so each iteration
+//! updates the base and the 12 leg bodies; the rest of the body enters the CoM through its first
+//! moment in the base frame, computed once per upper-body posture.
 
 use nalgebra::{DVector, Matrix3, SMatrix, SVector, Vector3};
 use thiserror::Error;
 
-use super::kinematics::{center_of_mass, forward_kinematics, frame_placement, joint_axis_world, Data};
+use super::kinematics::{base_placement, frame_placement, joint_axis_world, Data};
 use super::model::Model;
-use super::spatial::{log3, matrix_to_quat, rot_axis, rot_z, skew};
+use super::spatial::{log3, matrix_to_quat, rot_axis, rot_z, skew, Se3};
 
 const NX: usize = 18;
 type Jac = SMatrix<f64, NX, NX>;
@@ -104,6 +107,8 @@ pub enum IkError {
     UnknownFrame(String),
     #[error("the chain from the base to `{foot}` has {joints} revolute joints; the IK needs 6")]
     LegChain { foot: String, joints: usize },
+    #[error("leg body `{0}` carries a jointed branch other than the leg")]
+    LegBranch(String),
 }
 
 /// Whole-body walking IK for one model; holds its own workspace.
@@ -113,7 +118,17 @@ pub struct WholeBodyIk {
     feet: [usize; 2],
     /// Bodies of each leg, from the hip to the ankle.
     legs: [[usize; 6]; 2],
+    is_leg: Vec<bool>,
     data: Data,
+    /// Upper-body (every non-leg body) posture of the cached first moment, and that moment in
+    /// the base frame.
+    upper_q: Option<DVector<f64>>,
+    upper_moment: Vector3<f64>,
+    upper_mass: f64,
+    scratch: Vec<Se3>,
+    /// Kinematics of the last evaluation.
+    com: Vector3<f64>,
+    feet_world: [Se3; 2],
 }
 
 impl WholeBodyIk {
@@ -135,7 +150,29 @@ impl WholeBodyIk {
             chains[s].copy_from_slice(&chain);
             feet[s] = f;
         }
-        Ok(WholeBodyIk { settings, feet, legs: chains, data: Data::new(model) })
+        let mut is_leg = vec![false; model.bodies.len()];
+        for &b in chains.iter().flatten() {
+            is_leg[b] = true;
+        }
+        for (i, b) in model.bodies.iter().enumerate().skip(1) {
+            if is_leg[b.parent] && !is_leg[i] {
+                return Err(IkError::LegBranch(model.bodies[b.parent].link.clone()));
+            }
+        }
+        let upper_mass = model.bodies.iter().zip(&is_leg).filter(|(_, &l)| !l).map(|(b, _)| b.inertia.m).sum();
+        Ok(WholeBodyIk {
+            settings,
+            feet,
+            legs: chains,
+            is_leg,
+            data: Data::new(model),
+            upper_q: None,
+            upper_moment: Vector3::zeros(),
+            upper_mass,
+            scratch: vec![Se3::identity(); model.bodies.len()],
+            com: Vector3::zeros(),
+            feet_world: [Se3::identity(); 2],
+        })
     }
 
     /// Joint indices (`q[7 + k]`) of the left and right legs, hip first.
@@ -150,10 +187,11 @@ impl WholeBodyIk {
     /// Solves in place: `q` is the warm start on entry and the solution (or the last iterate) on
     /// exit. Only the base and the leg joints move.
     pub fn solve(&mut self, model: &Model, target: &IkTarget, q: &mut DVector<f64>) -> IkStatus {
+        self.update_upper_body(model, q);
         let mut clamped: Option<usize> = None;
         let mut residual = f64::INFINITY;
         for it in 0..=self.settings.max_iterations {
-            let (jac, e) = self.linearise(model, target, q);
+            let e = self.evaluate(model, target, q);
             residual = e.amax();
             if !residual.is_finite() {
                 break;
@@ -164,13 +202,19 @@ impl WholeBodyIk {
             if it == self.settings.max_iterations {
                 break;
             }
-            let jt = jac.transpose();
-            let mut h = jt * jac;
-            for k in 0..NX {
-                h[(k, k)] += self.settings.damping;
-            }
-            let Some(chol) = h.cholesky() else { break };
-            let dx = chol.solve(&(jt * e));
+            let jac = self.jacobian(model);
+            let dx = match jac.lu().solve(&e) {
+                Some(dx) if dx.iter().all(|x| x.is_finite()) => dx,
+                _ => {
+                    let jt = jac.transpose();
+                    let mut h = jt * jac;
+                    for k in 0..NX {
+                        h[(k, k)] += self.settings.damping.max(1e-9);
+                    }
+                    let Some(chol) = h.cholesky() else { break };
+                    chol.solve(&(jt * e))
+                }
+            };
             clamped = self.apply_step(model, q, &dx);
         }
         match clamped {
@@ -182,23 +226,80 @@ impl WholeBodyIk {
         }
     }
 
-    /// Task Jacobian and error at `q`; rows: CoM, left foot (lin, ang), right foot (lin, ang),
-    /// waist orientation; columns: base twist (local), left leg, right leg.
-    fn linearise(&mut self, model: &Model, t: &IkTarget, q: &DVector<f64>) -> (Jac, Vec18) {
+    /// First moment of the non-leg bodies in the base frame, recomputed when their joints change.
+    fn update_upper_body(&mut self, model: &Model, q: &DVector<f64>) {
+        let same = self.upper_q.as_ref().is_some_and(|u| {
+            (1..model.bodies.len()).all(|i| self.is_leg[i] || u[6 + i] == q[6 + i])
+        });
+        if same {
+            return;
+        }
+        let mut moment = model.bodies[0].inertia.m * model.bodies[0].inertia.c;
+        self.scratch[0] = Se3::identity();
+        for (i, b) in model.bodies.iter().enumerate().skip(1) {
+            if self.is_leg[i] {
+                continue;
+            }
+            let j = b.joint.as_ref().expect("non-base body has a joint");
+            let l = Se3::new(b.placement.r * rot_axis(&j.axis, q[6 + i]), b.placement.p);
+            self.scratch[i] = self.scratch[b.parent].compose(&l);
+            moment += b.inertia.m * self.scratch[i].act_point(&b.inertia.c);
+        }
+        self.upper_moment = moment;
+        match &mut self.upper_q {
+            Some(u) => u.copy_from(q),
+            None => self.upper_q = Some(q.clone()),
+        }
+    }
+
+    /// Base and leg kinematics at `q` and the task error: CoM, left foot (lin, ang), right foot
+    /// (lin, ang), waist orientation.
+    fn evaluate(&mut self, model: &Model, t: &IkTarget, q: &DVector<f64>) -> Vec18 {
         let d = &mut self.data;
-        forward_kinematics(model, d, q);
-        let c = center_of_mass(model, d);
-        let base = d.world_m_body[0];
-        let mut jac = Jac::zeros();
+        let base = base_placement(q);
+        d.world_m_body[0] = base;
+        let mut moment = base.r * self.upper_moment + self.upper_mass * base.p;
+        for leg in &self.legs {
+            for &b in leg {
+                let body = &model.bodies[b];
+                let j = body.joint.as_ref().expect("leg body has a joint");
+                let l = Se3::new(body.placement.r * rot_axis(&j.axis, q[6 + b]), body.placement.p);
+                d.world_m_body[b] = d.world_m_body[body.parent].compose(&l);
+            }
+            let mut below = Vector3::zeros();
+            for &b in leg.iter().rev() {
+                let inertia = &model.bodies[b].inertia;
+                below += inertia.m * d.world_m_body[b].act_point(&inertia.c);
+                d.subtree_moment[b] = below;
+            }
+            moment += below;
+        }
+        self.com = moment / model.total_mass;
         let mut e = Vec18::zeros();
-        set3(&mut e, 0, &(Vector3::from(t.com) - c));
-        put(&mut jac, 0, 0, &base.r);
-        put(&mut jac, 0, 3, &(-skew(&(c - base.p)) * base.r));
+        set3(&mut e, 0, &(Vector3::from(t.com) - self.com));
         for (s, foot) in [t.left_foot, t.right_foot].iter().enumerate() {
             let row = 3 + 6 * s;
             let x = frame_placement(model, d, self.feet[s]);
             set3(&mut e, row, &(Vector3::new(foot[0], foot[1], foot[2]) - x.p));
             set3(&mut e, row + 3, &log3(&(rot_z(foot[3]) * x.r.transpose())));
+            self.feet_world[s] = x;
+        }
+        set3(&mut e, 15, &log3(&(rot_z(t.waist_yaw) * base.r.transpose())));
+        e
+    }
+
+    /// Task Jacobian at the last [`Self::evaluate`]; columns: base twist (local), left leg, right
+    /// leg.
+    fn jacobian(&self, model: &Model) -> Jac {
+        let d = &self.data;
+        let base = d.world_m_body[0];
+        let c = self.com;
+        let mut jac = Jac::zeros();
+        put(&mut jac, 0, 0, &base.r);
+        put(&mut jac, 0, 3, &(-skew(&(c - base.p)) * base.r));
+        for s in 0..2 {
+            let row = 3 + 6 * s;
+            let x = self.feet_world[s];
             put(&mut jac, row, 0, &base.r);
             put(&mut jac, row, 3, &(-skew(&(x.p - base.p)) * base.r));
             put(&mut jac, row + 3, 3, &base.r);
@@ -214,14 +315,13 @@ impl WholeBodyIk {
                 }
             }
         }
-        set3(&mut e, 15, &log3(&(rot_z(t.waist_yaw) * base.r.transpose())));
         put(&mut jac, 15, 3, &base.r);
-        (jac, e)
+        jac
     }
 
     /// `p += R dv`, `R <- R exp(dw)`, legs `+= dq` clamped; returns a body held at a limit.
     fn apply_step(&self, model: &Model, q: &mut DVector<f64>, dx: &Vec18) -> Option<usize> {
-        let base = super::kinematics::base_placement(q);
+        let base = base_placement(q);
         let dp = base.r * Vector3::new(dx[0], dx[1], dx[2]);
         let dw = Vector3::new(dx[3], dx[4], dx[5]);
         let angle = dw.norm();
