@@ -343,13 +343,15 @@ fn bench_solver<S: QpSolver>(c: &mut Criterion, name: &str, mut solver: S, seqs:
             let mut total = Duration::ZERO;
             for _ in 0..iters {
                 if k == 0 {
+                    sol = QpSolution::new(seqs[s][0].n(), seqs[s][0].m());
                     solver.reset();
                     solver.solve(&seqs[s][0], &mut sol);
                     k = 1;
                 }
                 let t = Instant::now();
-                black_box(solver.solve(black_box(&seqs[s][k]), &mut sol));
+                let status = solver.solve(black_box(&seqs[s][k]), &mut sol);
                 total += t.elapsed();
+                assert_eq!(status, QpStatus::Solved, "{name}: sequence {s}, QP {k}");
                 k += 1;
                 if k == seqs[s].len() {
                     (s, k) = ((s + 1) % seqs.len(), 0);

@@ -178,7 +178,10 @@ impl QpSolver for ActiveSetSolver {
         status
     }
 
+    /// Forgets the warm start and the cached Hessian factor (a reset caller may restart its
+    /// `hessian_version` count).
     fn reset(&mut self) {
         self.warm.clear();
+        self.hessian.invalidate();
     }
 }

@@ -25,6 +25,11 @@ impl HessianFactor {
             && self.diag.iter().enumerate().all(|(i, &d)| d == h[(i, i)])
     }
 
+    /// Forces a refactorisation on the next [`Self::update`] (keeping the buffers).
+    pub(crate) fn invalidate(&mut self) {
+        self.version = None;
+    }
+
     /// Makes `j0` the factor of `h`, refactorising only when needed. False when the symmetric part
     /// of `h` is not numerically positive definite (the cache is then left invalid).
     pub(crate) fn update(&mut self, h: &DMatrix<f64>, version: u64) -> bool {

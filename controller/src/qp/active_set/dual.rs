@@ -6,7 +6,7 @@
 //! normal `a`), `2c + 1` the upper side (`-a'x >= -hi`, normal `-a`). An equality is active on the
 //! side it was entered from; its multiplier is free and it is never dropped.
 
-use super::factor::ActiveFactor;
+use super::factor::{dot, ActiveFactor};
 use super::settings::ActiveSetSettings;
 use crate::qp::{QpProblem, QpSolution, QpStatus};
 use nalgebra::DVector;
@@ -185,7 +185,7 @@ impl<'a> Engine<'a> {
     fn slack(&self, id: usize) -> f64 {
         let (c, m) = (id / 2, self.ws.m);
         let nx = if c < m {
-            self.ws.normal.iter().zip(self.ws.x.iter()).map(|(a, b)| a * b).sum()
+            dot(&self.ws.normal, self.ws.x.as_slice())
         } else if id % 2 == 0 {
             self.ws.x[c - m]
         } else {
@@ -336,9 +336,15 @@ impl<'a> Engine<'a> {
         best
     }
 
-    /// Largest violation of any constraint (active ones included) relative to its threshold.
+    /// Largest violation of any constraint relative to its threshold, active constraints off
+    /// their bound (either way) included.
     pub(crate) fn worst_violation_ratio(&self) -> f64 {
         let mut worst: f64 = 0.0;
+        for &id in &self.f.ids {
+            let c = id / 2;
+            let gap = (self.value(c) - bounds_side(self.qp, id)).abs();
+            worst = worst.max(gap / self.threshold(bounds_side(self.qp, id), self.abs_value(c)));
+        }
         for c in 0..self.count() {
             let (lo, hi) = bounds(self.qp, c);
             let val = self.value(c);

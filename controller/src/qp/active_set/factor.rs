@@ -1,6 +1,7 @@
 //! The Goldfarb-Idnani factorisation of the active set: `J = L^-T Q` and upper triangular `R` with
 //! `J' N = [R; 0]`, where the columns of `N` are the normals of the `q` active constraints.
-//! Adding or dropping a constraint is a sequence of Givens rotations, `O(n^2)`.
+//! Adding a constraint is one Householder reflection, dropping one a sequence of Givens
+//! rotations, both `O(n^2)`.
 
 /// `J`, `R`, the active constraint ids and their multipliers, all preallocated for `n` variables.
 #[derive(Debug, Default)]
@@ -14,6 +15,22 @@ pub(crate) struct ActiveFactor {
     pub(crate) ids: Vec<usize>,
     /// Multipliers of the active constraints (`>= 0` for inequalities).
     pub(crate) u: Vec<f64>,
+    /// Scratch, `n`.
+    w: Vec<f64>,
+}
+
+/// `a'b` with four accumulators (independent chains, so that the sum vectorises).
+#[inline]
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = a4.remainder().iter().zip(b4.remainder()).map(|(x, y)| x * y).sum();
+    let mut acc = [0.0; 4];
+    for (x, y) in a4.zip(b4) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
 }
 
 /// A rotation `(c, s)` with `[c s; -s c] [a; b] = [h; 0]`.
@@ -45,6 +62,7 @@ impl ActiveFactor {
             self.r = vec![0.0; n * n];
             self.ids = Vec::with_capacity(n);
             self.u = Vec::with_capacity(n);
+            self.w = vec![0.0; n];
         }
     }
 
@@ -68,7 +86,7 @@ impl ActiveFactor {
     /// `d = J' v`.
     pub(crate) fn jt_times(&self, v: &[f64], d: &mut [f64]) {
         for (k, dk) in d.iter_mut().enumerate() {
-            *dk = self.col(k).iter().zip(v).map(|(a, b)| a * b).sum();
+            *dk = dot(self.col(k), v);
         }
     }
 
@@ -92,15 +110,17 @@ impl ActiveFactor {
         }
     }
 
-    /// `r = R^-1 d[..q]` by back substitution.
+    /// `r = R^-1 d[..q]` by back substitution, column by column.
     pub(crate) fn solve_r(&self, d: &[f64], r: &mut [f64]) {
         let (n, q) = (self.n, self.q());
+        r[..q].copy_from_slice(&d[..q]);
         for i in (0..q).rev() {
-            let mut s = d[i];
-            for k in i + 1..q {
-                s -= self.r[k * n + i] * r[k];
+            let col = &self.r[i * n..i * n + i + 1];
+            let ri = r[i] / col[i];
+            r[i] = ri;
+            for (rk, c) in r[..i].iter_mut().zip(col) {
+                *rk -= ri * c;
             }
-            r[i] = s / self.r[i * n + i];
         }
     }
 
@@ -108,25 +128,39 @@ impl ActiveFactor {
     pub(crate) fn solve_rt(&self, b: &[f64], v: &mut [f64]) {
         let (n, q) = (self.n, self.q());
         for i in 0..q {
-            let col = &self.r[i * n..i * n + i];
-            let s: f64 = col.iter().zip(&v[..i]).map(|(a, b)| a * b).sum();
+            let s = dot(&self.r[i * n..i * n + i], &v[..i]);
             v[i] = (b[i] - s) / self.r[i * n + i];
         }
     }
 
     /// Appends constraint `id` with multiplier `u`, given `d = J' n_id` (overwritten). The caller
     /// has checked that `d[q..]` is not negligible, i.e. `n_id` is independent of the active normals.
+    ///
+    /// One Householder reflection `P` with `P d[q..] = (alpha, 0, ..)` is applied to the columns
+    /// `q..n` of `J` (`J2 <- J2 P`), so that column `q` of `R` is `(d[..q], alpha)`.
     pub(crate) fn add(&mut self, id: usize, u: f64, d: &mut [f64]) {
         let (n, q) = (self.n, self.q());
-        for k in (q + 1..n).rev() {
-            if d[k] == 0.0 {
-                continue;
+        let sigma = d[q..].iter().map(|v| v * v).sum::<f64>().sqrt();
+        let alpha = if d[q] > 0.0 { -sigma } else { sigma };
+        if q + 1 < n && sigma > 0.0 {
+            // v = d[q..] - alpha e_1 (in place), 2 / v'v = 1 / (sigma |v_0|); w = J2 v.
+            d[q] -= alpha;
+            let beta = 1.0 / (sigma * d[q].abs());
+            self.w.iter_mut().for_each(|v| *v = 0.0);
+            for k in q..n {
+                let vk = d[k];
+                for (wi, ji) in self.w.iter_mut().zip(&self.j[k * n..(k + 1) * n]) {
+                    *wi += vk * ji;
+                }
             }
-            let (c, s, h) = givens(d[k - 1], d[k]);
-            d[k - 1] = h;
-            d[k] = 0.0;
-            let (left, right) = self.j.split_at_mut(k * n);
-            rotate(&mut left[(k - 1) * n..], &mut right[..n], c, s);
+            for k in q..n {
+                let f = beta * d[k];
+                for (ji, wi) in self.j[k * n..(k + 1) * n].iter_mut().zip(&self.w) {
+                    *ji -= f * wi;
+                }
+            }
+            d[q] = alpha;
+            d[q + 1..].iter_mut().for_each(|v| *v = 0.0);
         }
         self.r[q * n..q * n + q + 1].copy_from_slice(&d[..q + 1]);
         self.ids.push(id);
