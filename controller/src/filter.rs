@@ -6,7 +6,12 @@
 //! Horizon and preview: the filter sees one step of reference (160 samples of 5 ms, Sec. V-A),
 //! and the preview controller looks 0.8 s ahead (160 samples), the same one step. Beyond the
 //! window the ZMP error is unknown; it is taken as zero, so the correction relaxes to zero
-//! instead of extrapolating an error nobody computed. Gains are Kajita's (`Q_e = 1`, `R = 1e-6`).
+//! instead of extrapolating an error nobody computed. Weights `Q_e = 1`, `R = 1e-4`: Kajita's
+//! `R = 1e-6` suits a fixed reference; here the previewed error changes as the window advances (new
+//! samples enter the preview), and the softer controller reacts less to that. On the test walk
+//! (`tests/dynamic_filter.rs`, windows every 100 ms) `R = 1e-4` against `1e-6` gives RMS error
+//! 1.07 against 1.15 mm, max 8.9 against 16.9 mm, and 1.5 against 2.6 mm RMS over the first
+//! 100 ms of each window, the part the robot executes before the next window.
 //!
 //! The correction is one continuous signal: a call whose first sample falls on a sample of the
 //! previous call's window (the NMPC advancing by 100 ms) resumes the preview controller from its
@@ -193,7 +198,7 @@ impl Default for FilterSettings {
             preview_samples: 160,
             horizon: 160,
             qe: 1.0,
-            r: 1e-6,
+            r: 1e-4,
             tail: PreviewTail::Zero,
             legs: LegConfig::hrp2(),
             ik: IkSettings::default(),
@@ -261,14 +266,15 @@ pub struct DynamicFilter {
     data: Data,
     preview: PreviewController,
     passes: [Pass; 2],
-    /// Tangent differences between consecutive samples, divided by `T`.
+    /// Two tangent-difference vectors for [`differentiate`].
     diffs: Vec<DVector<f64>>,
     dz: [Vec<f64>; 2],
     dc: [Vec<PreviewState>; 2],
     last_dc: [Vec<PreviewState>; 2],
-    /// Times and configurations of the last call's corrected trajectory, for warm starts.
+    /// Times and configurations of the last call (pass 0 and pass 1), for warm starts and for
+    /// the backward difference at the first sample of a resumed window.
     last_t: Vec<f64>,
-    last_q: Vec<DVector<f64>>,
+    last_q: [Vec<DVector<f64>>; 2],
     posture: DVector<f64>,
 }
 
@@ -294,12 +300,12 @@ impl DynamicFilter {
         let passes = [Pass::new(&model, n, &posture), Pass::new(&model, n, &posture)];
         Ok(DynamicFilter {
             data: Data::new(&model),
-            diffs: vec![DVector::zeros(model.nv()); n],
+            diffs: vec![DVector::zeros(model.nv()); 2],
             dz: [vec![0.0; n], vec![0.0; n]],
             dc: [vec![PreviewState::default(); n], vec![PreviewState::default(); n]],
             last_dc: [vec![PreviewState::default(); n], vec![PreviewState::default(); n]],
             last_t: Vec::with_capacity(n),
-            last_q: vec![posture.clone(); n],
+            last_q: [vec![posture.clone(); n], vec![posture.clone(); n]],
             passes,
             preview,
             ik,
@@ -333,8 +339,8 @@ impl DynamicFilter {
         self.reserve(n);
         out.ik_failures.clear();
         let warm = self.warm_start(reference[0].t);
-        self.pass(0, reference, warm, &mut out.ik_failures);
         let resume = warm.filter(|&i| (self.last_t[i] - reference[0].t).abs() < 0.5 * self.settings.period);
+        self.pass(0, reference, warm, resume, &mut out.ik_failures);
         for axis in 0..2 {
             for k in 0..n {
                 self.dz[axis][k] = reference[k].zmp[axis] - self.passes[0].zmp[k][axis];
@@ -342,12 +348,14 @@ impl DynamicFilter {
             let init = resume.map_or(PreviewState::default(), |i| self.last_dc[axis][i]);
             self.preview.track(&self.dz[axis][..n], init, self.settings.tail, &mut self.dc[axis][..n]);
         }
-        self.pass(1, reference, None, &mut out.ik_failures);
+        self.pass(1, reference, None, resume, &mut out.ik_failures);
         self.write_output(reference, out);
         self.last_t.clear();
         self.last_t.extend(reference.iter().map(|s| s.t));
-        for k in 0..n {
-            self.last_q[k].copy_from(&self.passes[1].q[k]);
+        for (p, last) in self.last_q.iter_mut().enumerate() {
+            for k in 0..n {
+                last[k].copy_from(&self.passes[p].q[k]);
+            }
         }
         for axis in 0..2 {
             let (src, dst) = (&self.dc[axis], &mut self.last_dc[axis]);
@@ -371,11 +379,10 @@ impl DynamicFilter {
                 p.zmp.push([0.0; 2]);
             }
         }
-        while self.diffs.len() < n {
-            self.diffs.push(DVector::zeros(nv));
-        }
-        while self.last_q.len() < n {
-            self.last_q.push(self.posture.clone());
+        for last in &mut self.last_q {
+            while last.len() < n {
+                last.push(self.posture.clone());
+            }
         }
         for axis in 0..2 {
             self.dz[axis].resize(n, 0.0);
@@ -390,15 +397,23 @@ impl DynamicFilter {
     }
 
     /// IK over the window (pass 1: CoM corrected by `dc`, warm-started from pass 0), then finite
-    /// differences and RNEA.
-    fn pass(&mut self, p: usize, reference: &[ReferenceSample], warm: Option<usize>, failures: &mut Vec<IkFailure>) {
+    /// differences (central at the first sample when the window resumes the last one at
+    /// sample `resume`) and RNEA.
+    fn pass(
+        &mut self,
+        p: usize,
+        reference: &[ReferenceSample],
+        warm: Option<usize>,
+        resume: Option<usize>,
+        failures: &mut Vec<IkFailure>,
+    ) {
         let n = reference.len();
         let [p0, p1] = &mut self.passes;
         for (k, s) in reference.iter().enumerate() {
             let mut com = s.com;
             let q = if p == 0 {
                 if k == 0 {
-                    p0.q[0].copy_from(warm.map_or(&self.posture, |i| &self.last_q[i]));
+                    p0.q[0].copy_from(warm.map_or(&self.posture, |i| &self.last_q[1][i]));
                 } else {
                     let (before, after) = p0.q.split_at_mut(k);
                     after[0].copy_from(&before[k - 1]);
@@ -417,7 +432,8 @@ impl DynamicFilter {
             }
         }
         let pass = &mut self.passes[p];
-        differentiate(&pass.q[..n], self.settings.period, &mut self.diffs, &mut pass.v, &mut pass.a);
+        let before = resume.filter(|&i| i > 0).map(|i| &self.last_q[p][i - 1]);
+        differentiate(&pass.q[..n], before, self.settings.period, &mut self.diffs, &mut pass.v, &mut pass.a);
         for k in 0..n {
             pass.zmp[k] = zmp_flat_ground(&self.model, &mut self.data, &pass.q[k], &pass.v[k], &pass.a[k]).zmp;
         }
@@ -488,27 +504,50 @@ pub fn difference(q0: &DVector<f64>, q1: &DVector<f64>, dt: f64, out: &mut DVect
     }
 }
 
-/// Velocities and accelerations of a sampled trajectory by central differences on the tangent
-/// differences `d_k = (q_{k+1} - q_k) / T`: `v_k = (d_{k-1} + d_k) / 2`, `a_k = (d_k - d_{k-1}) / T`;
-/// at the ends `a` is copied from the neighbour and `v_0 = d_0 - a_0 T / 2`,
-/// `v_{n-1} = d_{n-2} + a_{n-1} T / 2` (second order).
-pub fn differentiate(q: &[DVector<f64>], period: f64, diffs: &mut [DVector<f64>], v: &mut [DVector<f64>], a: &mut [DVector<f64>]) {
+/// Velocities and accelerations of a sampled trajectory by central differences in the frame of
+/// each sample: with `f_k = (q_{k+1} - q_k) / T` and `b_k = (q_{k-1} - q_k) / T` (both
+/// [`difference`]s taken at `q_k`), `v_k = (f_k - b_k) / 2`, `a_k = (f_k + b_k) / T`, and the base's
+/// linear acceleration, being the derivative of `R^T p'`, gets `- w x v_lin`. `before` is the
+/// sample preceding `q[0]`, if known; without it `a_0 = a_1` and `v_0 = f_0 - a_0 T / 2`. At the
+/// end `a_{n-1} = a_{n-2}`, `v_{n-1} = -b_{n-1} + a_{n-1} T / 2`. `scratch` holds two vectors.
+pub fn differentiate(
+    q: &[DVector<f64>],
+    before: Option<&DVector<f64>>,
+    period: f64,
+    scratch: &mut [DVector<f64>],
+    v: &mut [DVector<f64>],
+    a: &mut [DVector<f64>],
+) {
     let n = q.len();
-    for k in 0..n - 1 {
-        difference(&q[k], &q[k + 1], period, &mut diffs[k]);
-    }
-    for k in 1..n - 1 {
-        for i in 0..diffs[k].len() {
-            v[k][i] = 0.5 * (diffs[k - 1][i] + diffs[k][i]);
-            a[k][i] = (diffs[k][i] - diffs[k - 1][i]) / period;
+    let (head, tail) = scratch.split_at_mut(1);
+    let (fwd, bwd) = (&mut head[0], &mut tail[0]);
+    let first = if before.is_some() { 0 } else { 1 };
+    for k in first..n - 1 {
+        let prev = if k == 0 { before.expect("first = 0 only with a predecessor") } else { &q[k - 1] };
+        difference(&q[k], &q[k + 1], period, fwd);
+        difference(&q[k], prev, period, bwd);
+        for i in 0..fwd.len() {
+            v[k][i] = 0.5 * (fwd[i] - bwd[i]);
+            a[k][i] = (fwd[i] + bwd[i]) / period;
+        }
+        let w = Vector3::new(v[k][3], v[k][4], v[k][5]);
+        let coriolis = w.cross(&Vector3::new(v[k][0], v[k][1], v[k][2]));
+        for i in 0..3 {
+            a[k][i] -= coriolis[i];
         }
     }
-    let (head, rest) = a.split_at_mut(1);
-    head[0].copy_from(&rest[0]);
+    if before.is_none() {
+        let (a0, rest) = a.split_at_mut(1);
+        a0[0].copy_from(&rest[0]);
+        difference(&q[0], &q[1], period, fwd);
+        for i in 0..fwd.len() {
+            v[0][i] = fwd[i] - 0.5 * period * a[0][i];
+        }
+    }
     let (rest, last) = a.split_at_mut(n - 1);
     last[0].copy_from(&rest[n - 2]);
-    for i in 0..diffs[0].len() {
-        v[0][i] = diffs[0][i] - 0.5 * period * a[0][i];
-        v[n - 1][i] = diffs[n - 2][i] + 0.5 * period * a[n - 1][i];
+    difference(&q[n - 1], &q[n - 2], period, bwd);
+    for i in 0..bwd.len() {
+        v[n - 1][i] = -bwd[i] + 0.5 * period * a[n - 1][i];
     }
 }

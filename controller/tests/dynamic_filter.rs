@@ -1,16 +1,17 @@
 //! The dynamic filter on a walking reference: one pass cuts the RMS multi-body ZMP error
 //! `|z_ref - z_mb|` at least in half, on every one-step window along the walk.
 
-use footfall::filter::{DynamicFilter, FilterError, FilterSettings, PreviewController, PreviewState, PreviewTail};
-use footfall::multibody::hrp2;
-use footfall::multibody::walk::{straight_walk, WalkParams};
+use std::path::PathBuf;
+use std::process::Command;
 
-/// Windows of one step (160 samples) every 100 ms (the NMPC's period), as the pattern generator
-/// would feed them, over the whole four-step walk.
-#[test]
-fn filter_halves_zmp_error_along_the_walk() {
-    let walk = straight_walk(&WalkParams::default()).unwrap();
-    let mut filter = DynamicFilter::new(hrp2::model(), FilterSettings::default()).unwrap();
+use footfall::filter::{DynamicFilter, FilterError, FilterSettings, PreviewController, PreviewState, PreviewTail, ReferenceSample};
+use footfall::multibody::kinematics::{center_of_mass, forward_kinematics, frame_placement, Data};
+use footfall::multibody::walk::{straight_walk, WalkParams};
+use footfall::multibody::{hrp2, LegConfig, Model};
+
+/// Runs the filter on one-step windows every 100 ms (the NMPC's period) over the whole walk, as
+/// the pattern generator would feed them; returns (RMS before, RMS after, worst window ratio).
+fn filter_walk(label: &str, filter: &mut DynamicFilter, walk: &[ReferenceSample]) -> (f64, f64, f64) {
     let horizon = filter.settings().horizon;
     let (mut sum_before, mut sum_after, mut count) = (0.0, 0.0, 0usize);
     let (mut max_before, mut max_after) = (0.0f64, 0.0f64);
@@ -18,19 +19,11 @@ fn filter_halves_zmp_error_along_the_walk() {
     let mut start = 0;
     while start + horizon <= walk.len() {
         let out = filter.filter(&walk[start..start + horizon]).unwrap();
-        assert!(out.ik_failures.is_empty(), "window at {start}: {:?}", out.ik_failures);
+        assert!(out.ik_failures.is_empty(), "{label}: window at {start}: {:?}", out.ik_failures);
         assert_eq!(out.q.len(), horizon);
         let (b, a) = (out.error_before, out.error_after);
         if b.rms > 1e-3 {
             worst_ratio = worst_ratio.max(a.rms / b.rms);
-            println!(
-                "t = {:.2} s: RMS {:.2} -> {:.2} mm, max {:.2} -> {:.2} mm",
-                walk[start].t,
-                1e3 * b.rms,
-                1e3 * a.rms,
-                1e3 * b.max,
-                1e3 * a.max
-            );
         }
         sum_before += b.rms * b.rms * horizon as f64;
         sum_after += a.rms * a.rms * horizon as f64;
@@ -41,7 +34,9 @@ fn filter_halves_zmp_error_along_the_walk() {
     }
     let (rb, ra) = ((sum_before / count as f64).sqrt(), (sum_after / count as f64).sqrt());
     println!(
-        "all windows: RMS {:.2} -> {:.2} mm (ratio {:.3}), max {:.2} -> {:.2} mm; worst window ratio {:.3}",
+        "{label}: {} windows, RMS |z_ref - z_mb| {:.2} -> {:.2} mm (ratio {:.3}), max {:.2} -> {:.2} mm; \
+         worst window RMS ratio {:.3}",
+        count / horizon,
         1e3 * rb,
         1e3 * ra,
         ra / rb,
@@ -49,9 +44,92 @@ fn filter_halves_zmp_error_along_the_walk() {
         1e3 * max_after,
         worst_ratio
     );
+    (rb, ra, worst_ratio)
+}
+
+#[test]
+fn filter_halves_zmp_error_along_the_walk() {
+    let walk = straight_walk(&WalkParams::default()).unwrap();
+    let mut filter = DynamicFilter::new(hrp2::model(), FilterSettings::default()).unwrap();
+    let (rb, ra, worst) = filter_walk("hrp2", &mut filter, &walk);
     assert!(rb > 1e-3, "the walk has a multi-body ZMP error to correct ({rb})");
     assert!(ra <= 0.5 * rb, "RMS {ra} not at most half of {rb}");
-    assert!(worst_ratio <= 0.5, "a window kept {worst_ratio} of its RMS error");
+    assert!(worst <= 0.5, "a window kept {worst} of its RMS error");
+}
+
+/// Talos from example-robot-data (located in `$FOOTFALL_PYTHON`'s environment, default
+/// `<repo>/.venv/bin/python`), from its half-sitting, with the walk scaled to its CoM height and
+/// feet distance.
+#[test]
+fn filter_halves_zmp_error_on_talos() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf();
+    let python = std::env::var_os("FOOTFALL_PYTHON").map(PathBuf::from).unwrap_or_else(|| root.join(".venv/bin/python"));
+    let out = Command::new(&python)
+        .args(["-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"])
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {python:?}: {e}"));
+    assert!(out.status.success());
+    let urdf = PathBuf::from(String::from_utf8(out.stdout).unwrap().trim())
+        .join("cmeel.prefix/share/example-robot-data/robots/talos_data/robots/talos_reduced.urdf");
+    let model = Model::from_urdf_str(&std::fs::read_to_string(&urdf).unwrap()).unwrap();
+    let legs = LegConfig::talos();
+    let mut q = model.neutral();
+    for (name, v) in TALOS_HALF_SITTING {
+        q[7 + model.joint_index(name).unwrap()] = v;
+    }
+    let mut d = Data::new(&model);
+    forward_kinematics(&model, &mut d, &q);
+    let c = center_of_mass(&model, &mut d);
+    let l = frame_placement(&model, &d, model.frame_index(&legs.left_foot).unwrap()).p;
+    let r = frame_placement(&model, &d, model.frame_index(&legs.right_foot).unwrap()).p;
+    q[2] -= l.z;
+    let params = WalkParams { com_height: c.z - l.z, feet_distance: l.y - r.y, ..WalkParams::default() };
+    let walk = straight_walk(&params).unwrap();
+    let settings = FilterSettings { com_height: params.com_height, legs, initial_posture: Some(q), ..FilterSettings::default() };
+    let mut filter = DynamicFilter::new(model, settings).unwrap();
+    let (rb, ra, worst) = filter_walk("talos", &mut filter, &walk);
+    assert!(rb > 1e-3 && ra <= 0.5 * rb && worst <= 0.5, "{rb} -> {ra}, worst window {worst}");
+}
+
+/// Talos half-sitting (example-robot-data `talos.srdf`), other joints zero.
+const TALOS_HALF_SITTING: [(&str, f64); 19] = [
+    ("arm_left_1_joint", 0.25847),
+    ("arm_left_2_joint", 0.173046),
+    ("arm_left_3_joint", -0.0002),
+    ("arm_left_4_joint", -0.525366),
+    ("arm_left_7_joint", 0.1),
+    ("arm_right_1_joint", -0.25847),
+    ("arm_right_2_joint", -0.173046),
+    ("arm_right_3_joint", 0.0002),
+    ("arm_right_4_joint", -0.525366),
+    ("arm_right_7_joint", 0.1),
+    ("leg_left_3_joint", -0.411354),
+    ("leg_left_4_joint", 0.859395),
+    ("leg_left_5_joint", -0.448041),
+    ("leg_left_6_joint", -0.001708),
+    ("leg_right_3_joint", -0.411354),
+    ("leg_right_4_joint", 0.859395),
+    ("leg_right_5_joint", -0.448041),
+    ("leg_right_6_joint", -0.001708),
+    ("torso_2_joint", 0.006761),
+];
+
+/// Consecutive windows share one correction signal: the second window resumes from the first's
+/// state at its start time; after `reset` it starts from zero again.
+#[test]
+fn correction_resumes_across_windows() {
+    let walk = straight_walk(&WalkParams::default()).unwrap();
+    let mut filter = DynamicFilter::new(hrp2::model(), FilterSettings::default()).unwrap();
+    let first = filter.filter(&walk[500..660]).unwrap();
+    let second = filter.filter(&walk[520..680]).unwrap();
+    for axis in 0..2 {
+        assert_eq!(second.corrected_com[0][axis], first.corrected_com[20][axis]);
+        assert_eq!(second.corrected_com_vel[0][axis], first.corrected_com_vel[20][axis]);
+    }
+    assert_ne!(second.corrected_com[0][0], walk[520].com[0]);
+    filter.reset();
+    let fresh = filter.filter(&walk[520..680]).unwrap();
+    assert_eq!(fresh.corrected_com[0][0], walk[520].com[0]);
 }
 
 /// The correction is a cart-table trajectory driven by a piecewise-constant jerk `u_k`:
@@ -105,4 +183,67 @@ fn preview_controller_tracks_a_zmp_step() {
     assert!((x[999][0] - 0.1).abs() < 1e-4 && x[999][1].abs() < 1e-4);
     let worst = x.iter().zip(&zref).skip(400).map(|(s, r)| (z(s) - r).abs()).fold(0.0, f64::max);
     assert!(worst < 1e-3, "ZMP tracking error {worst}");
+}
+
+/// Finite differences against an analytic free-flyer trajectory: base translating and yawing,
+/// joints oscillating. `v = (R^T p', (0, 0, yaw'))`, `a = (R^T p'' - w x v_lin, (0, 0, yaw''))`.
+#[test]
+fn finite_differences_match_analytic_derivatives() {
+    use footfall::filter::differentiate;
+    use nalgebra::{DVector, Vector3};
+    let model = hrp2::model();
+    let (nq, nv, t) = (model.nq(), model.nv(), 0.005);
+    let yaw = |s: f64| (0.3 * (2.0 * s).sin(), 0.6 * (2.0 * s).cos(), -1.2 * (2.0 * s).sin());
+    let pos = |s: f64| {
+        (
+            Vector3::new(0.1 * s.sin(), 0.05 * s * s, 0.6),
+            Vector3::new(0.1 * s.cos(), 0.1 * s, 0.0),
+            Vector3::new(-0.1 * s.sin(), 0.1, 0.0),
+        )
+    };
+    let n = 160;
+    let q: Vec<DVector<f64>> = (0..=n)
+        .map(|k| {
+            let s = k as f64 * t;
+            let mut q = DVector::zeros(nq);
+            let (p, _, _) = pos(s);
+            let (y, _, _) = yaw(s);
+            q.as_mut_slice()[..7].copy_from_slice(&[p.x, p.y, p.z, 0.0, 0.0, (y / 2.0).sin(), (y / 2.0).cos()]);
+            for j in 0..model.n_joints() {
+                q[7 + j] = 0.2 * (s + j as f64).sin();
+            }
+            q
+        })
+        .collect();
+    let mut diffs = vec![DVector::zeros(nv); 2];
+    let mut v = vec![DVector::zeros(nv); n];
+    let mut a = vec![DVector::zeros(nv); n];
+    // Samples 1..=n, with sample 0 as the known predecessor.
+    differentiate(&q[1..], Some(&q[0]), t, &mut diffs, &mut v, &mut a);
+    let (mut worst_v, mut worst_a) = (0.0f64, 0.0f64);
+    for k in 0..n - 1 {
+        let s = (k + 1) as f64 * t;
+        let (_, pd, pdd) = pos(s);
+        let (y, yd, ydd) = yaw(s);
+        let rt = footfall::multibody::spatial::rot_z(y).transpose();
+        let w = Vector3::new(0.0, 0.0, yd);
+        let v_lin = rt * pd;
+        let a_lin = rt * pdd - w.cross(&v_lin);
+        let mut want_v = DVector::zeros(nv);
+        let mut want_a = DVector::zeros(nv);
+        for i in 0..3 {
+            want_v[i] = v_lin[i];
+            want_a[i] = a_lin[i];
+        }
+        want_v[5] = yd;
+        want_a[5] = ydd;
+        for j in 0..model.n_joints() {
+            want_v[6 + j] = 0.2 * (s + j as f64).cos();
+            want_a[6 + j] = -0.2 * (s + j as f64).sin();
+        }
+        worst_v = worst_v.max((&v[k] - want_v).amax());
+        worst_a = worst_a.max((&a[k] - want_a).amax());
+    }
+    println!("finite differences: max error v {worst_v:.2e}, a {worst_a:.2e} (T = 5 ms)");
+    assert!(worst_v < 3e-5 && worst_a < 3e-5, "v {worst_v}, a {worst_a}");
 }
