@@ -2,8 +2,8 @@
 //! allocation-free solves, and cross-checks against Clarabel on thousands of seeded random QPs of
 //! the NMPC's size (run with `--release --nocapture` to see the figures). The production
 //! `ClarabelSolver` stops at gaps of `1e-8`, which on these Hessians (eigenvalues down to `1e-5`)
-//! leaves `x` accurate to about `1e-2..1e-4` only, and clamps infinite bounds to `1e6`; `x` is
-//! therefore compared with a tight-tolerance Clarabel reference (module `reference`).
+//! leaves `x` accurate to about `1e-2..1e-4` only; `x` is therefore compared with a
+//! tight-tolerance Clarabel reference (module `reference`).
 
 use footfall::qp::active_set::{ActiveSetSettings, ActiveSetSolver};
 use footfall::qp::kkt::{kkt_residuals, KktResiduals};
@@ -708,6 +708,9 @@ fn hessian_factor_follows_the_version() {
     assert_kkt(&qp, &sol);
     // min (x1^2 - 2 x1) + (3 x2^2 - 2 x2) on x1 + x2 = 1: x1 = 0.75, x2 = 0.25.
     assert_close(&sol.x, &[0.75, 0.25], 1e-14);
+    // The same version with a different diagonal is caught by the cache's guard.
+    qp.h = DMatrix::from_row_slice(2, 2, &[6.0, 0.0, 0.0, 2.0]);
+    assert_close(&solve(&mut s, &qp).x, &[0.25, 0.75], 1e-14);
     // A different size with the same version is refactorised too.
     let mut qp3 = small(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], &[1.0, 2.0, 3.0], &[], &[], &[]);
     qp3.hessian_version = qp.hessian_version;
@@ -822,6 +825,36 @@ fn solve_does_not_allocate_after_the_first_call() {
     qp.hessian_version = 99;
     assert_eq!(allocations_in(|| { s.solve(&qp, &mut sol); }), 0);
     assert_eq!(allocations_in(|| { s.solve(&seq[6], &mut sol); }), 0);
+    s.reset();
+    assert_eq!(allocations_in(|| { s.solve(&seq[7], &mut sol); }), 0);
+    assert_eq!(sol.status, QpStatus::Solved);
+}
+
+#[test]
+fn kkt_residuals_detect_wrong_solutions() {
+    let qp = small(
+        &[2.0, 0.0, 0.0, 2.0],
+        &[-2.0, -2.0],
+        &[&[1.0, 1.0], &[1.0, -1.0]],
+        &[-INF, -INF],
+        &[1.0, INF],
+    );
+    let good = solve(&mut ActiveSetSolver::new(), &qp);
+    assert!(kkt_residuals(&qp, &good).max() < 1e-14);
+    let mut bad = good.clone();
+    bad.x[0] += 1e-3;
+    let k = kkt_residuals(&qp, &bad);
+    assert!(k.primal > 1e-4 && k.stationarity > 1e-4, "{k:?}");
+    let mut bad = good.clone();
+    bad.x -= DVector::from_element(2, 0.1);
+    bad.y[0] = 0.8;
+    let k = kkt_residuals(&qp, &bad);
+    assert!(k.complementarity > 1e-2 && k.primal == 0.0, "{k:?}");
+    let mut bad = good.clone();
+    bad.y[0] = -1.0;
+    bad.z[0] = 2.0;
+    let k = kkt_residuals(&qp, &bad);
+    assert!(k.dual_sign > 0.1 && k.dual_sign_abs == 2.0, "{k:?}");
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -1,5 +1,6 @@
 //! Dense warm-started active-set QP solver (issue 3): the dual method of Goldfarb and Idnani
-//! (Math. Programming 27, 1983) in its `J = L^-T Q` form, with Givens updates on add and drop.
+//! (Math. Programming 27, 1983) in its `J = L^-T Q` form: adding a constraint updates `J` and `R`
+//! by one Householder reflection, dropping one by Givens rotations (`O(n^2)` each).
 //!
 //! The Cholesky factor of `H` is cached across solves, keyed on `hessian_version` (and the size and
 //! diagonal of `H`, as a cheap guard). Each solve starts from the equality-constrained minimiser;
@@ -71,7 +72,9 @@ impl ActiveSetSolver {
         self.settings.warm_start = on;
     }
 
-    /// Active-set changes (constraints added or dropped) in the last solve, both attempts included.
+    /// Active-set changes in the last solve, both attempts included: constraints added or dropped
+    /// by the iteration, and hot-start constraints dropped for a negative multiplier. (Entering the
+    /// previous active set at a hot start is not counted: a hot start that was right costs 0.)
     pub fn last_active_set_changes(&self) -> usize {
         self.last_changes
     }
