@@ -342,8 +342,8 @@ impl DynamicFilter {
         let resume = warm.filter(|&i| (self.last_t[i] - reference[0].t).abs() < 0.5 * self.settings.period);
         self.pass(0, reference, warm, resume, &mut out.ik_failures);
         for axis in 0..2 {
-            for k in 0..n {
-                self.dz[axis][k] = reference[k].zmp[axis] - self.passes[0].zmp[k][axis];
+            for ((dz, s), z) in self.dz[axis].iter_mut().zip(reference).zip(&self.passes[0].zmp) {
+                *dz = s.zmp[axis] - z[axis];
             }
             let init = resume.map_or(PreviewState::default(), |i| self.last_dc[axis][i]);
             self.preview.track(&self.dz[axis][..n], init, self.settings.tail, &mut self.dc[axis][..n]);
@@ -352,9 +352,9 @@ impl DynamicFilter {
         self.write_output(reference, out);
         self.last_t.clear();
         self.last_t.extend(reference.iter().map(|s| s.t));
-        for (p, last) in self.last_q.iter_mut().enumerate() {
-            for k in 0..n {
-                last[k].copy_from(&self.passes[p].q[k]);
+        for (last, pass) in self.last_q.iter_mut().zip(&self.passes) {
+            for (l, q) in last.iter_mut().zip(&pass.q[..n]) {
+                l.copy_from(q);
             }
         }
         for axis in 0..2 {

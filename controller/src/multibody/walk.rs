@@ -130,8 +130,8 @@ pub fn straight_walk(p: &WalkParams) -> Result<Vec<ReferenceSample>, FilterError
     let preview = (p.preview / p.period).round() as usize;
     let pc = PreviewController::new(p.period, p.com_height, p.gravity, preview, 1.0, 1e-6)?;
     let mut state = vec![PreviewState::default(); n];
-    for axis in 0..2 {
-        pc.track(&zmp[axis], PreviewState::default(), PreviewTail::HoldLast, &mut state);
+    for (axis, z) in zmp.iter().enumerate() {
+        pc.track(z, PreviewState::default(), PreviewTail::HoldLast, &mut state);
         for (s, PreviewState { x, .. }) in samples.iter_mut().zip(&state) {
             s.com[axis] = x[0];
             s.com_vel[axis] = x[1];
