@@ -85,7 +85,7 @@ pub struct IterationData {
     pub velocity_ref: Vec<[f64; 2]>,
     /// Robot-frame command `[vx, vy, wz]`, for the yaw reference and the nominal step of DESIGN.md 7.3.
     pub command: [f64; 3],
-    /// CoM positions at `t = (i + 1 - samples_per_step) T`, `i = 0..samples_per_step` (the last is now).
+    /// CoM positions at `t = (i + 1 - W) T`, `i = 0..W` (the last is now), `W` the velocity window.
     pub past_com: Vec<[f64; 2]>,
     pub obstacles: Vec<Obstacle>,
     /// Step 0 is pinned (DESIGN.md 7.9).
@@ -167,8 +167,8 @@ impl Formulation {
         let obstacle = yaw + nf;
         let total = obstacle + settings.obstacles.max_obstacles * nf;
         let rows = RowLayout { cop, transfer, reach, yaw, obstacle, total, reach_edges };
-        let sps = t.samples_per_step;
-        let ts = t.step_period();
+        let window = settings.velocity_window();
+        let tw = window as f64 * t.sample_period;
         let (mut velocity_matrix, mut velocity_state) = (DMatrix::zeros(n, n), DMatrix::zeros(n, 3));
         match settings.gains.velocity_tracking {
             VelocityTracking::Instantaneous => {
@@ -178,12 +178,12 @@ impl Formulation {
             VelocityTracking::MeanOverStep => {
                 for i in 0..n {
                     for j in 0..n {
-                        let earlier = if i >= sps { preview.position.jerk[(i - sps, j)] } else { 0.0 };
-                        velocity_matrix[(i, j)] = (preview.position.jerk[(i, j)] - earlier) / ts;
+                        let earlier = if i >= window { preview.position.jerk[(i - window, j)] } else { 0.0 };
+                        velocity_matrix[(i, j)] = (preview.position.jerk[(i, j)] - earlier) / tw;
                     }
                     for c in 0..3 {
-                        let earlier = if i >= sps { preview.position.state[(i - sps, c)] } else { 0.0 };
-                        velocity_state[(i, c)] = (preview.position.state[(i, c)] - earlier) / ts;
+                        let earlier = if i >= window { preview.position.state[(i - window, c)] } else { 0.0 };
+                        velocity_state[(i, c)] = (preview.position.state[(i, c)] - earlier) / tw;
                     }
                 }
             }
@@ -322,15 +322,16 @@ impl Formulation {
         }
         let p = &mut self.cost_gradient;
         p.fill(0.0);
-        let sps = self.settings.timing.samples_per_step;
+        let window = self.settings.velocity_window();
+        let tw = window as f64 * self.settings.timing.sample_period;
         let ts = self.settings.timing.step_period();
         for axis in 0..2 {
             let (c, jo, fo) = if axis == 0 { (&data.com_x, l.jerk_x(0), l.step_x(0)) } else { (&data.com_y, l.jerk_y(0), l.step_y(0)) };
             // Velocity residual constant: M_s c^ (- past position / T_step) - vref.
             for i in 0..n {
                 let mut r = self.velocity_state[(i, 0)] * c[0] + self.velocity_state[(i, 1)] * c[1] + self.velocity_state[(i, 2)] * c[2];
-                if g.velocity_tracking == VelocityTracking::MeanOverStep && i < sps {
-                    r -= data.past_com[i][axis] / ts;
+                if g.velocity_tracking == VelocityTracking::MeanOverStep && i < window {
+                    r -= data.past_com[i][axis] / tw;
                 }
                 self.work_n[i] = r - data.velocity_ref[i][axis];
             }

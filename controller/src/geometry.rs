@@ -176,12 +176,27 @@ pub fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
         let start = hull.len();
         let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
         for &q in iter {
-            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 1e-15 {
+            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
                 hull.pop();
             }
             hull.push(q);
         }
         hull.pop();
+    }
+    // Drop vertices that are collinear with their neighbours to rounding (points whose x differ
+    // only by rounding can leave one on an edge).
+    let mut changed = true;
+    while changed && hull.len() > 3 {
+        changed = false;
+        for i in 0..hull.len() {
+            let (a, b, c) = (hull[(i + hull.len() - 1) % hull.len()], hull[i], hull[(i + 1) % hull.len()]);
+            let scale = ((c[0] - a[0]).powi(2) + (c[1] - a[1]).powi(2)).max(1e-300);
+            if cross(a, b, c) <= 1e-9 * scale {
+                hull.remove(i);
+                changed = true;
+                break;
+            }
+        }
     }
     hull
 }
@@ -253,5 +268,20 @@ mod tests {
         for v in &quad.vertices {
             assert!(hp.signed_violation(*v) < 1e-12);
         }
+    }
+}
+
+#[cfg(test)]
+mod hull_tests {
+    use super::*;
+
+    #[test]
+    fn hull_of_aligned_boxes_is_a_rectangle() {
+        let b = ConvexPolygon::centred_box(0.0186, 0.019);
+        let pts: Vec<_> = b.placed(&Pose2::new(0.0, 0.299999993, 0.0)).vertices.into_iter().chain(b.placed(&Pose2::new(0.0, 0.099999993, -0.0)).vertices).collect();
+        let hull = convex_hull(&pts);
+        assert_eq!(hull.len(), 4, "{hull:?}");
+        let poly = ConvexPolygon::from_vertices(&hull).unwrap();
+        assert!(poly.signed_violation([0.0, 0.2]) < 0.0);
     }
 }

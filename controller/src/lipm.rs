@@ -158,7 +158,7 @@ mod tests {
             let z = |s: f64| cop(integrate(c, jerks[i], s * 0.1), p.h_over_g);
             let (b0, b3) = (z(0.0), z(1.0));
             let (b1, b2) = (p.cop_points.eval(3 * i, &c0, u.as_slice()), p.cop_points.eval(3 * i + 1, &c0, u.as_slice()));
-            for s in [0.25, 0.5, 0.8] {
+            for s in [0.25f64, 0.5, 0.8] {
                 let bez = (1.0 - s).powi(3) * b0 + 3.0 * s * (1.0 - s).powi(2) * b1 + 3.0 * s * s * (1.0 - s) * b2 + s.powi(3) * b3;
                 assert!((bez - z(s)).abs() < 1e-12, "period {i} s {s}");
             }

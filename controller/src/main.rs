@@ -1,1 +1,72 @@
-fn main() {}
+//! `controller`: the Footfall walking pattern generator's command line.
+
+mod cli;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use footfall::settings::Backend;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "controller", version, about = "Footfall reactive walking pattern generator (Naveau et al. 2017)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BackendArg {
+    Clarabel,
+    ActiveSet,
+}
+
+impl From<BackendArg> for Backend {
+    fn from(b: BackendArg) -> Self {
+        match b {
+            BackendArg::Clarabel => Backend::Clarabel,
+            BackendArg::ActiveSet => Backend::ActiveSet,
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario offline as fast as possible and write CSV, JSON and plots.
+    Simulate {
+        /// Scenario file (TOML), e.g. config/scenarios/experiment_a.toml.
+        scenario: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Walking pattern generator settings.
+        #[arg(long, default_value = "config/hrp2.toml")]
+        config: PathBuf,
+        /// Override the QP backend of the settings.
+        #[arg(long, value_enum)]
+        backend: Option<BackendArg>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Simulate { scenario, out, config, backend, quiet } => (|| {
+            let settings = cli::load_settings(&config, backend.map(Into::into))?;
+            let scenario = cli::load_scenario(&scenario)?;
+            let summary = cli::simulate::simulate(&settings, &scenario, &out, !quiet).map_err(|e| e.to_string())?;
+            println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
+            println!("wrote {}", out.display());
+            Ok::<(), String>(())
+        })(),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -160,11 +160,14 @@ pub struct GainSettings {
     /// first step persists (DESIGN.md 7.11).
     pub step_nominal_weight: f64,
     pub velocity_tracking: VelocityTracking,
+    /// Steps the mean velocity is taken over (`mean_over_step`): 1 is DESIGN.md 7.2; 2 spans a
+    /// whole left-right gait cycle, so that the lateral sway cancels when walking sideways.
+    pub velocity_window_steps: usize,
 }
 
 impl Default for GainSettings {
     fn default() -> Self {
-        Self { alpha: 2.5, beta: 1e3, gamma: 1e-5, unseen_step_weight: 1.0, step_nominal_weight: 0.0, velocity_tracking: VelocityTracking::MeanOverStep }
+        Self { alpha: 2.5, beta: 1e3, gamma: 1e-5, unseen_step_weight: 1.0, step_nominal_weight: 0.0, velocity_tracking: VelocityTracking::MeanOverStep, velocity_window_steps: 2 }
     }
 }
 
@@ -253,6 +256,11 @@ pub struct WpgSettings {
 }
 
 impl WpgSettings {
+    /// Samples `W` of the mean-velocity window.
+    pub fn velocity_window(&self) -> usize {
+        self.timing.samples_per_step * self.gains.velocity_window_steps
+    }
+
     /// Parses and validates a TOML document (missing keys take the HRP-2 defaults).
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
         let s: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
@@ -312,6 +320,9 @@ impl WpgSettings {
         positive("gains.beta", g.beta)?;
         positive("gains.gamma", g.gamma)?;
         positive("gains.unseen_step_weight", g.unseen_step_weight)?;
+        if g.velocity_window_steps == 0 || g.velocity_window_steps > 4 {
+            return Err(invalid("gains.velocity_window_steps", "must be in 1..=4"));
+        }
         if !(g.step_nominal_weight.is_finite() && g.step_nominal_weight >= 0.0) {
             return Err(invalid("gains.step_nominal_weight", "must be finite and >= 0"));
         }

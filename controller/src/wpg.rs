@@ -244,7 +244,7 @@ impl Wpg {
             other: initial.left,
             velocity_ref: vec![[0.0; 2]; n],
             command: [0.0; 3],
-            past_com: vec![com; sps],
+            past_com: vec![com; settings.velocity_window()],
             obstacles: Vec::with_capacity(settings.obstacles.max_obstacles),
             pin_first_step: false,
         };
@@ -638,10 +638,9 @@ impl Wpg {
     fn advance(&mut self) -> Option<LandedStep> {
         let sps = self.settings.timing.samples_per_step;
         self.t += self.settings.timing.sample_period;
-        for k in 0..sps - 1 {
-            self.data.past_com[k] = self.data.past_com[k + 1];
-        }
-        self.data.past_com[sps - 1] = [self.com_x[0], self.com_y[0]];
+        let w = self.data.past_com.len();
+        self.data.past_com.copy_within(1..w, 0);
+        self.data.past_com[w - 1] = [self.com_x[0], self.com_y[0]];
         match self.mode {
             Mode::Standing | Mode::Stopping => None,
             Mode::Starting => {

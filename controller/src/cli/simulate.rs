@@ -1,0 +1,89 @@
+//! `controller simulate`: runs a scenario offline and writes its data and plots.
+
+use footfall::scenario::{run, RunRecord, Scenario, Summary};
+use footfall::settings::WpgSettings;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::fmt::Write as _;
+use std::path::Path;
+
+pub fn write_trajectory(rec: &RunRecord) -> String {
+    let mut s = String::from("t,com_x,com_y,com_z,com_vx,com_vy,com_ax,com_ay,cop_x,cop_y,lf_x,lf_y,lf_z,lf_yaw,rf_x,rf_y,rf_z,rf_yaw,support\n");
+    for o in &rec.samples {
+        let _ = write!(s, "{:.3},", o.t);
+        for v in o.com.iter().chain(&o.com_vel).chain(&o.com_acc).chain(&o.cop).chain(&o.left).chain(&o.right) {
+            let _ = write!(s, "{v:.9},");
+        }
+        let _ = writeln!(s, "{}", o.support.map(|l| l.as_str()).unwrap_or("double"));
+    }
+    s
+}
+
+pub fn write_steps(rec: &RunRecord) -> String {
+    let mut s = String::from("t,side,x,y,yaw,from_x,from_y,from_yaw\n");
+    for st in &rec.steps {
+        let _ = writeln!(
+            s,
+            "{:.3},{},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}",
+            st.t,
+            st.side.as_str(),
+            st.pose.x,
+            st.pose.y,
+            st.pose.yaw,
+            st.from.x,
+            st.from.y,
+            st.from.yaw
+        );
+    }
+    s
+}
+
+pub fn write_iterations(rec: &RunRecord) -> String {
+    let mut s = String::from("t,mode,status,backend,qp_iterations,solve_us,fallback,safe_mode,remaining,cmd_vx,cmd_vy,cmd_wz\n");
+    for it in &rec.iterations {
+        let r = &it.report;
+        let _ = writeln!(
+            s,
+            "{:.3},{},{},{},{},{:.1},{},{},{},{},{},{}",
+            r.t,
+            r.mode.as_str(),
+            r.qp_status.as_str(),
+            r.backend,
+            r.qp_iterations,
+            r.solve_us,
+            r.fallback.map(|f| f.describe()).unwrap_or_default(),
+            r.safe_mode,
+            r.remaining,
+            it.command[0],
+            it.command[1],
+            it.command[2]
+        );
+    }
+    s
+}
+
+/// Runs `scenario` and writes `trajectory.csv`, `steps.csv`, `iterations.csv`, `summary.json`,
+/// `plot.png` and `plot.svg` into `out`.
+pub fn simulate(settings: &WpgSettings, scenario: &Scenario, out: &Path, progress: bool) -> Result<Summary, Box<dyn std::error::Error>> {
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let total = (scenario.duration / settings.timing.sample_period).round() as u64;
+    let bar = if progress { ProgressBar::new(total) } else { ProgressBar::hidden() };
+    bar.set_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} NMPC iterations ({elapsed})")
+            .map_err(|e| e.to_string())?
+            .progress_chars("=> "),
+    );
+    bar.set_message(scenario.name.clone());
+    let rec = run(settings, scenario, |_, _| bar.inc(1))?;
+    bar.finish();
+    for r in &rec.rejected {
+        eprintln!("t = {:.2} s: input rejected: {}", r.t, r.what);
+    }
+    let summary = Summary::of(settings, scenario, &rec);
+    std::fs::write(out.join("trajectory.csv"), write_trajectory(&rec))?;
+    std::fs::write(out.join("steps.csv"), write_steps(&rec))?;
+    std::fs::write(out.join("iterations.csv"), write_iterations(&rec))?;
+    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")?;
+    let obstacles = scenario.obstacles_at(f64::INFINITY);
+    super::plot::write_plots(out, &format!("{}: {}", scenario.name, scenario.description.chars().take(90).collect::<String>()), settings, &rec, &obstacles)?;
+    Ok(summary)
+}

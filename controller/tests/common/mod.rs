@@ -1,0 +1,128 @@
+//! Shared helpers of the integration tests: load the shipped configuration and scenarios, run
+//! them, and check the walk with an independent oracle (plain geometry written here, not the
+//! formulation's rows).
+#![allow(dead_code)]
+
+use footfall::scenario::{run, RunRecord, Scenario};
+use footfall::settings::WpgSettings;
+use footfall::wpg::{OutputSample, SupportLabel};
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+pub fn settings() -> WpgSettings {
+    WpgSettings::from_toml_str(&std::fs::read_to_string(repo().join("config/hrp2.toml")).unwrap()).unwrap()
+}
+
+pub fn scenario(name: &str) -> Scenario {
+    let p = repo().join("config/scenarios").join(format!("{name}.toml"));
+    Scenario::from_toml_str(&std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
+}
+
+/// Every shipped scenario, by name.
+pub fn scenario_names() -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(repo().join("config/scenarios"))
+        .unwrap()
+        .filter_map(|e| {
+            let p = e.unwrap().path();
+            (p.extension()? == "toml").then(|| p.file_stem().unwrap().to_string_lossy().into_owned())
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+/// Runs of the shipped scenarios with the shipped settings, computed once per test binary.
+pub fn shipped_run(name: &str) -> &'static RunRecord {
+    static RUNS: OnceLock<std::sync::Mutex<Vec<(String, &'static RunRecord)>>> = OnceLock::new();
+    let runs = RUNS.get_or_init(Default::default);
+    if let Some((_, r)) = runs.lock().unwrap().iter().find(|(n, _)| n == name) {
+        return r;
+    }
+    let rec: &'static RunRecord = Box::leak(Box::new(run(&settings(), &scenario(name), |_, _| {}).unwrap()));
+    runs.lock().unwrap().push((name.to_string(), rec));
+    rec
+}
+
+/// World-frame corners of a foot's CoP box.
+pub fn box_corners(s: &WpgSettings, x: f64, y: f64, yaw: f64) -> [[f64; 2]; 4] {
+    let (hx, hy) = (s.support_polygon.half_length, s.support_polygon.half_width);
+    let (sn, c) = yaw.sin_cos();
+    [[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]].map(|[a, b]| [x + c * a - sn * b, y + sn * a + c * b])
+}
+
+/// Distance by which `p` lies outside the foot box (<= 0 inside), in the foot frame.
+pub fn outside_box(s: &WpgSettings, foot: &[f64; 4], p: [f64; 2]) -> f64 {
+    let (sn, c) = foot[3].sin_cos();
+    let (dx, dy) = (p[0] - foot[0], p[1] - foot[1]);
+    let (lx, ly) = (c * dx + sn * dy, -sn * dx + c * dy);
+    (lx.abs() - s.support_polygon.half_length).max(ly.abs() - s.support_polygon.half_width)
+}
+
+/// Distance by which `p` lies outside the convex hull of `pts` (<= 0 inside), brute force over
+/// all pairs of points: `p` is inside iff it is on the inner side of every hull edge.
+pub fn outside_hull(pts: &[[f64; 2]], p: [f64; 2]) -> f64 {
+    let mut worst = f64::NEG_INFINITY;
+    for i in 0..pts.len() {
+        for j in 0..pts.len() {
+            if i == j {
+                continue;
+            }
+            let (a, b) = (pts[i], pts[j]);
+            let e = [b[0] - a[0], b[1] - a[1]];
+            let len = (e[0] * e[0] + e[1] * e[1]).sqrt();
+            if len < 1e-12 {
+                continue;
+            }
+            let n = [e[1] / len, -e[0] / len];
+            let side = |q: [f64; 2]| n[0] * (q[0] - a[0]) + n[1] * (q[1] - a[1]);
+            // An edge of the hull: all points on its inner side.
+            if pts.iter().all(|q| side(*q) <= 1e-12) {
+                worst = worst.max(side(p));
+            }
+        }
+    }
+    worst
+}
+
+/// How far the CoP of a sample lies outside its support region (single foot box, or the hull of
+/// both boxes in double support).
+pub fn cop_violation(s: &WpgSettings, o: &OutputSample) -> f64 {
+    match o.support.expect("every sample has a support") {
+        SupportLabel::Left => {
+            assert!(o.left[2].abs() < 1e-12, "support foot in the air at t = {}", o.t);
+            outside_box(s, &o.left, o.cop)
+        }
+        SupportLabel::Right => {
+            assert!(o.right[2].abs() < 1e-12, "support foot in the air at t = {}", o.t);
+            outside_box(s, &o.right, o.cop)
+        }
+        SupportLabel::Double => {
+            assert!(o.left[2].abs() < 1e-12 && o.right[2].abs() < 1e-12, "a foot in the air in double support at t = {}", o.t);
+            let mut pts = box_corners(s, o.left[0], o.left[1], o.left[3]).to_vec();
+            pts.extend(box_corners(s, o.right[0], o.right[1], o.right[3]));
+            outside_hull(&pts, o.cop)
+        }
+    }
+}
+
+/// Robot-frame velocity of a sample (the heading is the mean of the feet's yaws).
+pub fn robot_frame_velocity(o: &OutputSample) -> [f64; 2] {
+    let heading = o.left[3] + (o.right[3] - o.left[3]) / 2.0;
+    let (sn, c) = heading.sin_cos();
+    [c * o.com_vel[0] + sn * o.com_vel[1], -sn * o.com_vel[0] + c * o.com_vel[1]]
+}
+
+/// Mean robot-frame velocity and yaw rate over `[t0, t1]`.
+pub fn mean_velocity(rec: &RunRecord, t0: f64, t1: f64) -> [f64; 3] {
+    let w: Vec<&OutputSample> = rec.samples.iter().filter(|o| o.t > t0 && o.t <= t1).collect();
+    let n = w.len() as f64;
+    let vx = w.iter().map(|o| robot_frame_velocity(o)[0]).sum::<f64>() / n;
+    let vy = w.iter().map(|o| robot_frame_velocity(o)[1]).sum::<f64>() / n;
+    let heading = |o: &OutputSample| o.left[3] + (o.right[3] - o.left[3]) / 2.0;
+    let wz = (heading(w[w.len() - 1]) - heading(w[0])) / (w[w.len() - 1].t - w[0].t);
+    [vx, vy, wz]
+}
