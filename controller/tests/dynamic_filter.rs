@@ -9,14 +9,21 @@ use footfall::multibody::kinematics::{center_of_mass, forward_kinematics, frame_
 use footfall::multibody::walk::{straight_walk, WalkParams};
 use footfall::multibody::{hrp2, LegConfig, Model};
 
-/// Runs the filter on one-step windows every 100 ms (the NMPC's period) over the whole walk, as
-/// the pattern generator would feed them; returns (RMS before, RMS after, worst window ratio).
+/// The test walk: four steps, starting 2 s in (the generator's preview sees the first ZMP transfer
+/// from rest) and standing 0.8 s at the end.
+fn walk_params() -> WalkParams {
+    WalkParams { stand_after: 0.8, ..WalkParams::default() }
+}
+
+/// Runs the filter on one-step windows every 100 ms (the NMPC's period) from 1.4 s (before the
+/// first ZMP transfer) to the end, as the pattern generator would feed them; returns (RMS before,
+/// RMS after, worst window ratio).
 fn filter_walk(label: &str, filter: &mut DynamicFilter, walk: &[ReferenceSample]) -> (f64, f64, f64) {
     let horizon = filter.settings().horizon;
     let (mut sum_before, mut sum_after, mut count) = (0.0, 0.0, 0usize);
     let (mut max_before, mut max_after) = (0.0f64, 0.0f64);
     let mut worst_ratio = 0.0f64;
-    let mut start = 0;
+    let mut start = walk.iter().position(|s| s.t >= 1.4 - 1e-9).unwrap();
     while start + horizon <= walk.len() {
         let out = filter.filter(&walk[start..start + horizon]).unwrap();
         assert!(out.ik_failures.is_empty(), "{label}: window at {start}: {:?}", out.ik_failures);
@@ -49,7 +56,7 @@ fn filter_walk(label: &str, filter: &mut DynamicFilter, walk: &[ReferenceSample]
 
 #[test]
 fn filter_halves_zmp_error_along_the_walk() {
-    let walk = straight_walk(&WalkParams::default()).unwrap();
+    let walk = straight_walk(&walk_params()).unwrap();
     let mut filter = DynamicFilter::new(hrp2::model(), FilterSettings::default()).unwrap();
     let (rb, ra, worst) = filter_walk("hrp2", &mut filter, &walk);
     assert!(rb > 1e-3, "the walk has a multi-body ZMP error to correct ({rb})");
@@ -83,7 +90,7 @@ fn filter_halves_zmp_error_on_talos() {
     let l = frame_placement(&model, &d, model.frame_index(&legs.left_foot).unwrap()).p;
     let r = frame_placement(&model, &d, model.frame_index(&legs.right_foot).unwrap()).p;
     q[2] -= l.z;
-    let params = WalkParams { com_height: c.z - l.z, feet_distance: l.y - r.y, ..WalkParams::default() };
+    let params = WalkParams { com_height: c.z - l.z, feet_distance: l.y - r.y, ..walk_params() };
     let walk = straight_walk(&params).unwrap();
     let settings = FilterSettings { com_height: params.com_height, legs, initial_posture: Some(q), ..FilterSettings::default() };
     let mut filter = DynamicFilter::new(model, settings).unwrap();
