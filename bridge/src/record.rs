@@ -111,7 +111,8 @@ enum Event {
     Stop,
 }
 
-/// A running recording. Drop it only after [`Recorder::finish`], or the file has no summary.
+/// A running recording. Dropping it without [`Recorder::finish`] leaves the writer thread to
+/// finish the file in the background, which a process exit may cut short.
 pub struct Recorder {
     subscribers: Vec<Subscriber<()>>,
     tx: mpsc::Sender<Event>,

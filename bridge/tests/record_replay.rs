@@ -26,7 +26,7 @@ fn state(seq: u64, t: f64) -> RobotState {
         cop: Vec2 { x: 0.0, y: 0.0 },
         left_foot: foot(0.1),
         right_foot: foot(-0.1),
-        support: if seq % 2 == 0 { Support::Left } else { Support::Double },
+        support: if seq.is_multiple_of(2) { Support::Left } else { Support::Double },
         mode: "walking".into(),
     }
 }

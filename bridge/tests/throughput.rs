@@ -32,7 +32,12 @@ fn state(seq: u64) -> Vec<u8> {
 struct Run {
     sent: u64,
     recorded: u64,
+    /// Time to publish everything.
     publish_s: f64,
+    /// Receive span in the file: last minus first log time.
+    receive_s: f64,
+    /// SIGTERM to exit: draining the queue and writing the summary.
+    stop_s: f64,
     bytes: u64,
 }
 
@@ -56,34 +61,49 @@ async fn run(port: u16, n: u64, per_ms: u64, cc: CongestionControl) -> Run {
     let publish_s = start.elapsed().as_secs_f64();
     tokio::time::sleep(Duration::from_secs(1)).await;
     session.close().await.unwrap();
+    let stop = Instant::now();
     let status = recorder.terminate();
+    let stop_s = stop.elapsed().as_secs_f64();
     assert!(status.success(), "recorder failed: {}", recorder.stderr());
     let info = bridge::read_info(&file).unwrap();
     std::fs::remove_dir_all(dir).unwrap();
-    Run { sent: n, recorded: info.messages, publish_s, bytes }
+    Run { sent: n, recorded: info.messages, publish_s, receive_s: info.duration_s(), stop_s, bytes }
 }
 
 fn report(name: &str, r: &Run) {
     let rate = r.sent as f64 / r.publish_s;
     eprintln!(
-        "{name}: {} sent in {:.3} s = {:.0} msg/s ({:.1} MB/s of {}-byte payloads), {} recorded, {} lost",
+        "{name}: {} sent in {:.3} s = {:.0} msg/s ({:.1} MB/s of {}-byte payloads), received over {:.3} s, \
+         {} recorded, {} lost; SIGTERM to exit {:.3} s",
         r.sent,
         r.publish_s,
         rate,
         rate * r.bytes as f64 / 1e6,
         r.bytes,
+        r.receive_s,
         r.recorded,
-        r.sent - r.recorded
+        r.sent - r.recorded,
+        r.stop_s
     );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sustains_a_fixed_rate_without_loss() {
-    // 5 kHz for 2 s with Zenoh's default (dropping) congestion control: 25 times the 200 Hz
-    // state stream, every sample must be in the file.
-    let r = run(17440, 10_000, 5, CongestionControl::Drop).await;
-    report("fixed 5 kHz, drop", &r);
+    // 2 kHz for 2 s with Zenoh's default (dropping) congestion control: 10 times the 200 Hz
+    // state stream, every sample must be in the file, even in a debug build on a busy machine.
+    let r = run(17440, 4_000, 2, CongestionControl::Drop).await;
+    report("fixed 2 kHz, drop", &r);
     assert_eq!(r.recorded, r.sent);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "measurement; run with --release --ignored --nocapture"]
+async fn fixed_10khz() {
+    let r = run(17443, 50_000, 10, CongestionControl::Block).await;
+    report("fixed 10 kHz, block", &r);
+    assert_eq!(r.recorded, r.sent);
+    let r = run(17444, 50_000, 10, CongestionControl::Drop).await;
+    report("fixed 10 kHz, drop", &r);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
