@@ -464,6 +464,14 @@ async fn sigkilled_recorder_leaves_a_readable_file() {
     for (m, (_, payload)) in py_msgs.iter().zip(&sent) {
         assert_eq!(m["data"].as_str().unwrap(), hex(payload));
     }
+
+    let replayed = replay_into(17421, &file, &["--rate", "0"]).await;
+    assert_eq!(
+        replayed.len() as u64,
+        recovered,
+        "a cut-short file replays up to its last chunk"
+    );
+    assert!(replayed.iter().zip(&sent).all(|((_, d, _), (_, p))| d == p));
     std::fs::remove_dir_all(dir).unwrap();
 }
 
@@ -471,7 +479,16 @@ async fn sigkilled_recorder_leaves_a_readable_file() {
 async fn malformed_payloads_are_recorded_as_is_and_rejected_by_decoding() {
     let dir = tmp_dir("malformed");
     let file = dir.join("malformed.mcap");
-    let mut recorder = start_recorder(&file, 17430, &[]);
+    let mut recorder = start_recorder(
+        &file,
+        17430,
+        &[
+            "--key",
+            "footfall/**",
+            "--key",
+            "footfall/hrp2/map/obstacles",
+        ],
+    );
     let session = peer(None, Some(17430)).await;
     let key = Topic::ObstacleMap.key_expr(DEFAULT_ROBOT);
     let pubs = publishers(&session, &[&key], CongestionControl::Block).await;
@@ -538,5 +555,72 @@ async fn malformed_payloads_are_recorded_as_is_and_rejected_by_decoding() {
         "obstacle_map: polygons[0] is not a convex polygon with non-zero area"
     );
     assert_eq!(errors[7], "ok");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn replay_loops_until_terminated() {
+    let dir = tmp_dir("loop");
+    let file = dir.join("loop.mcap");
+    let key = Topic::Clock.key_expr(DEFAULT_ROBOT);
+    let payloads: Vec<Vec<u8>> = (0..10u64)
+        .map(|i| {
+            encode(&Clock {
+                header: header(i, i as f64 * 0.02),
+                t: i as f64 * 0.02,
+            })
+            .unwrap()
+        })
+        .collect();
+    {
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(
+            std::fs::File::create(&file).unwrap(),
+        ))
+        .unwrap();
+        let schema = w
+            .add_schema("clock", "jsonschema", Topic::Clock.schema_text().as_bytes())
+            .unwrap();
+        let channel = w
+            .add_channel(schema, &key, "json", &Default::default())
+            .unwrap();
+        for (i, p) in payloads.iter().enumerate() {
+            let t = 1_000_000_000 + i as u64 * 20_000_000;
+            let header = mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: i as u32,
+                log_time: t,
+                publish_time: t,
+            };
+            w.write_to_known_channel(&header, p).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let session = peer(Some(17415), None).await;
+    let sub = session.declare_subscriber(key.clone()).await.unwrap();
+    let mut args = vec![
+        "replay".to_string(),
+        file.display().to_string(),
+        "--loop".into(),
+        "--wait".into(),
+        "10".into(),
+    ];
+    args.extend(zenoh_flags(None, Some(17415)));
+    let mut replay = Proc::bridge(&args);
+    let mut got = Vec::new();
+    while got.len() < 25 {
+        let s = tokio::time::timeout(Duration::from_secs(10), sub.recv_async())
+            .await
+            .expect("replay --loop stalled")
+            .unwrap();
+        got.push(s.payload().to_bytes().into_owned());
+    }
+    let status = tokio::task::spawn_blocking(move || replay.terminate())
+        .await
+        .unwrap();
+    assert!(status.success(), "replay did not exit cleanly on SIGTERM");
+    for (i, p) in got.iter().enumerate() {
+        assert_eq!(p, &payloads[i % 10], "message {i} of the looped replay");
+    }
+    session.close().await.unwrap();
     std::fs::remove_dir_all(dir).unwrap();
 }
