@@ -396,9 +396,10 @@ impl DynamicFilter {
         (0..self.last_t.len()).min_by(|&i, &j| (self.last_t[i] - t).abs().total_cmp(&(self.last_t[j] - t).abs()))
     }
 
-    /// IK over the window (pass 1: CoM corrected by `dc`, warm-started from pass 0), then finite
-    /// differences (central at the first sample when the window resumes the last one at
-    /// sample `resume`) and RNEA.
+    /// IK over the window (pass 0 warm-started by extrapolating the two previous samples, pass 1
+    /// with the CoM corrected by `dc` from pass 0's solution), then finite differences (central
+    /// at the first sample too when the window resumes the last one at its sample `resume`) and
+    /// RNEA.
     fn pass(
         &mut self,
         p: usize,
@@ -417,6 +418,13 @@ impl DynamicFilter {
                 } else {
                     let (before, after) = p0.q.split_at_mut(k);
                     after[0].copy_from(&before[k - 1]);
+                    if k >= 2 {
+                        // Linear extrapolation from the two previous solutions.
+                        after[0] *= 2.0;
+                        after[0] -= &before[k - 2];
+                        let norm = after[0].rows(3, 4).norm();
+                        after[0].rows_mut(3, 4).unscale_mut(norm);
+                    }
                 }
                 &mut p0.q[k]
             } else {

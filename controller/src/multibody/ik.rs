@@ -184,10 +184,14 @@ impl WholeBodyIk {
         &self.settings
     }
 
-    /// Solves in place: `q` is the warm start on entry and the solution (or the last iterate) on
-    /// exit. Only the base and the leg joints move.
+    /// Solves in place: `q` is the warm start on entry (leg joints clamped into their limits) and
+    /// the solution (or the last iterate) on exit. Only the base and the leg joints move.
     pub fn solve(&mut self, model: &Model, target: &IkTarget, q: &mut DVector<f64>) -> IkStatus {
         self.update_upper_body(model, q);
+        for &b in self.legs.iter().flatten() {
+            let j = model.bodies[b].joint.as_ref().expect("leg body has a joint");
+            q[6 + b] = q[6 + b].clamp(j.lower, j.upper);
+        }
         let mut clamped: Option<usize> = None;
         let mut residual = f64::INFINITY;
         for it in 0..=self.settings.max_iterations {

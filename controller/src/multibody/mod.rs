@@ -1,4 +1,14 @@
 //! Multi-body model from URDF: kinematics, RNEA, multi-body ZMP, whole-body IK (issue 4).
+//!
+//! - [`Model::from_urdf_str`]: kinematic tree on a free-flyer base (Pinocchio's conventions,
+//!   `q = [p, quat xyzw, joints]`, `v` with the base twist in the base frame); [`hrp2`] has the
+//!   shipped model, its half-sitting and nominal walking posture.
+//! - [`kinematics`]: forward kinematics, CoM, frame and CoM Jacobians (world-aligned).
+//! - [`dynamics`]: floating-base RNEA and the multi-body ZMP on flat ground.
+//! - [`ik`]: walking IK (CoM, flat feet, waist yaw) for any model with two 6-DoF legs.
+//! - [`walk`]: a standalone straight-walk reference for tests.
+//!
+//! All of it is checked against Pinocchio in `controller/tests/multibody_oracle.rs`.
 
 pub mod dynamics;
 pub mod hrp2;
