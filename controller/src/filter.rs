@@ -29,7 +29,8 @@ use crate::multibody::ik::{IkError, IkSettings, IkStatus, IkTarget, LegConfig, W
 use crate::multibody::kinematics::{base_placement, Data};
 use crate::multibody::model::{Model, GRAVITY};
 use crate::multibody::spatial::log3;
-use crate::multibody::{hrp2, zmp_flat_ground};
+use crate::multibody::hrp2::{self, NominalPostureError};
+use crate::multibody::zmp_flat_ground;
 
 /// One 5 ms sample of the pattern generator's output.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,8 +63,8 @@ pub enum FilterError {
     TooShort(usize),
     #[error("initial posture has {got} entries, the model's nq is {nq}")]
     Posture { got: usize, nq: usize },
-    #[error("shipped model has no nominal posture: {0:?}")]
-    Nominal(IkStatus),
+    #[error("no initial posture given and no nominal posture: {0}")]
+    Nominal(#[from] NominalPostureError),
     #[error(transparent)]
     Ik(#[from] IkError),
 }
@@ -282,7 +283,7 @@ impl DynamicFilter {
     pub fn new(model: Model, settings: FilterSettings) -> Result<Self, FilterError> {
         let posture = match &settings.initial_posture {
             Some(q) => q.clone(),
-            None => hrp2::nominal_posture(&model).map_err(FilterError::Nominal)?,
+            None => hrp2::nominal_posture(&model)?,
         };
         if posture.len() != model.nq() {
             return Err(FilterError::Posture { got: posture.len(), nq: model.nq() });

@@ -254,3 +254,15 @@ fn finite_differences_match_analytic_derivatives() {
     println!("finite differences: max error v {worst_v:.2e}, a {worst_a:.2e} (T = 5 ms)");
     assert!(worst_v < 3e-5 && worst_a < 3e-5, "v {worst_v}, a {worst_a}");
 }
+
+#[test]
+fn other_models_need_an_initial_posture() {
+    let urdf = r#"<robot name="r"><link name="base"/><link name="a"/>
+        <joint name="j" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/>
+        <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#;
+    let model = Model::from_urdf_str(urdf).unwrap();
+    assert!(matches!(
+        DynamicFilter::new(model, FilterSettings::default()),
+        Err(FilterError::Nominal(footfall::multibody::hrp2::NominalPostureError::NotShippedModel(_)))
+    ));
+}

@@ -2,9 +2,18 @@
 //! `config/robots/README.md`) and its nominal walking posture.
 
 use nalgebra::DVector;
+use thiserror::Error;
 
 use super::ik::{IkSettings, IkStatus, IkTarget, LegConfig, WholeBodyIk};
 use super::model::Model;
+
+#[derive(Debug, Error, PartialEq)]
+pub enum NominalPostureError {
+    #[error("the model is not the shipped HRP-2 model (joint or frame `{0}` missing)")]
+    NotShippedModel(String),
+    #[error("the IK did not reach the nominal posture: {0:?}")]
+    Ik(IkStatus),
+}
 
 /// URDF text of the shipped model, embedded at build time.
 pub const URDF: &str = include_str!("../../../config/robots/hrp2.urdf");
@@ -42,15 +51,20 @@ pub fn model() -> Model {
 }
 
 /// Half-sitting configuration: the IK's starting guess, with the upper-body posture that walking
-/// keeps.
+/// keeps. Panics if `model` is not the shipped model (see [`try_half_sitting`]).
 pub fn half_sitting(model: &Model) -> DVector<f64> {
+    try_half_sitting(model).expect("the shipped model has the half-sitting joints")
+}
+
+/// [`half_sitting`], or the name of the first joint `model` lacks.
+pub fn try_half_sitting(model: &Model) -> Result<DVector<f64>, NominalPostureError> {
     let mut q = model.neutral();
     q[2] = HALF_SITTING_WAIST_HEIGHT;
     for (name, deg) in HALF_SITTING_DEG {
-        let k = model.joint_index(name).expect("shipped model has the half-sitting joints");
+        let k = model.joint_index(name).ok_or_else(|| NominalPostureError::NotShippedModel(name.into()))?;
         q[7 + k] = deg.to_radians();
     }
-    q
+    Ok(q)
 }
 
 /// IK target of the nominal walking posture: feet flat at `y = +-FEET_DISTANCE / 2`, CoM above
@@ -62,12 +76,13 @@ pub fn nominal_target() -> IkTarget {
 
 /// Nominal walking posture `q_nominal`: the IK solution of [`nominal_target`] from
 /// [`half_sitting`] (knees bent, CoM at 0.814 m, feet 0.2 m apart).
-pub fn nominal_posture(model: &Model) -> Result<DVector<f64>, IkStatus> {
-    let mut ik = WholeBodyIk::new(model, &LegConfig::hrp2(), IkSettings::default())
-        .expect("shipped model has two 6-DoF legs (tested)");
-    let mut q = half_sitting(model);
+pub fn nominal_posture(model: &Model) -> Result<DVector<f64>, NominalPostureError> {
+    let legs = LegConfig::hrp2();
+    let mut ik = WholeBodyIk::new(model, &legs, IkSettings::default())
+        .map_err(|_| NominalPostureError::NotShippedModel(legs.left_foot.clone()))?;
+    let mut q = try_half_sitting(model)?;
     match ik.solve(model, &nominal_target(), &mut q) {
         IkStatus::Converged { .. } => Ok(q),
-        failed => Err(failed),
+        failed => Err(NominalPostureError::Ik(failed)),
     }
 }
