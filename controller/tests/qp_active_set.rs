@@ -659,6 +659,17 @@ fn invalid_input_is_a_numerical_failure() {
     let mut bad = good.clone();
     bad.lb[0] = f64::NAN;
     assert_eq!(solve(&mut s, &bad).status, QpStatus::NumericalFailure);
+    let mut bad = good.clone();
+    bad.xub[1] = f64::NAN;
+    assert_eq!(solve(&mut s, &bad).status, QpStatus::NumericalFailure);
+    let mut bad = good.clone();
+    bad.h[(1, 0)] = f64::NEG_INFINITY;
+    assert_eq!(solve(&mut s, &bad).status, QpStatus::NumericalFailure);
+    // Infinite bounds are data, not failures.
+    let mut inf = good.clone();
+    inf.ub[0] = f64::INFINITY;
+    inf.xlb[0] = f64::NEG_INFINITY;
+    assert_eq!(solve(&mut s, &inf).status, QpStatus::Solved);
     // Singular and indefinite Hessians (with a new version, as the caller must).
     let mut bad = good.clone();
     bad.h = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
@@ -715,6 +726,28 @@ fn hessian_factor_follows_the_version() {
     let mut qp3 = small(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], &[1.0, 2.0, 3.0], &[], &[], &[]);
     qp3.hessian_version = qp.hessian_version;
     assert_close(&solve(&mut s, &qp3).x, &[-1.0, -2.0, -3.0], 1e-14);
+}
+
+#[test]
+fn hessian_cache_finds_earlier_hessians() {
+    // Hessians cycling as the support schedule does, each solve with a new version; more distinct
+    // Hessians than cache slots on the second pass. Every result equals a fresh solver's.
+    let mut rng = Rng(41);
+    let qps: Vec<QpProblem> = (0..20).map(|_| nmpc_qp(&mut rng).0).collect();
+    let mut cached = cold_solver();
+    let mut version = 0;
+    for round in 0..3 {
+        let count = if round == 1 { 20 } else { 6 };
+        for qp in qps.iter().take(count) {
+            let mut qp = qp.clone();
+            version += 1;
+            qp.hessian_version = version;
+            let a = solve(&mut cached, &qp);
+            let b = solve(&mut cold_solver(), &qp);
+            assert_eq!(a.status, QpStatus::Solved);
+            assert_eq!(a.x, b.x);
+        }
+    }
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -2,8 +2,9 @@
 //! (Math. Programming 27, 1983) in its `J = L^-T Q` form: adding a constraint updates `J` and `R`
 //! by one Householder reflection, dropping one by Givens rotations (`O(n^2)` each).
 //!
-//! The Cholesky factor of `H` is cached across solves, keyed on `hessian_version` (and the size and
-//! diagonal of `H`, as a cheap guard). Each solve starts from the equality-constrained minimiser;
+//! Factors of `H` are cached across solves: keyed on `hessian_version` (with the diagonal of `H` as
+//! a cheap guard), and, since the NMPC's Hessian cycles with the support schedule, up to
+//! 16 earlier Hessians are found again by content instead of being refactorised. Each solve starts from the equality-constrained minimiser;
 //! with warm start on, the active inequalities of the previous solve are entered too (a hot
 //! start: that active set is re-solved and inequalities with negative multipliers are dropped), and
 //! a hot start that does not end in `Solved` is repeated cold. Every `Solved` is checked afterwards:
@@ -17,8 +18,8 @@ mod settings;
 
 pub use settings::{ActiveSetSettings, ActiveSetSettingsError};
 
-use super::{data_is_valid, QpProblem, QpSolution, QpSolver, QpStatus};
-use cholesky::HessianFactor;
+use super::{QpProblem, QpSolution, QpSolver, QpStatus};
+use cholesky::HessianCache;
 use dual::{bounds, Engine, Workspace};
 use factor::ActiveFactor;
 
@@ -26,7 +27,7 @@ use factor::ActiveFactor;
 #[derive(Debug)]
 pub struct ActiveSetSolver {
     settings: ActiveSetSettings,
-    hessian: HessianFactor,
+    hessian: HessianCache,
     factor: ActiveFactor,
     ws: Workspace,
     /// Active constraint ids of the last `Solved` problem, and its size.
@@ -47,7 +48,7 @@ impl ActiveSetSolver {
     pub fn new() -> Self {
         Self {
             settings: ActiveSetSettings::default(),
-            hessian: HessianFactor::default(),
+            hessian: HessianCache::default(),
             factor: ActiveFactor::default(),
             ws: Workspace::new(),
             warm: Vec::new(),
@@ -101,6 +102,27 @@ impl ActiveSetSolver {
             && out.z.len() == n
     }
 
+    /// [`data_is_valid`](super::data_is_valid) on contiguous slices (the same test, several times faster): `H`, `g`, `A`
+    /// finite, no bound NaN.
+    fn data_valid(qp: &QpProblem) -> bool {
+        /// `x * 0` is NaN exactly when `x` is not finite; four sums keep the loop vectorisable.
+        fn finite(s: &[f64]) -> bool {
+            let mut acc = [0.0f64; 4];
+            let chunks = s.chunks_exact(4);
+            let tail = chunks.remainder().iter().fold(0.0, |a, v| a + v * 0.0);
+            for c in chunks {
+                for k in 0..4 {
+                    acc[k] += c[k] * 0.0;
+                }
+            }
+            (acc[0] + acc[1] + acc[2] + acc[3] + tail) == 0.0
+        }
+        finite(qp.h.as_slice())
+            && finite(qp.g.as_slice())
+            && finite(qp.a.as_slice())
+            && [&qp.lb, &qp.ub, &qp.xlb, &qp.xub].iter().all(|v| !v.iter().any(|b| b.is_nan()))
+    }
+
     /// A row or bound that no `x` satisfies on its own (`lo > hi`, `lo = +inf` or `hi = -inf`).
     fn trivially_infeasible(qp: &QpProblem) -> bool {
         (0..qp.m() + qp.n()).any(|c| {
@@ -114,7 +136,7 @@ impl ActiveSetSolver {
         let mut engine = Engine::new(qp, &self.settings, &mut self.factor, &mut self.ws);
         let warm = if hot { Some(self.warm.as_slice()) } else { None };
         let mut status =
-            if engine.start(&self.hessian.j0, warm) { engine.run() } else { QpStatus::IterationLimit };
+            if engine.start(self.hessian.j0(), warm) { engine.run() } else { QpStatus::IterationLimit };
         let stationarity = engine.write(out);
         if status == QpStatus::Solved
             && !(engine.finite()
@@ -132,7 +154,7 @@ impl ActiveSetSolver {
         self.last_changes = 0;
         self.last_hot = false;
         out.iterations = 0;
-        if !Self::dims_ok(qp, out) || !data_is_valid(qp) {
+        if !Self::dims_ok(qp, out) || !Self::data_valid(qp) {
             return QpStatus::NumericalFailure;
         }
         let (n, m) = (qp.n(), qp.m());

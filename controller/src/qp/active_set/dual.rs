@@ -76,13 +76,16 @@ impl Workspace {
     /// Norms of the rows of `A` (bounds keep 1).
     pub(crate) fn prepare(&mut self, qp: &QpProblem) {
         let m = self.m;
-        self.norm2[..m].iter_mut().for_each(|v| *v = 0.0);
-        for col in qp.a.column_iter() {
-            for (i, &a) in col.iter().enumerate() {
-                self.norm2[i] += a * a;
+        let norms = &mut self.norm2[..m];
+        norms.iter_mut().for_each(|v| *v = 0.0);
+        if m > 0 {
+            for col in qp.a.as_slice().chunks_exact(m) {
+                for (s, a) in norms.iter_mut().zip(col) {
+                    *s += a * a;
+                }
             }
         }
-        self.norm2[..m].iter_mut().for_each(|v| *v = v.sqrt());
+        norms.iter_mut().for_each(|v| *v = v.sqrt());
     }
 }
 
