@@ -71,3 +71,33 @@ fn nominal_posture_has_com_at_0_814_and_feet_0_2_apart() {
     println!("nominal posture: waist height {:.4} m, knee {:.3} rad, q = {:?}", q[2], knee, q.as_slice());
     assert!(knee > 0.5 && knee < 1.2, "knees bent: {knee}");
 }
+
+mod spatial_properties {
+    use footfall::multibody::spatial::{log3, matrix_to_quat, quat_to_matrix, rot_axis};
+    use nalgebra::Vector3;
+    use proptest::prelude::*;
+
+    fn axis() -> impl Strategy<Value = Vector3<f64>> {
+        (-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0)
+            .prop_filter("non-zero", |(x, y, z)| x * x + y * y + z * z > 1e-2)
+            .prop_map(|(x, y, z)| Vector3::new(x, y, z).normalize())
+    }
+
+    proptest! {
+        /// `log3(exp(theta u)) = theta u` up to and including angles next to pi.
+        #[test]
+        fn log3_inverts_rodrigues(u in axis(), theta in 0.0f64..(std::f64::consts::PI - 1e-9)) {
+            let w = log3(&rot_axis(&u, theta));
+            prop_assert!((w - u * theta).amax() < 1e-9, "{w:?} vs {:?}", u * theta);
+        }
+
+        #[test]
+        fn quaternion_round_trip(u in axis(), theta in -3.14f64..3.14) {
+            let r = rot_axis(&u, theta);
+            let q = matrix_to_quat(&r);
+            prop_assert!(q[3] >= 0.0);
+            prop_assert!(((q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) - 1.0).abs() < 1e-12);
+            prop_assert!((quat_to_matrix(q[0], q[1], q[2], q[3]) - r).amax() < 1e-12);
+        }
+    }
+}
