@@ -13,6 +13,9 @@
 //!   moves from one support to another the inner points are free while the new support is a
 //!   decision variable, and in the hull of both feet once both are on the ground (the transfer rows);
 //!   the period that is executed always has both supports fixed, so its whole CoP curve is guaranteed;
+//! - terminal capture point (optional, on by default): the DCM `c + c'/omega` at the last sample in
+//!   the polygon of its support, so that every plan ends capturable and the next, one sample
+//!   longer, stays feasible (not in the paper; without it a plan can corner the CoM);
 //! - reachability (eq. 14-15): `A_foot(side) R(theta_{j-1}) (f_j - f_{j-1}) <= b_foot(side)`;
 //! - orientation (eq. 16-17): `|theta_j - theta_{j-1}| <= theta_max`;
 //! - obstacles (eq. 18-19): `|f_j - c| >= R + m` for every obstacle and previewed step. Written on the
@@ -161,7 +164,7 @@ impl Formulation {
         let reach_right_support = reach_left_support.mirrored();
         let reach_edges = reach_left_support.edges();
         let cop = 0;
-        let transfer = cop + 3 * n * 4;
+        let transfer = cop + (3 * n + 1) * 4;
         let reach = transfer + 2 * TRANSFER_EDGES;
         let yaw = reach + nf * reach_edges;
         let obstacle = yaw + nf;
@@ -401,14 +404,19 @@ impl Formulation {
             self.upper[r] = f64::INFINITY;
         }
         let mut transfer_used = false;
-        // CoP rows.
-        for i in 0..n {
-            let (s0, s1) = (sched.period_start(i), sched.sample(i));
+        // CoP rows, and the terminal DCM rows as point 3N.
+        let terminal = self.settings.solver.terminal_capture_point;
+        for i in 0..=n {
+            let last = i == n;
+            let (s0, s1) = if last { (sched.sample(n - 1), sched.sample(n - 1)) } else { (sched.period_start(i), sched.sample(i)) };
             let transfer = s0 != s1;
             let fixed = |s: Support| !matches!(s, Support::Step(_));
             let use_transfer = transfer && fixed(s0) && fixed(s1) && !transfer_used && both_feet.is_some();
             transfer_used |= use_transfer;
             for k in 0..3 {
+                if last && k > 0 {
+                    break;
+                }
                 let point = 3 * i + k;
                 let zx = self.preview.cop_points.eval(point, &data.com_x, ux.as_slice());
                 let zy = self.preview.cop_points.eval(point, &data.com_y, uy.as_slice());
@@ -429,7 +437,8 @@ impl Formulation {
                         }
                     }
                 }
-                let support = if inner && transfer { None } else { Some(s1) };
+                let inner = inner && !last;
+                let support = if (inner && transfer) || (last && !terminal) { None } else { Some(s1) };
                 for e in 0..4 {
                     let r = rows.cop + 4 * point + e;
                     self.lower[r] = f64::NEG_INFINITY;
@@ -570,6 +579,41 @@ impl Formulation {
         (0..self.rows.total)
             .map(|r| (self.lower[r] - self.values[r]).max(self.values[r] - self.upper[r]))
             .fold(0.0, f64::max)
+    }
+
+    /// The recovery QP of DESIGN.md 7.6: `qp` with one slack `s >= 0` (cost `rho/2 s^2 + rho s`)
+    /// that relaxes every row except those of the executed period, the transfer and the yaw rows.
+    /// Its first `n` variables are those of `qp`.
+    pub fn soften(&self, data: &IterationData, qp: &QpProblem, soft: &mut QpProblem, rho: f64) {
+        let (n, m) = (qp.n(), qp.m());
+        let k = n;
+        soft.h.fill(0.0);
+        soft.h.view_mut((0, 0), (n, n)).copy_from(&qp.h);
+        soft.h[(k, k)] = rho;
+        soft.g.rows_mut(0, n).copy_from(&qp.g);
+        soft.g[k] = rho;
+        soft.a.view_mut((0, 0), (m, n)).copy_from(&qp.a);
+        soft.lb.copy_from(&qp.lb);
+        soft.ub.copy_from(&qp.ub);
+        soft.xlb.rows_mut(0, n).copy_from(&qp.xlb);
+        soft.xub.rows_mut(0, n).copy_from(&qp.xub);
+        soft.xlb[k] = 0.0;
+        soft.xub[k] = f64::INFINITY;
+        let _ = data;
+        let rows = self.rows;
+        for r in 0..m {
+            let hard = r < rows.cop + 12 || (rows.transfer..rows.reach).contains(&r) || (rows.yaw..rows.obstacle).contains(&r);
+            soft.a[(r, k)] = if hard {
+                0.0
+            } else if qp.ub[r].is_finite() {
+                -1.0
+            } else if qp.lb[r].is_finite() {
+                1.0
+            } else {
+                0.0
+            };
+        }
+        soft.hessian_version = soft.hessian_version.wrapping_add(1).max(1);
     }
 
     /// A fresh QP of this problem's size.

@@ -76,7 +76,8 @@ pub struct Preview {
     pub velocity: LinearMap,
     /// CoP at the samples (Pzs, Pzu).
     pub cop: LinearMap,
-    /// CoP Bézier points of period `i`: rows `3i` (first inner), `3i+1` (second inner), `3i+2` (end = sample `i`).
+    /// CoP Bézier points of period `i`: rows `3i` (first inner), `3i+1` (second inner), `3i+2` (end =
+    /// sample `i`); row `3N` is the DCM at the last sample.
     pub cop_points: LinearMap,
 }
 
@@ -103,7 +104,7 @@ impl Preview {
                 cop.jerk[(i, j)] = ppu - t * hg;
             }
         }
-        let mut cop_points = LinearMap::zeros(3 * n, n);
+        let mut cop_points = LinearMap::zeros(3 * n + 1, n);
         for i in 0..n {
             // State at the start of period i: the current state for i = 0, else sample i - 1.
             let (mut xs, mut vs, mut as_) = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]);
@@ -137,6 +138,14 @@ impl Preview {
             for j in 0..n {
                 cop_points.jerk[(3 * i + 2, j)] = cop.jerk[(i, j)];
             }
+        }
+        // Terminal DCM (capture point) `xi = c + c' / omega`, omega = sqrt(g / h), at the last sample.
+        let omega_inv = hg.sqrt();
+        for c in 0..3 {
+            cop_points.state[(3 * n, c)] = position.state[(n - 1, c)] + omega_inv * velocity.state[(n - 1, c)];
+        }
+        for j in 0..n {
+            cop_points.jerk[(3 * n, j)] = position.jerk[(n - 1, j)] + omega_inv * velocity.jerk[(n - 1, j)];
         }
         Self { n, period, h_over_g: hg, position, velocity, cop, cop_points }
     }

@@ -232,11 +232,14 @@ pub struct SolverSettings {
     pub pin_samples: usize,
     /// Consecutive QP failures after which the reference velocity is set to zero (step in place).
     pub max_consecutive_fallbacks: usize,
+    /// Constrain the capture point at the end of the preview to the last support polygon (not in
+    /// the paper: it keeps the real-time iteration recursively feasible near obstacles).
+    pub terminal_capture_point: bool,
 }
 
 impl Default for SolverSettings {
     fn default() -> Self {
-        Self { backend: Backend::Clarabel, pin_samples: 2, max_consecutive_fallbacks: 3 }
+        Self { backend: Backend::Clarabel, pin_samples: 2, max_consecutive_fallbacks: 3, terminal_capture_point: true }
     }
 }
 

@@ -113,6 +113,9 @@ pub enum FallbackReason {
     QpFailed(QpStatus),
     /// The QP "solved" but its solution was not finite.
     NonFiniteSolution,
+    /// The QP did not solve; the recovery QP with softened rows (DESIGN.md 7.6) did, with this
+    /// largest relaxation (micrometres), and was applied.
+    SoftRecovery { slack_um: u32 },
 }
 
 impl FallbackReason {
@@ -120,6 +123,7 @@ impl FallbackReason {
         match self {
             FallbackReason::QpFailed(s) => format!("qp_{}", s.as_str()),
             FallbackReason::NonFiniteSolution => "non_finite_solution".into(),
+            FallbackReason::SoftRecovery { .. } => "soft_recovery".into(),
         }
     }
 }
@@ -159,10 +163,14 @@ pub struct Counters {
     pub qp_failures: u64,
     pub primary_failures: u64,
     pub safe_mode_iterations: u64,
+    pub soft_recoveries: u64,
     pub rejected_commands: u64,
     pub rejected_obstacles: u64,
 }
 
+/// Penalty of the slack of the recovery QP (quadratic and linear), far above any multiplier of
+/// the hard problem so that the slack is zero whenever the hard rows are feasible.
+const SOFT_PENALTY: f64 = 1e7;
 /// Recovered after this many consecutive successful solves in safe mode.
 const SAFE_MODE_RECOVERY: usize = 8;
 /// Stopping waits for the feet to be side by side, or for this many steps.
@@ -175,6 +183,9 @@ pub struct Wpg {
     layout: Layout,
     qp: QpProblem,
     solution: QpSolution,
+    soft_qp: QpProblem,
+    soft_solution: QpSolution,
+    soft_solver: Box<dyn QpSolver>,
     primary: Box<dyn QpSolver>,
     secondary: Option<Box<dyn QpSolver>>,
     data: IterationData,
@@ -216,9 +227,15 @@ impl Wpg {
         let layout = formulation.layout;
         let qp = formulation.new_qp();
         let solution = QpSolution::new(qp.n(), qp.m());
+        let soft_qp = QpProblem::new(qp.n() + 1, qp.m());
+        let soft_solution = QpSolution::new(qp.n() + 1, qp.m());
         let (primary, secondary): (Box<dyn QpSolver>, Option<Box<dyn QpSolver>>) = match settings.solver.backend {
             Backend::Clarabel => (Box::new(ClarabelSolver::new()), None),
             Backend::ActiveSet => (Box::new(ActiveSetSolver::default()), Some(Box::new(ClarabelSolver::new()))),
+        };
+        let soft_solver: Box<dyn QpSolver> = match settings.solver.backend {
+            Backend::Clarabel => Box::new(ClarabelSolver::new()),
+            Backend::ActiveSet => Box::new(ActiveSetSolver::default()),
         };
         let n = settings.timing.horizon;
         let sps = settings.timing.samples_per_step;
@@ -254,6 +271,9 @@ impl Wpg {
             layout,
             qp,
             solution,
+            soft_qp,
+            soft_solution,
+            soft_solver,
             primary,
             secondary,
             data,
@@ -470,13 +490,9 @@ impl Wpg {
         }
     }
 
-    /// One NMPC iteration: solve, apply the first jerk for one period with the 5 ms output, advance.
-    /// `forces` holds an external force on the CoM (N) for each output sample of the period (may be empty).
-    pub fn step(&mut self, forces: &[[f64; 2]]) -> IterationReport {
-        self.update_mode();
-        self.prepare();
-        self.formulation.build_qp(&self.data, &self.u0, &mut self.qp);
-        let started = Instant::now();
+    /// Solves this iteration's QP into `u`: the primary backend, then the secondary one, then the
+    /// recovery QP with softened rows; if none solves, `u` is the shifted previous plan.
+    fn solve_iteration(&mut self) -> (QpStatus, &'static str, Option<FallbackReason>) {
         let mut status = self.primary.solve(&self.qp, &mut self.solution);
         let mut backend = self.primary.name();
         if status != QpStatus::Solved {
@@ -486,35 +502,58 @@ impl Wpg {
                 backend = sec.name();
             }
         }
-        let solve_us = started.elapsed().as_secs_f64() * 1e6;
-        let mut fallback = None;
-        if status == QpStatus::Solved {
-            if self.solution.x.iter().all(|v| v.is_finite()) {
-                self.u.copy_from(&self.u0);
-                self.u += &self.solution.x;
-            } else {
-                fallback = Some(FallbackReason::NonFiniteSolution);
-            }
-        } else {
-            fallback = Some(FallbackReason::QpFailed(status));
-        }
-        if fallback.is_some() {
+        let finite = self.solution.x.iter().all(|v| v.is_finite());
+        if status == QpStatus::Solved && finite {
             self.u.copy_from(&self.u0);
-            self.counters.fallbacks += 1;
-            self.counters.qp_failures += u64::from(status != QpStatus::Solved);
-            self.consecutive_failures += 1;
-            self.safe_mode_successes = 0;
-            if self.consecutive_failures >= self.settings.solver.max_consecutive_fallbacks {
-                self.safe_mode = true;
-            }
-        } else {
-            self.consecutive_failures = 0;
-            if self.safe_mode {
-                self.safe_mode_successes += 1;
-                if self.safe_mode_successes >= SAFE_MODE_RECOVERY {
-                    self.safe_mode = false;
+            self.u += &self.solution.x;
+            return (status, backend, None);
+        }
+        self.counters.qp_failures += 1;
+        self.formulation.soften(&self.data, &self.qp, &mut self.soft_qp, SOFT_PENALTY);
+        let soft = self.soft_solver.solve(&self.soft_qp, &mut self.soft_solution);
+        let n = self.qp.n();
+        if soft == QpStatus::Solved && self.soft_solution.x.iter().all(|v| v.is_finite()) {
+            self.counters.soft_recoveries += 1;
+            let slack = self.soft_solution.x[n].max(0.0);
+            self.u.copy_from(&self.u0);
+            self.u += &self.soft_solution.x.rows(0, n);
+            self.solution.iterations += self.soft_solution.iterations;
+            return (status, self.soft_solver.name(), Some(FallbackReason::SoftRecovery { slack_um: (slack * 1e6).min(u32::MAX as f64) as u32 }));
+        }
+        self.u.copy_from(&self.u0);
+        let reason = if status == QpStatus::Solved { FallbackReason::NonFiniteSolution } else { FallbackReason::QpFailed(status) };
+        (status, backend, Some(reason))
+    }
+
+    /// One NMPC iteration: solve, apply the first jerk for one period with the 5 ms output, advance.
+    /// `forces` holds an external force on the CoM (N) for each output sample of the period (may be empty).
+    pub fn step(&mut self, forces: &[[f64; 2]]) -> IterationReport {
+        self.update_mode();
+        self.prepare();
+        self.formulation.build_qp(&self.data, &self.u0, &mut self.qp);
+        let started = Instant::now();
+        let (status, backend, fallback) = self.solve_iteration();
+        let solve_us = started.elapsed().as_secs_f64() * 1e6;
+        match fallback {
+            None | Some(FallbackReason::SoftRecovery { .. }) => {
+                self.consecutive_failures = 0;
+                if self.safe_mode {
+                    self.safe_mode_successes += 1;
+                    if self.safe_mode_successes >= SAFE_MODE_RECOVERY {
+                        self.safe_mode = false;
+                    }
                 }
             }
+            Some(_) => {
+                self.consecutive_failures += 1;
+                self.safe_mode_successes = 0;
+                if self.consecutive_failures >= self.settings.solver.max_consecutive_fallbacks {
+                    self.safe_mode = true;
+                }
+            }
+        }
+        if fallback.is_some() {
+            self.counters.fallbacks += 1;
         }
         if self.safe_mode {
             self.counters.safe_mode_iterations += 1;

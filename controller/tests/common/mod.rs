@@ -35,16 +35,26 @@ pub fn scenario_names() -> Vec<String> {
     v
 }
 
-/// Runs of the shipped scenarios with the shipped settings, computed once per test binary.
+/// Runs of every shipped scenario with the shipped settings, computed once per test binary
+/// (two at a time: CI has two cores).
 pub fn shipped_run(name: &str) -> &'static RunRecord {
-    static RUNS: OnceLock<std::sync::Mutex<Vec<(String, &'static RunRecord)>>> = OnceLock::new();
-    let runs = RUNS.get_or_init(Default::default);
-    if let Some((_, r)) = runs.lock().unwrap().iter().find(|(n, _)| n == name) {
-        return r;
-    }
-    let rec: &'static RunRecord = Box::leak(Box::new(run(&settings(), &scenario(name), |_, _| {}).unwrap()));
-    runs.lock().unwrap().push((name.to_string(), rec));
-    rec
+    static RUNS: OnceLock<Vec<(String, RunRecord)>> = OnceLock::new();
+    let runs = RUNS.get_or_init(|| {
+        let names = scenario_names();
+        let mut out = Vec::new();
+        for pair in names.chunks(2) {
+            let done: Vec<(String, RunRecord)> = std::thread::scope(|s| {
+                let handles: Vec<_> = pair
+                    .iter()
+                    .map(|n| s.spawn(move || (n.clone(), run(&settings(), &scenario(n), |_, _| {}).unwrap())))
+                    .collect();
+                handles.into_iter().map(|h| h.join().unwrap()).collect()
+            });
+            out.extend(done);
+        }
+        out
+    });
+    &runs.iter().find(|(n, _)| n == name).unwrap_or_else(|| panic!("no scenario {name}")).1
 }
 
 /// World-frame corners of a foot's CoP box.
