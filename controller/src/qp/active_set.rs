@@ -170,7 +170,7 @@ impl ActiveSetSolver {
             self.warm = Vec::with_capacity(n);
             self.warm_dims = (n, m);
         }
-        self.ws.prepare(qp);
+        self.ws.prepare();
         let hot = self.settings.warm_start && !self.warm.is_empty();
         let mut status = QpStatus::NumericalFailure;
         if hot {

@@ -33,7 +33,8 @@ pub(crate) struct Workspace {
     w: Vec<f64>,
     normal: Vec<f64>,
     rhs: Vec<f64>,
-    /// Per constraint: 2-norm of its normal (ranks violations as distances).
+    /// Per constraint: 2-norm of its normal (ranks violations as distances), computed when first
+    /// needed in a solve (negative until then).
     norm2: Vec<f64>,
     active: Vec<bool>,
     /// Sides found violated only within rounding of `a'x` and dependent on the active set.
@@ -73,19 +74,9 @@ impl Workspace {
         }
     }
 
-    /// Norms of the rows of `A` (bounds keep 1).
-    pub(crate) fn prepare(&mut self, qp: &QpProblem) {
-        let m = self.m;
-        let norms = &mut self.norm2[..m];
-        norms.iter_mut().for_each(|v| *v = 0.0);
-        if m > 0 {
-            for col in qp.a.as_slice().chunks_exact(m) {
-                for (s, a) in norms.iter_mut().zip(col) {
-                    *s += a * a;
-                }
-            }
-        }
-        norms.iter_mut().for_each(|v| *v = v.sqrt());
+    /// Forgets the row norms of the previous problem (bounds keep 1).
+    pub(crate) fn prepare(&mut self) {
+        self.norm2[..self.m].iter_mut().for_each(|v| *v = -1.0);
     }
 }
 
@@ -314,8 +305,17 @@ impl<'a> Engine<'a> {
         self.settings.feasibility_tol * (1.0 + b.abs().max(s))
     }
 
+    /// `|a_c|`, cached for the solve.
+    fn norm(&mut self, c: usize) -> f64 {
+        if self.ws.norm2[c] < 0.0 {
+            let a = &self.qp.a;
+            self.ws.norm2[c] = (0..self.ws.n).map(|j| a[(c, j)] * a[(c, j)]).sum::<f64>().sqrt();
+        }
+        self.ws.norm2[c].max(f64::MIN_POSITIVE)
+    }
+
     /// The inactive side violated the most (distance in `x`), with its (negative) slack.
-    fn most_violated(&self) -> Option<(usize, f64)> {
+    fn most_violated(&mut self) -> Option<(usize, f64)> {
         let mut best = None;
         let mut best_score = 0.0;
         for c in 0..self.count() {
@@ -324,15 +324,13 @@ impl<'a> Engine<'a> {
             }
             let (lo, hi) = bounds(self.qp, c);
             let val = self.value(c);
-            let norm = self.ws.norm2[c].max(f64::MIN_POSITIVE);
             for (id, viol, b) in [(2 * c, lo - val, lo), (2 * c + 1, val - hi, hi)] {
-                if b.is_finite()
-                    && viol > self.threshold(b, 0.0)
-                    && viol / norm > best_score
-                    && !self.ws.ignored[id]
-                {
-                    best_score = viol / norm;
-                    best = Some((id, -viol));
+                if b.is_finite() && viol > self.threshold(b, 0.0) && !self.ws.ignored[id] {
+                    let score = viol / self.norm(c);
+                    if score > best_score {
+                        best_score = score;
+                        best = Some((id, -viol));
+                    }
                 }
             }
         }
@@ -470,7 +468,17 @@ impl<'a> Engine<'a> {
         }
         let qp = self.qp;
         self.ws.hx.gemv(1.0, &qp.h, &self.ws.x, 0.0);
-        self.ws.aty.gemv_tr(1.0, &qp.a, &out.y, 0.0);
+        // A'y over the active rows (y is zero elsewhere).
+        self.ws.aty.fill(0.0);
+        for &id in &self.f.ids {
+            let c = id / 2;
+            if c < m {
+                let yc = out.y[c];
+                for (j, v) in self.ws.aty.iter_mut().enumerate() {
+                    *v += yc * qp.a[(c, j)];
+                }
+            }
+        }
         out.objective = 0.5 * self.ws.x.dot(&self.ws.hx) + qp.g.dot(&self.ws.x);
         let mut res: f64 = 0.0;
         let mut scale: f64 = 0.0;
