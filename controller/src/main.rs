@@ -1,6 +1,8 @@
 //! `controller`: the Footfall walking pattern generator's command line.
 
 mod cli;
+#[cfg(feature = "node")]
+mod node;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use footfall::settings::Backend;
@@ -48,6 +50,9 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Run the controller node on Zenoh (velocity commands, goals, obstacle maps in; state, footstep plans, diagnostics out).
+    #[cfg(feature = "node")]
+    Run(node::RunArgs),
 }
 
 fn main() -> ExitCode {
@@ -61,6 +66,8 @@ fn main() -> ExitCode {
             println!("wrote {}", out.display());
             Ok::<(), String>(())
         })(),
+        #[cfg(feature = "node")]
+        Command::Run(args) => node::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
