@@ -54,6 +54,8 @@ struct Run {
     receive_s: f64,
     /// SIGTERM to exit: draining the queue and writing the summary.
     stop_s: f64,
+    /// CPU time (user + system) the recorder process used, from /proc.
+    cpu_s: f64,
     bytes: u64,
 }
 
@@ -81,6 +83,7 @@ async fn run(port: u16, n: u64, per_ms: u64, cc: CongestionControl) -> Run {
     let publish_s = start.elapsed().as_secs_f64();
     tokio::time::sleep(Duration::from_secs(1)).await;
     session.close().await.unwrap();
+    let cpu_s = cpu_seconds(recorder.0.id());
     let stop = Instant::now();
     let status = recorder.terminate();
     let stop_s = stop.elapsed().as_secs_f64();
@@ -93,15 +96,33 @@ async fn run(port: u16, n: u64, per_ms: u64, cc: CongestionControl) -> Run {
         publish_s,
         receive_s: info.duration_s(),
         stop_s,
+        cpu_s,
         bytes,
     }
+}
+
+/// User plus system CPU seconds of process `pid` (Linux; clock ticks of 10 ms).
+fn cpu_seconds(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    let fields: Vec<&str> = stat
+        .rsplit_once(')')
+        .map_or("", |(_, rest)| rest)
+        .split_whitespace()
+        .collect();
+    let ticks = |i: usize| {
+        fields
+            .get(i)
+            .and_then(|f| f.parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
+    (ticks(11) + ticks(12)) / 100.0
 }
 
 fn report(name: &str, r: &Run) {
     let rate = r.sent as f64 / r.publish_s;
     eprintln!(
         "{name}: {} sent in {:.3} s = {:.0} msg/s ({:.1} MB/s of {}-byte payloads), received over {:.3} s, \
-         {} recorded, {} lost; SIGTERM to exit {:.3} s",
+         {} recorded, {} lost; SIGTERM to exit {:.3} s; recorder CPU {:.2} s",
         r.sent,
         r.publish_s,
         rate,
@@ -110,7 +131,8 @@ fn report(name: &str, r: &Run) {
         r.receive_s,
         r.recorded,
         r.sent - r.recorded,
-        r.stop_s
+        r.stop_s,
+        r.cpu_s
     );
 }
 
@@ -120,6 +142,15 @@ async fn sustains_a_fixed_rate_without_loss() {
     // state stream, every sample must be in the file, even in a debug build on a busy machine.
     let r = run(17440, 4_000, 2, CongestionControl::Drop).await;
     report("fixed 2 kHz, drop", &r);
+    assert_eq!(r.recorded, r.sent);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "measurement; run with --release --ignored --nocapture"]
+async fn footfall_rate_cpu() {
+    // About the whole Footfall stream: 200 Hz state + 200 Hz clock + 3 x 10 Hz, rounded up.
+    let r = run(17445, 5_000, 1, CongestionControl::Drop).await;
+    report("fixed 1 kHz for 5 s, drop", &r);
     assert_eq!(r.recorded, r.sent);
 }
 

@@ -28,7 +28,7 @@ impl Mode {
 /// Command-line arguments that configure the Zenoh session and the robot namespace.
 ///
 /// A config file, if given, is loaded first; the other flags override it. Endpoint flags are
-/// repeated (`--connect A --connect B`).
+/// repeated (`--connect A --connect B`) or comma-separated (`--connect A,B`).
 #[derive(Debug, Clone, PartialEq, Eq, clap::Args)]
 pub struct ZenohArgs {
     /// Zenoh configuration file (JSON5).
@@ -37,11 +37,11 @@ pub struct ZenohArgs {
     /// Session mode.
     #[arg(short, long, value_enum)]
     pub mode: Option<Mode>,
-    /// Endpoint to connect to, e.g. `tcp/127.0.0.1:7447` (repeatable).
-    #[arg(short = 'e', long, value_name = "ENDPOINT")]
+    /// Endpoint to connect to, e.g. `tcp/127.0.0.1:7447` (repeatable or comma-separated).
+    #[arg(short = 'e', long, value_name = "ENDPOINT", value_delimiter = ',')]
     pub connect: Vec<String>,
-    /// Endpoint to listen on, e.g. `tcp/0.0.0.0:7447` (repeatable).
-    #[arg(short, long, value_name = "ENDPOINT")]
+    /// Endpoint to listen on, e.g. `tcp/0.0.0.0:7447` (repeatable or comma-separated).
+    #[arg(short, long, value_name = "ENDPOINT", value_delimiter = ',')]
     pub listen: Vec<String>,
     /// Disable multicast scouting (peer discovery on the LAN).
     #[arg(long)]
@@ -253,6 +253,10 @@ mod tests {
             "talos",
         ]);
         assert_eq!(cli.zenoh.connect.len(), 2);
+        let listen = Cli::parse_from(["node", "-l", "tcp/127.0.0.1:1,tcp/127.0.0.1:2"])
+            .zenoh
+            .listen;
+        assert_eq!(listen, ["tcp/127.0.0.1:1", "tcp/127.0.0.1:2"]);
         assert_eq!(cli.zenoh.key(Topic::State), "footfall/talos/state");
         let config = cli.zenoh.to_config().unwrap();
         assert_eq!(config.get_json("mode").unwrap(), "\"peer\"");
