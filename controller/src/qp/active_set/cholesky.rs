@@ -39,7 +39,16 @@ pub(crate) struct HessianCache {
 
 /// A deterministic weighted sum of the entries: equal matrices have equal fingerprints.
 fn fingerprint(h: &[f64]) -> f64 {
-    h.iter().enumerate().map(|(k, v)| v * (1.0 + (k % 13) as f64 * 0.0625)).sum()
+    const W: [f64; 4] = [1.0, 1.25, 1.5, 1.75];
+    let chunks = h.chunks_exact(4);
+    let tail: f64 = chunks.remainder().iter().sum();
+    let mut acc = [0.0; 4];
+    for c in chunks {
+        for k in 0..4 {
+            acc[k] += W[k] * c[k];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
 }
 
 impl HessianCache {

@@ -316,21 +316,34 @@ impl<'a> Engine<'a> {
 
     /// The inactive side violated the most (distance in `x`), with its (negative) slack.
     fn most_violated(&mut self) -> Option<(usize, f64)> {
+        let (m, tol) = (self.ws.m, self.settings.feasibility_tol);
         let mut best = None;
         let mut best_score = 0.0;
-        for c in 0..self.count() {
+        let sides = |lo: f64, hi: f64, val: f64| [(0, lo - val, lo), (1, val - hi, hi)];
+        for c in 0..m {
             if self.ws.active[c] {
                 continue;
             }
-            let (lo, hi) = bounds(self.qp, c);
-            let val = self.value(c);
-            for (id, viol, b) in [(2 * c, lo - val, lo), (2 * c + 1, val - hi, hi)] {
-                if b.is_finite() && viol > self.threshold(b, 0.0) && !self.ws.ignored[id] {
+            for (side, viol, b) in sides(self.qp.lb[c], self.qp.ub[c], self.ws.ax[c]) {
+                // `viol > tol (1 + |b|)` is false for infinite `b` (and `viol = -inf`).
+                if viol > tol * (1.0 + b.abs()) && !self.ws.ignored[2 * c + side] {
                     let score = viol / self.norm(c);
                     if score > best_score {
                         best_score = score;
-                        best = Some((id, -viol));
+                        best = Some((2 * c + side, -viol));
                     }
+                }
+            }
+        }
+        for j in 0..self.ws.n {
+            let c = m + j;
+            if self.ws.active[c] {
+                continue;
+            }
+            for (side, viol, b) in sides(self.qp.xlb[j], self.qp.xub[j], self.ws.x[j]) {
+                if viol > tol * (1.0 + b.abs()) && viol > best_score && !self.ws.ignored[2 * c + side] {
+                    best_score = viol;
+                    best = Some((2 * c + side, -viol));
                 }
             }
         }
