@@ -284,7 +284,8 @@ impl Formulation {
             h.fill(0.0);
             // Jerk block: alpha M'M + beta Pzu'Pzu + gamma I (same on both axes).
             let pzu = &self.preview.cop.jerk;
-            self.jerk_block.gemm_tr(g.alpha, &self.velocity_matrix, &self.velocity_matrix, 0.0);
+            let vm = if sched.all_double() { &self.preview.velocity.jerk } else { &self.velocity_matrix };
+            self.jerk_block.gemm_tr(g.alpha, vm, vm, 0.0);
             self.jerk_block.gemm_tr(g.beta, pzu, pzu, 1.0);
             for i in 0..n {
                 self.jerk_block[(i, i)] += g.gamma;
@@ -325,6 +326,14 @@ impl Formulation {
         }
         let p = &mut self.cost_gradient;
         p.fill(0.0);
+        // Standing and stopping track the instantaneous velocity (zero): a mean over a window that
+        // reaches into the past would pull the CoM back to where it was.
+        let mean = g.velocity_tracking == VelocityTracking::MeanOverStep && !sched.all_double();
+        let (vm, vs) = if sched.all_double() {
+            (&self.preview.velocity.jerk, &self.preview.velocity.state)
+        } else {
+            (&self.velocity_matrix, &self.velocity_state)
+        };
         let window = self.settings.velocity_window();
         let tw = window as f64 * self.settings.timing.sample_period;
         let ts = self.settings.timing.step_period();
@@ -332,8 +341,8 @@ impl Formulation {
             let (c, jo, fo) = if axis == 0 { (&data.com_x, l.jerk_x(0), l.step_x(0)) } else { (&data.com_y, l.jerk_y(0), l.step_y(0)) };
             // Velocity residual constant: M_s c^ (- past position / T_step) - vref.
             for i in 0..n {
-                let mut r = self.velocity_state[(i, 0)] * c[0] + self.velocity_state[(i, 1)] * c[1] + self.velocity_state[(i, 2)] * c[2];
-                if g.velocity_tracking == VelocityTracking::MeanOverStep && i < window {
+                let mut r = vs[(i, 0)] * c[0] + vs[(i, 1)] * c[1] + vs[(i, 2)] * c[2];
+                if mean && i < window {
                     r -= data.past_com[i][axis] / tw;
                 }
                 self.work_n[i] = r - data.velocity_ref[i][axis];
@@ -341,7 +350,7 @@ impl Formulation {
             for a in 0..n {
                 let mut s = 0.0;
                 for i in 0..n {
-                    s += self.velocity_matrix[(i, a)] * self.work_n[i];
+                    s += vm[(i, a)] * self.work_n[i];
                 }
                 p[jo + a] += g.alpha * s;
             }

@@ -349,14 +349,16 @@ impl Wpg {
         &self.output
     }
 
-    /// Previewed steps of the current plan with their side and touchdown time.
+    /// Previewed steps of the current plan (shifted to the next iteration) with their side and
+    /// touchdown time.
     pub fn planned_steps(&self) -> impl Iterator<Item = (Side, Pose2, f64)> + '_ {
-        let sched = &self.data.schedule;
         let period = self.settings.timing.sample_period;
-        let walking = !sched.all_double();
+        let sps = self.settings.timing.samples_per_step;
+        let walking = matches!(self.mode, Mode::Walking | Mode::Starting);
+        let first = self.double_support + self.remaining;
         (0..self.layout.nf).filter(move |_| walking).map(move |j| {
-            let land = (sched.double_support + sched.remaining + j * sched.samples_per_step) as f64 * period;
-            (self.data.step_side(j), self.layout.step(&self.u, j), self.t + land)
+            let land = (first + j * sps) as f64 * period;
+            (self.data.step_side(j), self.layout.step(&self.u0, j), self.t + land)
         })
     }
 
@@ -710,9 +712,12 @@ impl Wpg {
                     self.steps_since_stop_request += 1;
                     let rel = from.to_local([pose.x, pose.y]);
                     let d = self.settings.robot.feet_distance;
-                    let side_by_side = rel[0].abs() < 0.03 && (rel[1].abs() - d).abs() < 0.03 && (pose.yaw - from.yaw).abs() < 0.05;
-                    let slow = self.com_x[1].hypot(self.com_y[1]) < 0.1;
-                    if (side_by_side && slow && self.steps_since_stop_request >= 2) || self.steps_since_stop_request >= STOP_MAX_STEPS {
+                    let side_by_side = rel[0].abs() < 0.06 && (rel[1].abs() - d).abs() < 0.05 && (pose.yaw - from.yaw).abs() < 0.05;
+                    // Slow on average over the velocity window (the sway at touchdown is not motion).
+                    let past = &self.data.past_com;
+                    let window = past.len() as f64 * self.settings.timing.sample_period;
+                    let slow = (past[past.len() - 1][0] - past[0][0]).hypot(past[past.len() - 1][1] - past[0][1]) / window < 0.05;
+                    if (side_by_side && slow && self.steps_since_stop_request >= 1) || self.steps_since_stop_request >= STOP_MAX_STEPS {
                         self.mode = Mode::Stopping;
                         self.double_support = self.settings.timing.horizon;
                     }

@@ -6,7 +6,7 @@
 //! tight-tolerance Clarabel reference (module `reference`).
 
 use footfall::qp::active_set::{ActiveSetSettings, ActiveSetSolver};
-use footfall::qp::kkt::{kkt_residuals, KktResiduals};
+use footfall::qp::kkt::{agreement, kkt_residuals, KktResiduals};
 use footfall::qp::{ClarabelSolver, QpProblem, QpSolution, QpSolver, QpStatus};
 use nalgebra::{DMatrix, DVector};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -193,11 +193,23 @@ fn nmpc_qp(rng: &mut Rng) -> (QpProblem, DVector<f64>) {
     let (ix, ifx, iy, ify, ith) = (0, N, N + 2, 2 * N + 2, 2 * N + 4);
     let n = 2 * N + 6;
     let n_rem = 1 + rng.below(8);
-    let step_of = |i: usize| if i < n_rem { None } else if i < n_rem + 8 { Some(0) } else { Some(1) };
+    let step_of = |i: usize| {
+        if i < n_rem {
+            None
+        } else if i < n_rem + 8 {
+            Some(0)
+        } else {
+            Some(1)
+        }
+    };
     let pvu = DMatrix::from_fn(N, N, |i, j| if j <= i { (2.0 * (i - j) as f64 + 1.0) * t * t / 2.0 } else { 0.0 });
     let pzu = DMatrix::from_fn(N, N, |i, j| {
         let d = (i - j.min(i)) as f64;
-        if j <= i { (3.0 * d * d + 3.0 * d + 1.0) * t.powi(3) / 6.0 - t * h / grav } else { 0.0 }
+        if j <= i {
+            (3.0 * d * d + 3.0 * d + 1.0) * t.powi(3) / 6.0 - t * h / grav
+        } else {
+            0.0
+        }
     });
     let v = DMatrix::from_fn(N, 2, |i, j| if step_of(i) == Some(j) { 1.0 } else { 0.0 });
     let qxx = pvu.transpose() * &pvu * alpha + pzu.transpose() * &pzu * beta + DMatrix::identity(N, N) * gamma;
@@ -415,7 +427,13 @@ fn rel_objective(a: f64, b: f64) -> f64 {
 ///   which fails for our `x` if it is not the optimum and the reference's is;
 /// - the status and objective (`1e-6`) agree with `ClarabelSolver`'s, or it is wrong: then the
 ///   reference agrees with us (and the disagreement is counted).
-fn cross_check(ours: &mut ActiveSetSolver, clarabel: &mut ClarabelSolver, qp: &QpProblem, worst: &mut Worst, tag: &str) {
+fn cross_check(
+    ours: &mut ActiveSetSolver,
+    clarabel: &mut ClarabelSolver,
+    qp: &QpProblem,
+    worst: &mut Worst,
+    tag: &str,
+) {
     let a = solve(ours, qp);
     let b = solve(clarabel, qp);
     let r = reference::solve(qp);
@@ -444,23 +462,13 @@ fn cross_check(ours: &mut ActiveSetSolver, clarabel: &mut ClarabelSolver, qp: &Q
                 worst.x_clarabel = worst.x_clarabel.max(rel_diff(&a.x, &b.x));
             }
             if let reference::Outcome::Solved(xr) = &r {
-                let fr = qp.objective(xr);
-                let df = rel_objective(a.objective, fr);
-                assert!(df <= 1e-6, "{tag}: objective differs from the reference's by {df:e}");
-                worst.objective_reference = worst.objective_reference.max(df);
-                let dx = rel_diff(&a.x, xr);
-                if dx <= 1e-6 {
-                    worst.x_reference = worst.x_reference.max(dx);
+                let agree = agreement(qp, &a, xr);
+                assert!(agree.objective <= 1e-6, "{tag}: objective differs from the reference's by {:e}", agree.objective);
+                worst.objective_reference = worst.objective_reference.max(agree.objective);
+                if agree.x <= 1e-6 {
+                    worst.x_reference = worst.x_reference.max(agree.x);
                 } else {
-                    let e = xr - &a.x;
-                    let gap = fr - a.objective;
-                    let curvature = 0.5 * e.dot(&(&qp.h * &e));
-                    let w1 = a.y.lp_norm(1) + a.z.lp_norm(1);
-                    let slack = 1e-12 * (1.0 + a.objective.abs()) + w1 * qp.max_violation(xr);
-                    assert!(
-                        curvature <= gap * (1.0 + 1e-3) + slack,
-                        "{tag}: x differs from the reference by {dx:e}, not explained (gap {gap:e}, curvature {curvature:e})"
-                    );
+                    assert!(agree.explained_by_reference_gap, "{tag}: x differs from the reference by {:e}, not explained", agree.x);
                     worst.x_explained += 1;
                 }
             }
@@ -856,22 +864,31 @@ fn solve_does_not_allocate_after_the_first_call() {
     assert!(n <= 8, "{n} allocations in {} solves", seq.len());
     let mut qp = seq[5].clone();
     qp.hessian_version = 99;
-    assert_eq!(allocations_in(|| { s.solve(&qp, &mut sol); }), 0);
-    assert_eq!(allocations_in(|| { s.solve(&seq[6], &mut sol); }), 0);
+    assert_eq!(
+        allocations_in(|| {
+            s.solve(&qp, &mut sol);
+        }),
+        0
+    );
+    assert_eq!(
+        allocations_in(|| {
+            s.solve(&seq[6], &mut sol);
+        }),
+        0
+    );
     s.reset();
-    assert_eq!(allocations_in(|| { s.solve(&seq[7], &mut sol); }), 0);
+    assert_eq!(
+        allocations_in(|| {
+            s.solve(&seq[7], &mut sol);
+        }),
+        0
+    );
     assert_eq!(sol.status, QpStatus::Solved);
 }
 
 #[test]
 fn kkt_residuals_detect_wrong_solutions() {
-    let qp = small(
-        &[2.0, 0.0, 0.0, 2.0],
-        &[-2.0, -2.0],
-        &[&[1.0, 1.0], &[1.0, -1.0]],
-        &[-INF, -INF],
-        &[1.0, INF],
-    );
+    let qp = small(&[2.0, 0.0, 0.0, 2.0], &[-2.0, -2.0], &[&[1.0, 1.0], &[1.0, -1.0]], &[-INF, -INF], &[1.0, INF]);
     let good = solve(&mut ActiveSetSolver::new(), &qp);
     assert!(kkt_residuals(&qp, &good).max() < 1e-14);
     let mut bad = good.clone();

@@ -7,7 +7,8 @@ use footfall::scenario::{run, RunRecord, Scenario};
 use footfall::settings::WpgSettings;
 use footfall::wpg::{OutputSample, SupportLabel};
 use std::path::PathBuf;
-use std::sync::OnceLock;
+use std::collections::HashMap;
+use std::sync::{Mutex, OnceLock};
 
 pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
@@ -35,26 +36,11 @@ pub fn scenario_names() -> Vec<String> {
     v
 }
 
-/// Runs of every shipped scenario with the shipped settings, computed once per test binary
-/// (two at a time: CI has two cores).
+/// The run of a shipped scenario with the shipped settings, computed once per test binary.
 pub fn shipped_run(name: &str) -> &'static RunRecord {
-    static RUNS: OnceLock<Vec<(String, RunRecord)>> = OnceLock::new();
-    let runs = RUNS.get_or_init(|| {
-        let names = scenario_names();
-        let mut out = Vec::new();
-        for pair in names.chunks(2) {
-            let done: Vec<(String, RunRecord)> = std::thread::scope(|s| {
-                let handles: Vec<_> = pair
-                    .iter()
-                    .map(|n| s.spawn(move || (n.clone(), run(&settings(), &scenario(n), |_, _| {}).unwrap())))
-                    .collect();
-                handles.into_iter().map(|h| h.join().unwrap()).collect()
-            });
-            out.extend(done);
-        }
-        out
-    });
-    &runs.iter().find(|(n, _)| n == name).unwrap_or_else(|| panic!("no scenario {name}")).1
+    static RUNS: OnceLock<Mutex<HashMap<String, &'static OnceLock<RunRecord>>>> = OnceLock::new();
+    let cell: &'static OnceLock<RunRecord> = *RUNS.get_or_init(Default::default).lock().unwrap().entry(name.to_string()).or_insert_with(|| Box::leak(Box::new(OnceLock::new())));
+    cell.get_or_init(|| run(&settings(), &scenario(name), |_, _| {}).unwrap())
 }
 
 /// World-frame corners of a foot's CoP box.
