@@ -1,12 +1,233 @@
 //! `controller run`: the Zenoh controller node, a thin shell around [`footfall::wpg::Wpg`].
+//!
+//! - [`inputs`]: callbacks decode, check and store the newest message of each topic;
+//! - [`control`]: one NMPC iteration (command source, obstacle set, step);
+//! - [`pursuit`]: goal and waypoint pursuit law;
+//! - [`clock`]: real-time or lockstep pacing;
+//! - [`publish`]: message mapping and the publisher thread.
+//!
+//! Threads: Zenoh's (callbacks only store), the control loop (this function's thread), the
+//! publisher (the only one calling `put`), and a signal watcher.
+
+mod clock;
+mod control;
+mod inputs;
+mod publish;
+mod pursuit;
+
+use footfall::wpg::{InitialState, Wpg};
+use footfall_link::Topic;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use zenoh::sample::Sample;
+use zenoh::Wait;
+
+use clock::Pacer;
+use control::{ControlSettings, Controller};
+use inputs::Inputs;
+use publish::{NodeCounters, Outbox, SolveTimes};
+use pursuit::Gains;
 
 /// Arguments of `controller run`.
 #[derive(clap::Args, Debug)]
 pub struct RunArgs {
     #[command(flatten)]
     pub zenoh: footfall_link::ZenohArgs,
+    /// Walking pattern generator settings.
+    #[arg(long, value_name = "FILE", default_value = "config/hrp2.toml")]
+    pub config: PathBuf,
+    /// Run one NMPC iteration per message on `clock` instead of in real time.
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Without velocity command, waypoints or goal for this long, command zero (stop).
+    #[arg(long, value_name = "SECONDS", default_value_t = 1.0)]
+    pub command_timeout: f64,
+    /// Stop after this much simulated time.
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Initial stance: feet side by side around (X, Y), facing YAW.
+    #[arg(long, num_args = 3, value_names = ["X", "Y", "YAW"], allow_negative_numbers = true, default_values_t = [0.0, 0.0, 0.0])]
+    pub start: Vec<f64>,
+    /// Time budget of one NMPC iteration (inputs, solve, outputs); longer is a deadline miss.
+    #[arg(long, value_name = "MS", default_value_t = 5.0)]
+    pub budget_ms: f64,
+    /// Obstacles whose edge is within this distance of the robot are given to the NMPC (m).
+    #[arg(long, value_name = "METRES", default_value_t = 3.0)]
+    pub obstacle_reach: f64,
+    /// Goal reached within this distance (m).
+    #[arg(long, value_name = "METRES", default_value_t = 0.1)]
+    pub goal_tolerance: f64,
+    /// Goal reached within this heading error (rad).
+    #[arg(long, value_name = "RAD", default_value_t = 0.1)]
+    pub yaw_tolerance: f64,
 }
 
-pub fn run(_args: RunArgs) -> Result<(), String> {
-    Err("the controller node is not built yet".into())
+fn positive(name: &str, v: f64) -> Result<f64, String> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("--{name} must be a positive number, got {v}"))
+    }
+}
+
+/// Raises `stop` on SIGINT or SIGTERM.
+fn watch_signals(stop: Arc<AtomicBool>) -> Result<(), String> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| format!("cannot build the signal runtime: {e}"))?;
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    std::thread::Builder::new()
+        .name("signals".into())
+        .spawn(move || {
+            rt.block_on(async move {
+                use tokio::signal::unix::{signal, SignalKind};
+                let handlers = signal(SignalKind::interrupt()).and_then(|i| Ok((i, signal(SignalKind::terminate())?)));
+                let (mut int, mut term) = match handlers {
+                    Ok(h) => {
+                        let _ = ready_tx.send(Ok(()));
+                        h
+                    }
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(e.to_string()));
+                        return;
+                    }
+                };
+                tokio::select! {
+                    _ = int.recv() => {}
+                    _ = term.recv() => {}
+                }
+                stop.store(true, Ordering::Relaxed);
+            })
+        })
+        .map_err(|e| format!("cannot start the signal thread: {e}"))?;
+    ready_rx.recv().map_err(|e| e.to_string())?.map_err(|e| format!("cannot install signal handlers: {e}"))
+}
+
+pub fn run(args: RunArgs) -> Result<(), String> {
+    let command_timeout = positive("command-timeout", args.command_timeout)?;
+    let budget = Duration::from_secs_f64(positive("budget-ms", args.budget_ms)? / 1e3);
+    let obstacle_reach = positive("obstacle-reach", args.obstacle_reach)?;
+    let gains = Gains {
+        position_tolerance: positive("goal-tolerance", args.goal_tolerance)?,
+        yaw_tolerance: positive("yaw-tolerance", args.yaw_tolerance)?,
+        ..Gains::default()
+    };
+    if let Some(d) = args.duration {
+        positive("duration", d)?;
+    }
+    let [x, y, yaw] = [args.start[0], args.start[1], args.start[2]];
+    if ![x, y, yaw].iter().all(|v| v.is_finite()) {
+        return Err("--start must be finite".into());
+    }
+    let settings = crate::cli::load_settings(&args.config, None)?;
+    let stance = InitialState::standing(x, y, yaw, settings.robot.feet_distance);
+    let period = Duration::from_secs_f64(settings.timing.sample_period);
+    let dt = Duration::from_secs_f64(settings.timing.control_period);
+    let wpg = Wpg::new(settings, stance).map_err(|e| e.to_string())?;
+    let mut ctl = Controller::new(wpg, ControlSettings { command_timeout, obstacle_reach, gains });
+
+    let stop = Arc::new(AtomicBool::new(false));
+    watch_signals(stop.clone())?;
+    let (tick_tx, tick_rx) = std::sync::mpsc::sync_channel(4096);
+    let inputs = Arc::new(Inputs::new(ctl.limits(), args.lockstep.then_some(tick_tx)));
+    let mut pacer = if args.lockstep { Pacer::lockstep(tick_rx) } else { Pacer::real_time(period) };
+
+    let zenoh = &args.zenoh;
+    let session = zenoh.open_blocking().map_err(|e| e.to_string())?;
+    let mut subscribers = Vec::new();
+    for topic in [Topic::VelocityCommand, Topic::Goal, Topic::Waypoints, Topic::ObstacleMap, Topic::Clock] {
+        let key = zenoh.key(topic);
+        let inputs = inputs.clone();
+        let sub = session
+            .declare_subscriber(key.clone())
+            .callback(move |s: Sample| inputs.on_sample(topic, s.key_expr().as_str(), &s.payload().to_bytes()))
+            .wait()
+            .map_err(|e| format!("cannot subscribe to {key}: {e}"))?;
+        subscribers.push(sub);
+    }
+    let alive = format!("{}/{}/alive/controller", footfall_link::KEY_PREFIX, zenoh.robot);
+    let token = session.liveliness().declare_token(alive.clone()).wait().map_err(|e| format!("cannot declare {alive}: {e}"))?;
+    let mut out = Outbox::start(&session, &zenoh.robot)?;
+    eprintln!(
+        "controller: robot {} at ({x}, {y}, {yaw}), {} mode, command timeout {command_timeout} s, liveliness {alive}",
+        zenoh.robot,
+        if args.lockstep { "lockstep" } else { "real-time" }
+    );
+
+    let mut solve = SolveTimes::new();
+    let mut node = NodeCounters::default();
+    let mut worst = Duration::ZERO;
+    let started = Instant::now();
+    while let Some(due) = pacer.next_iteration(&stop) {
+        if args.duration.is_some_and(|d| ctl.wpg.time() >= d - 1e-9) {
+            break;
+        }
+        let began = Instant::now();
+        let report = ctl.iterate(&inputs);
+        solve.push(report.solve_us);
+        node.rejected_messages = inputs.rejected();
+        let seq = out.next_seq(Topic::FootstepPlan);
+        out.send(&publish::footsteps(&ctl.wpg, &report, seq));
+        let seq = out.next_seq(Topic::Trajectory);
+        out.send(&publish::trajectory(&ctl.wpg, &report, seq));
+        let elapsed = began.elapsed();
+        worst = worst.max(elapsed);
+        if elapsed > budget {
+            node.deadline_misses += 1;
+        }
+        let seq = out.next_seq(Topic::Diagnostics);
+        out.send(&publish::diagnostics(&ctl.wpg, &report, solve.quantiles(), node, &ctl.last_fallback, seq));
+        let mode = ctl.wpg.mode().as_str();
+        let samples = ctl.wpg.output().to_vec();
+        for (i, s) in samples.iter().enumerate() {
+            if !pacer.wait_until(due + dt * i as u32, &stop) {
+                break;
+            }
+            let seq = out.next_seq(Topic::State);
+            out.send(&publish::state(s, mode, seq));
+        }
+    }
+
+    for s in subscribers {
+        let _ = s.undeclare().wait();
+    }
+    let _ = token.undeclare().wait();
+    out.finish();
+    let _ = session.close().wait();
+
+    let c = ctl.wpg.counters().clone();
+    let (median, p99) = solve.quantiles();
+    let r = ctl.robot();
+    println!(
+        "controller stopped after {:.1} s simulated ({:.1} s wall): {} iterations, solve median {:.0} us p99 {:.0} us, worst iteration {:.1} ms",
+        ctl.wpg.time(),
+        started.elapsed().as_secs_f64(),
+        c.iterations,
+        median,
+        p99,
+        worst.as_secs_f64() * 1e3
+    );
+    println!(
+        "  fallbacks {}, QP failures {}, deadline misses {} (budget {:.1} ms), schedule resyncs {}",
+        c.fallbacks,
+        c.qp_failures,
+        node.deadline_misses,
+        budget.as_secs_f64() * 1e3,
+        pacer.resyncs()
+    );
+    println!(
+        "  messages accepted {}, rejected {} (+{} obstacle sets refused), command timeouts {}, publications dropped {} refused {} failed {}",
+        inputs.received(),
+        inputs.rejected(),
+        ctl.refused_obstacle_sets,
+        ctl.timeouts,
+        out.dropped.load(Ordering::Relaxed),
+        out.refused,
+        out.failed.load(Ordering::Relaxed)
+    );
+    println!("  final pose ({:.3}, {:.3}, {:.3}), mode {}, last command source {}", r.x, r.y, r.yaw, ctl.wpg.mode().as_str(), ctl.source.as_str());
+    Ok(())
 }

@@ -1,0 +1,119 @@
+//! When to run the next NMPC iteration and publish each 5 ms sample: on the wall clock, or one
+//! iteration per received `clock` message (lockstep).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::time::{Duration, Instant};
+
+/// Longest uninterrupted sleep, so that a stop request is seen promptly.
+const POLL: Duration = Duration::from_millis(20);
+
+pub enum Pacer {
+    /// Iteration `k` is due at `start + k * period`.
+    RealTime { start: Instant, period: Duration, k: u64, resyncs: u64 },
+    /// Iterations run when a clock tick arrives; samples are published at once.
+    Lockstep { ticks: Receiver<f64> },
+}
+
+impl Pacer {
+    pub fn real_time(period: Duration) -> Self {
+        Pacer::RealTime { start: Instant::now(), period, k: 0, resyncs: 0 }
+    }
+
+    pub fn lockstep(ticks: Receiver<f64>) -> Self {
+        Pacer::Lockstep { ticks }
+    }
+
+    /// Times the schedule was reset because an iteration started more than a period late.
+    pub fn resyncs(&self) -> u64 {
+        match self {
+            Pacer::RealTime { resyncs, .. } => *resyncs,
+            Pacer::Lockstep { .. } => 0,
+        }
+    }
+
+    /// Waits until the next iteration is due and returns the instant it was due, or `None` if
+    /// `stop` was raised first (or the tick source is gone).
+    pub fn next_iteration(&mut self, stop: &AtomicBool) -> Option<Instant> {
+        match self {
+            Pacer::RealTime { start, period, k, resyncs } => {
+                let mut due = *start + *period * (*k as u32);
+                let now = Instant::now();
+                if now > due + *period {
+                    *start = now;
+                    *k = 0;
+                    *resyncs += 1;
+                    due = now;
+                }
+                if !sleep_until(due, stop) {
+                    return None;
+                }
+                *k += 1;
+                Some(due)
+            }
+            Pacer::Lockstep { ticks } => loop {
+                if stop.load(Ordering::Relaxed) {
+                    return None;
+                }
+                match ticks.recv_timeout(POLL) {
+                    Ok(_) => return Some(Instant::now()),
+                    Err(RecvTimeoutError::Timeout) => {}
+                    Err(RecvTimeoutError::Disconnected) => return None,
+                }
+            },
+        }
+    }
+
+    /// In real time, sleeps until `at`; in lockstep, returns at once. False if `stop` was raised.
+    pub fn wait_until(&self, at: Instant, stop: &AtomicBool) -> bool {
+        match self {
+            Pacer::RealTime { .. } => sleep_until(at, stop),
+            Pacer::Lockstep { .. } => !stop.load(Ordering::Relaxed),
+        }
+    }
+}
+
+/// Sleeps until `at` in slices of at most [`POLL`]; false if `stop` was raised.
+fn sleep_until(at: Instant, stop: &AtomicBool) -> bool {
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            return false;
+        }
+        let now = Instant::now();
+        if now >= at {
+            return true;
+        }
+        std::thread::sleep((at - now).min(POLL));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn real_time_keeps_the_period_and_resyncs_when_late() {
+        let stop = AtomicBool::new(false);
+        let mut p = Pacer::real_time(Duration::from_millis(10));
+        let first = p.next_iteration(&stop).unwrap();
+        let second = p.next_iteration(&stop).unwrap();
+        assert_eq!(second - first, Duration::from_millis(10));
+        std::thread::sleep(Duration::from_millis(35));
+        let late = p.next_iteration(&stop).unwrap();
+        assert_eq!(p.resyncs(), 1);
+        assert!(late.elapsed() < Duration::from_millis(10));
+        stop.store(true, Ordering::Relaxed);
+        assert!(p.next_iteration(&stop).is_none());
+    }
+
+    #[test]
+    fn lockstep_runs_one_iteration_per_tick() {
+        let (tx, rx) = std::sync::mpsc::sync_channel(4);
+        let stop = AtomicBool::new(false);
+        let mut p = Pacer::lockstep(rx);
+        tx.send(0.1).unwrap();
+        assert!(p.next_iteration(&stop).is_some());
+        drop(tx);
+        assert!(p.next_iteration(&stop).is_none());
+    }
+}

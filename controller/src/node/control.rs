@@ -1,0 +1,289 @@
+//! One NMPC iteration of the node: pick the command from the freshest input (velocity command,
+//! waypoints, goal, or none), refresh the NMPC's obstacle set, step the walking pattern generator.
+//! No Zenoh: inputs come from [`Inputs`]' slots, time is the generator's simulated time.
+
+use footfall::formulation::Obstacle;
+use footfall::wpg::{IterationReport, Wpg};
+use footfall_link::{Goal, ObstacleMap, VelocityCommand, Waypoints};
+
+use super::inputs::{nmpc_obstacles, Inputs, RateLimitedLog};
+use super::pursuit::{wrap, Follower, Gains, Limits, Pose};
+
+/// Where the command of an iteration came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    Velocity,
+    Waypoints,
+    /// The planner published an empty list: no feasible path, stop.
+    NoPath,
+    Goal,
+    /// Goal reached.
+    Arrived,
+    /// No input for longer than the command timeout (or none yet).
+    Timeout,
+}
+
+impl Source {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Source::Velocity => "velocity",
+            Source::Waypoints => "waypoints",
+            Source::NoPath => "no_path",
+            Source::Goal => "goal",
+            Source::Arrived => "arrived",
+            Source::Timeout => "timeout",
+        }
+    }
+}
+
+/// Tuning of the node's shell around the generator.
+#[derive(Debug, Clone, Copy)]
+pub struct ControlSettings {
+    /// Seconds without velocity command, waypoints or goal before commanding zero.
+    pub command_timeout: f64,
+    /// Obstacles whose edge is within this distance of the robot go to the NMPC (m).
+    pub obstacle_reach: f64,
+    pub gains: Gains,
+}
+
+/// Newest value of an input and the simulated time it was first seen.
+struct Fresh<T> {
+    seen: u64,
+    value: Option<T>,
+    at: f64,
+}
+
+impl<T: Clone> Fresh<T> {
+    fn new() -> Self {
+        Self { seen: 0, value: None, at: f64::NEG_INFINITY }
+    }
+
+    fn poll(&mut self, slot: &super::inputs::Slot<T>, now: f64) -> bool {
+        match slot.take_newer(&mut self.seen) {
+            Some(v) => {
+                self.value = Some(v);
+                self.at = now;
+                true
+            }
+            None => false,
+        }
+    }
+
+    fn fresh(&self, now: f64, timeout: f64) -> Option<&T> {
+        self.value.as_ref().filter(|_| now - self.at <= timeout + 1e-9)
+    }
+}
+
+/// The generator and what the node keeps between iterations.
+pub struct Controller {
+    pub wpg: Wpg,
+    settings: ControlSettings,
+    limits: Limits,
+    velocity: Fresh<VelocityCommand>,
+    goal: Fresh<Goal>,
+    waypoints: Fresh<Waypoints>,
+    map: Fresh<ObstacleMap>,
+    path: Option<Follower>,
+    direct: Option<Follower>,
+    /// Obstacle set refused by the generator, not retried until it or the support foot changes.
+    refused: Option<(Vec<Obstacle>, [f64; 2])>,
+    pub source: Source,
+    pub command: [f64; 3],
+    /// Obstacle sets the generator refused.
+    pub refused_obstacle_sets: u64,
+    pub timeouts: u64,
+    pub last_fallback: Option<String>,
+    log: RateLimitedLog,
+}
+
+fn pose(p: &footfall_link::Pose2) -> Pose {
+    Pose::new(p.x, p.y, p.yaw)
+}
+
+impl Controller {
+    pub fn new(wpg: Wpg, settings: ControlSettings) -> Self {
+        let l = &wpg.settings.limits;
+        let limits = Limits { vx: l.vx_max, vy: l.vy_max, wz: l.wz_max };
+        Self {
+            wpg,
+            settings,
+            limits,
+            velocity: Fresh::new(),
+            goal: Fresh::new(),
+            waypoints: Fresh::new(),
+            map: Fresh::new(),
+            path: None,
+            direct: None,
+            refused: None,
+            source: Source::Timeout,
+            command: [0.0; 3],
+            refused_obstacle_sets: 0,
+            timeouts: 0,
+            last_fallback: None,
+            log: RateLimitedLog::new(5),
+        }
+    }
+
+    pub fn limits(&self) -> Limits {
+        self.limits
+    }
+
+    /// The robot's pose: CoM position and the mean yaw of the feet.
+    pub fn robot(&self) -> Pose {
+        let (cx, cy) = self.wpg.com_state();
+        let (l, r) = self.wpg.feet();
+        Pose::new(cx[0], cy[0], l.yaw + wrap(r.yaw - l.yaw) / 2.0)
+    }
+
+    /// The goal being pursued, if any.
+    pub fn goal(&self) -> Option<Pose> {
+        match self.source {
+            Source::Waypoints | Source::Arrived if self.path.is_some() => self.path.as_ref().map(|f| f.goal()),
+            Source::Goal | Source::Arrived => self.direct.as_ref().map(|f| f.goal()),
+            _ => None,
+        }
+    }
+
+    fn select_command(&mut self, now: f64) -> ([f64; 3], Source) {
+        let timeout = self.settings.command_timeout;
+        let robot = self.robot();
+        let (lim, gains) = (self.limits, self.settings.gains);
+        if let Some(v) = self.velocity.fresh(now, timeout) {
+            return ([v.vx, v.vy, v.wz], Source::Velocity);
+        }
+        if let Some(w) = self.waypoints.fresh(now, timeout) {
+            if w.waypoints.is_empty() {
+                return ([0.0; 3], Source::NoPath);
+            }
+            let wps: Vec<Pose> = w.waypoints.iter().map(pose).collect();
+            let goal = pose(&w.goal);
+            let f = self.path.get_or_insert_with(|| Follower::new(Vec::new(), goal));
+            f.set_path(&wps, goal);
+            let p = f.update(robot, &lim, &gains);
+            return (p.command, if p.arrived { Source::Arrived } else { Source::Waypoints });
+        }
+        if let Some(g) = self.goal.fresh(now, timeout) {
+            let goal = Pose::new(g.x, g.y, g.yaw);
+            let f = self.direct.get_or_insert_with(|| Follower::new(Vec::new(), goal));
+            f.set_path(&[], goal);
+            let p = f.update(robot, &lim, &gains);
+            return (p.command, if p.arrived { Source::Arrived } else { Source::Goal });
+        }
+        ([0.0; 3], Source::Timeout)
+    }
+
+    fn refresh_obstacles(&mut self, map_changed: bool) {
+        let Some(map) = &self.map.value else { return };
+        let r = self.robot();
+        let wanted = nmpc_obstacles(map, [r.x, r.y], self.settings.obstacle_reach, self.wpg.settings.obstacles.max_obstacles);
+        if wanted.as_slice() == self.wpg.obstacles() {
+            return;
+        }
+        let (_, support) = self.wpg.support();
+        let foot = [support.x, support.y];
+        if !map_changed && self.refused.as_ref().is_some_and(|(set, at)| *set == wanted && *at == foot) {
+            return;
+        }
+        match self.wpg.set_obstacles(&wanted) {
+            Ok(()) => self.refused = None,
+            Err(e) => {
+                self.refused_obstacle_sets += 1;
+                self.log.log(|| format!("obstacle set refused, keeping the previous one: {e}"));
+                self.refused = Some((wanted, foot));
+            }
+        }
+    }
+
+    /// Takes the new inputs, sets command and obstacles, runs one NMPC iteration.
+    pub fn iterate(&mut self, inputs: &Inputs) -> IterationReport {
+        let now = self.wpg.time();
+        self.velocity.poll(&inputs.velocity, now);
+        self.goal.poll(&inputs.goal, now);
+        self.waypoints.poll(&inputs.waypoints, now);
+        let map_changed = self.map.poll(&inputs.map, now);
+        let (cmd, source) = self.select_command(now);
+        if source == Source::Timeout && self.source != Source::Timeout && self.wpg.time() > 0.0 {
+            self.timeouts += 1;
+            self.log.log(|| format!("no command, waypoints or goal for {} s: stopping", self.settings.command_timeout));
+        }
+        self.source = source;
+        if self.wpg.set_command(cmd).is_err() {
+            let _ = self.wpg.set_command([0.0; 3]);
+        }
+        self.command = self.wpg.command();
+        self.refresh_obstacles(map_changed);
+        let report = self.wpg.step(&[]);
+        if let Some(f) = report.fallback {
+            self.last_fallback = Some(f.describe());
+        }
+        report
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use footfall::settings::WpgSettings;
+    use footfall::wpg::InitialState;
+    use footfall_link::Topic;
+
+    fn controller(timeout: f64) -> (Controller, Inputs) {
+        let s = WpgSettings::from_toml_str(include_str!("../../../config/hrp2.toml")).unwrap();
+        let wpg = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
+        let c = Controller::new(wpg, ControlSettings { command_timeout: timeout, obstacle_reach: 3.0, gains: Gains::default() });
+        let lim = c.limits();
+        (c, Inputs::new(lim, None))
+    }
+
+    #[test]
+    fn velocity_command_times_out_then_resumes() {
+        let (mut c, inputs) = controller(0.5);
+        let cmd = br#"{"header":{"stamp":0,"frame":"base","seq":0},"vx":0.2,"vy":0,"wz":0}"#;
+        inputs.on_sample(Topic::VelocityCommand, "k", cmd);
+        let mut sources = Vec::new();
+        for _ in 0..10 {
+            c.iterate(&inputs);
+            sources.push((c.source, c.command[0]));
+        }
+        assert_eq!(sources[0], (Source::Velocity, 0.2));
+        assert_eq!(sources[5], (Source::Velocity, 0.2), "{sources:?}");
+        assert_eq!(sources[6], (Source::Timeout, 0.0), "{sources:?}");
+        assert_eq!(c.timeouts, 1);
+        inputs.on_sample(Topic::VelocityCommand, "k", cmd);
+        c.iterate(&inputs);
+        assert_eq!((c.source, c.command[0]), (Source::Velocity, 0.2));
+    }
+
+    #[test]
+    fn empty_waypoints_mean_stop_and_goal_is_pursued_directly() {
+        let (mut c, inputs) = controller(1.0);
+        inputs.on_sample(Topic::Goal, "k", br#"{"header":{"stamp":0,"frame":"world","seq":0},"x":3,"y":0,"yaw":0}"#);
+        c.iterate(&inputs);
+        assert_eq!(c.source, Source::Goal);
+        assert!(c.command[0] > 0.0);
+        assert_eq!(c.goal(), Some(Pose::new(3.0, 0.0, 0.0)));
+        inputs.on_sample(
+            Topic::Waypoints,
+            "k",
+            br#"{"header":{"stamp":0,"frame":"world","seq":0},"goal":{"x":3,"y":0,"yaw":0},"waypoints":[]}"#,
+        );
+        c.iterate(&inputs);
+        assert_eq!((c.source, c.command), (Source::NoPath, [0.0; 3]));
+    }
+
+    #[test]
+    fn obstacles_on_the_support_foot_are_refused_once() {
+        let (mut c, inputs) = controller(1.0);
+        let map = br#"{"header":{"stamp":0,"frame":"world","seq":0},"circles":[{"x":0,"y":-0.1,"radius":0.2}],"polygons":[]}"#;
+        inputs.on_sample(Topic::ObstacleMap, "k", map);
+        for _ in 0..5 {
+            c.iterate(&inputs);
+        }
+        assert_eq!(c.refused_obstacle_sets, 1);
+        assert!(c.wpg.obstacles().is_empty());
+        let far = br#"{"header":{"stamp":0,"frame":"world","seq":1},"circles":[{"x":2,"y":0,"radius":0.2},{"x":9,"y":0,"radius":0.2}],"polygons":[]}"#;
+        inputs.on_sample(Topic::ObstacleMap, "k", far);
+        c.iterate(&inputs);
+        assert_eq!(c.wpg.obstacles().len(), 1, "only the obstacle within reach");
+    }
+}

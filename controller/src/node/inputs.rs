@@ -1,0 +1,381 @@
+//! Inputs of the node. Zenoh callbacks decode and check a payload and store the newest message of
+//! each topic in a briefly locked [`Slot`]; the control loop takes what changed once per NMPC
+//! iteration. A rejected payload is counted and logged on stderr (rate-limited) and changes nothing.
+
+use footfall::formulation::Obstacle;
+use footfall_link::{decode, Circle, Goal, Message, ObstacleMap, Polygon, Topic, VelocityCommand, Waypoints};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{SyncSender, TrySendError};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use super::pursuit::Limits;
+
+/// Larger payloads are rejected before parsing.
+pub const MAX_PAYLOAD: usize = 1 << 20;
+/// Goals, waypoints and obstacles must lie within this distance of the world origin on each axis (m).
+pub const MAX_COORD: f64 = 1e3;
+/// Most waypoints, circles or polygons (and vertices per polygon) in one message.
+pub const MAX_ITEMS: usize = 4096;
+/// Largest obstacle radius the NMPC accepts (m).
+pub const MAX_RADIUS: f64 = 100.0;
+
+/// The newest value of one topic and how many values were stored so far.
+pub struct Slot<T> {
+    value: Mutex<Option<T>>,
+    generation: AtomicU64,
+}
+
+impl<T: Clone> Slot<T> {
+    pub fn new() -> Self {
+        Self { value: Mutex::new(None), generation: AtomicU64::new(0) }
+    }
+
+    pub fn store(&self, v: T) {
+        *self.value.lock().unwrap_or_else(|e| e.into_inner()) = Some(v);
+        self.generation.fetch_add(1, Ordering::Release);
+    }
+
+    /// The value if something was stored since generation `*seen` (then updated).
+    pub fn take_newer(&self, seen: &mut u64) -> Option<T> {
+        let g = self.generation.load(Ordering::Acquire);
+        if g == *seen {
+            return None;
+        }
+        *seen = g;
+        self.value.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+}
+
+/// At most `per_second` log lines a second; the rest are counted and reported with the next line.
+pub struct RateLimitedLog {
+    state: Mutex<(Instant, u32, u64)>,
+    per_second: u32,
+}
+
+impl RateLimitedLog {
+    pub fn new(per_second: u32) -> Self {
+        Self { state: Mutex::new((Instant::now(), 0, 0)), per_second }
+    }
+
+    pub fn log(&self, line: impl FnOnce() -> String) {
+        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let now = Instant::now();
+        if now.duration_since(s.0) >= Duration::from_secs(1) {
+            *s = (now, 0, s.2);
+        }
+        if s.1 >= self.per_second {
+            s.2 += 1;
+            return;
+        }
+        s.1 += 1;
+        let suppressed = std::mem::take(&mut s.2);
+        drop(s);
+        if suppressed > 0 {
+            eprintln!("controller: {} ({suppressed} similar lines suppressed)", line());
+        } else {
+            eprintln!("controller: {}", line());
+        }
+    }
+}
+
+/// Everything the callbacks share with the control loop.
+pub struct Inputs {
+    pub velocity: Slot<VelocityCommand>,
+    pub goal: Slot<Goal>,
+    pub waypoints: Slot<Waypoints>,
+    pub map: Slot<ObstacleMap>,
+    /// Lockstep ticks (clock times); `None` in real time, where clock messages are ignored.
+    clock: Option<SyncSender<f64>>,
+    last_clock: Mutex<f64>,
+    rejected: AtomicU64,
+    received: AtomicU64,
+    limits: Limits,
+    pub log: RateLimitedLog,
+}
+
+impl Inputs {
+    pub fn new(limits: Limits, clock: Option<SyncSender<f64>>) -> Self {
+        Self {
+            velocity: Slot::new(),
+            goal: Slot::new(),
+            waypoints: Slot::new(),
+            map: Slot::new(),
+            clock,
+            last_clock: Mutex::new(f64::NEG_INFINITY),
+            rejected: AtomicU64::new(0),
+            received: AtomicU64::new(0),
+            limits,
+            log: RateLimitedLog::new(10),
+        }
+    }
+
+    /// Payloads rejected so far.
+    pub fn rejected(&self) -> u64 {
+        self.rejected.load(Ordering::Relaxed)
+    }
+
+    /// Payloads accepted so far.
+    pub fn received(&self) -> u64 {
+        self.received.load(Ordering::Relaxed)
+    }
+
+    /// Counts and logs a rejection.
+    pub fn reject(&self, key: &str, reason: &str) {
+        let n = self.rejected.fetch_add(1, Ordering::Relaxed) + 1;
+        self.log.log(|| format!("rejected message on {key}: {reason} (rejected: {n})"));
+    }
+
+    /// Handles one sample received on `topic`'s key `key`.
+    pub fn on_sample(&self, topic: Topic, key: &str, payload: &[u8]) {
+        match self.accept(topic, payload) {
+            Ok(()) => {
+                self.received.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(reason) => self.reject(key, &reason),
+        }
+    }
+
+    fn accept(&self, topic: Topic, payload: &[u8]) -> Result<(), String> {
+        if payload.len() > MAX_PAYLOAD {
+            return Err(format!("payload of {} bytes exceeds {MAX_PAYLOAD}", payload.len()));
+        }
+        match topic {
+            Topic::VelocityCommand => {
+                let m: VelocityCommand = parse(payload)?;
+                check_velocity(&m, &self.limits)?;
+                self.velocity.store(m);
+            }
+            Topic::Goal => {
+                let m: Goal = parse(payload)?;
+                check_goal(&m)?;
+                self.goal.store(m);
+            }
+            Topic::Waypoints => {
+                let m: Waypoints = parse(payload)?;
+                check_waypoints(&m)?;
+                self.waypoints.store(m);
+            }
+            Topic::ObstacleMap => {
+                let m: ObstacleMap = parse(payload)?;
+                check_map(&m)?;
+                self.map.store(m);
+            }
+            Topic::Clock => {
+                let m: footfall_link::Clock = parse(payload)?;
+                if let Some(tx) = &self.clock {
+                    let mut last = self.last_clock.lock().unwrap_or_else(|e| e.into_inner());
+                    if m.t < *last {
+                        return Err(format!("clock t = {} goes back (last {})", m.t, *last));
+                    }
+                    match tx.try_send(m.t) {
+                        Ok(()) => *last = m.t,
+                        Err(TrySendError::Full(_)) => return Err("clock tick queue full: the controller lags".into()),
+                        Err(TrySendError::Disconnected(_)) => {}
+                    }
+                }
+            }
+            other => return Err(format!("the controller does not subscribe to {other}")),
+        }
+        Ok(())
+    }
+}
+
+fn parse<M: Message>(payload: &[u8]) -> Result<M, String> {
+    decode::<M>(payload).map_err(|e| e.to_string())
+}
+
+fn frame_is(header: &footfall_link::Header, frame: &str) -> Result<(), String> {
+    if header.frame == frame {
+        Ok(())
+    } else {
+        Err(format!("header.frame is {:?}, expected {frame:?}", header.frame))
+    }
+}
+
+fn coord(field: &str, v: f64) -> Result<(), String> {
+    if v.abs() <= MAX_COORD {
+        Ok(())
+    } else {
+        Err(format!("{field} = {v} is beyond {MAX_COORD} m"))
+    }
+}
+
+fn yaw(field: &str, v: f64) -> Result<(), String> {
+    if v.abs() <= 100.0 {
+        Ok(())
+    } else {
+        Err(format!("{field} = {v} rad is out of range (|yaw| <= 100)"))
+    }
+}
+
+fn count(field: &str, n: usize) -> Result<(), String> {
+    if n <= MAX_ITEMS {
+        Ok(())
+    } else {
+        Err(format!("{field}: {n} items, at most {MAX_ITEMS}"))
+    }
+}
+
+/// A velocity command in frame `base` within the robot's limits (beyond them it is refused, not
+/// clamped).
+pub fn check_velocity(m: &VelocityCommand, lim: &Limits) -> Result<(), String> {
+    frame_is(&m.header, "base")?;
+    for (name, v, max) in [("vx", m.vx, lim.vx), ("vy", m.vy, lim.vy), ("wz", m.wz, lim.wz)] {
+        if v.abs() > max {
+            return Err(format!("{name} = {v} exceeds the limit {max}"));
+        }
+    }
+    Ok(())
+}
+
+/// A goal in frame `world` within [`MAX_COORD`].
+pub fn check_goal(m: &Goal) -> Result<(), String> {
+    frame_is(&m.header, "world")?;
+    coord("x", m.x)?;
+    coord("y", m.y)?;
+    yaw("yaw", m.yaw)
+}
+
+/// Waypoints in frame `world` within [`MAX_COORD`], at most [`MAX_ITEMS`].
+pub fn check_waypoints(m: &Waypoints) -> Result<(), String> {
+    frame_is(&m.header, "world")?;
+    coord("goal.x", m.goal.x)?;
+    coord("goal.y", m.goal.y)?;
+    yaw("goal.yaw", m.goal.yaw)?;
+    count("waypoints", m.waypoints.len())?;
+    for (i, w) in m.waypoints.iter().enumerate() {
+        coord(&format!("waypoints[{i}].x"), w.x)?;
+        coord(&format!("waypoints[{i}].y"), w.y)?;
+        yaw(&format!("waypoints[{i}].yaw"), w.yaw)?;
+    }
+    Ok(())
+}
+
+/// An obstacle map in frame `world`: coordinates within [`MAX_COORD`], radii (also of the
+/// polygons' circumscribed circles) at most [`MAX_RADIUS`], at most [`MAX_ITEMS`] of everything.
+pub fn check_map(m: &ObstacleMap) -> Result<(), String> {
+    frame_is(&m.header, "world")?;
+    count("circles", m.circles.len())?;
+    count("polygons", m.polygons.len())?;
+    for (i, c) in m.circles.iter().enumerate() {
+        coord(&format!("circles[{i}].x"), c.x)?;
+        coord(&format!("circles[{i}].y"), c.y)?;
+        if c.radius > MAX_RADIUS {
+            return Err(format!("circles[{i}].radius = {} exceeds {MAX_RADIUS} m", c.radius));
+        }
+    }
+    for (i, p) in m.polygons.iter().enumerate() {
+        count(&format!("polygons[{i}].points"), p.points.len())?;
+        for (j, q) in p.points.iter().enumerate() {
+            coord(&format!("polygons[{i}].points[{j}][0]"), q[0])?;
+            coord(&format!("polygons[{i}].points[{j}][1]"), q[1])?;
+        }
+        let c = circumscribed(p);
+        if c.radius > MAX_RADIUS {
+            return Err(format!("polygons[{i}] spans a circle of radius {:.1} m, more than {MAX_RADIUS} m", c.radius));
+        }
+    }
+    Ok(())
+}
+
+/// A circle containing the polygon: centred on the bounding box or on the vertex mean, whichever
+/// is smaller (exact for rectangles and regular polygons).
+pub fn circumscribed(p: &Polygon) -> Circle {
+    let radius_about = |c: [f64; 2]| p.points.iter().map(|q| (q[0] - c[0]).hypot(q[1] - c[1])).fold(0.0, f64::max);
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    let mut mean = [0.0; 2];
+    for q in &p.points {
+        for k in 0..2 {
+            lo[k] = lo[k].min(q[k]);
+            hi[k] = hi[k].max(q[k]);
+            mean[k] += q[k] / p.points.len() as f64;
+        }
+    }
+    let boxed = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+    let (rb, rm) = (radius_about(boxed), radius_about(mean));
+    let (c, r) = if rb <= rm { (boxed, rb) } else { (mean, rm) };
+    Circle { x: c[0], y: c[1], radius: r }
+}
+
+/// The NMPC's obstacle set: the map's circles and the polygons' circumscribed circles whose edge
+/// is within `reach` of `robot`, nearest edge first, at most `max`.
+pub fn nmpc_obstacles(map: &ObstacleMap, robot: [f64; 2], reach: f64, max: usize) -> Vec<Obstacle> {
+    let mut all: Vec<(f64, Obstacle)> = map
+        .circles
+        .iter()
+        .copied()
+        .chain(map.polygons.iter().map(circumscribed))
+        .map(|c| ((c.x - robot[0]).hypot(c.y - robot[1]) - c.radius, Obstacle { x: c.x, y: c.y, radius: c.radius }))
+        .filter(|(d, _)| *d <= reach)
+        .collect();
+    all.sort_by(|a, b| a.0.total_cmp(&b.0));
+    all.into_iter().take(max).map(|(_, o)| o).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use footfall_link::Header;
+
+    fn map(circles: Vec<Circle>, polygons: Vec<Polygon>) -> ObstacleMap {
+        ObstacleMap { header: Header::new(0.0, "world", 0), circles, polygons }
+    }
+
+    #[test]
+    fn obstacles_nearest_first_within_reach() {
+        let m = map(
+            vec![Circle { x: 2.0, y: 0.0, radius: 0.2 }, Circle { x: 1.0, y: 0.0, radius: 0.3 }, Circle { x: 10.0, y: 0.0, radius: 0.3 }],
+            vec![Polygon { points: vec![[0.0, 2.0], [1.0, 2.0], [1.0, 3.0], [0.0, 3.0]] }],
+        );
+        let o = nmpc_obstacles(&m, [0.0, 0.0], 3.0, 8);
+        assert_eq!(o.len(), 3);
+        assert_eq!((o[0].x, o[1].x), (1.0, 2.0));
+        assert!((o[2].x - 0.5).abs() < 1e-12 && (o[2].y - 2.5).abs() < 1e-12);
+        assert!((o[2].radius - 0.5f64.hypot(0.5)).abs() < 1e-12);
+        assert_eq!(nmpc_obstacles(&m, [0.0, 0.0], 3.0, 1).len(), 1);
+    }
+
+    #[test]
+    fn circumscribed_circle_contains_the_polygon() {
+        let p = Polygon { points: vec![[0.0, 0.0], [4.0, 0.0], [0.0, 1.0]] };
+        let c = circumscribed(&p);
+        for q in &p.points {
+            assert!((q[0] - c.x).hypot(q[1] - c.y) <= c.radius + 1e-12);
+        }
+        assert!(c.radius <= 4.0f64.hypot(1.0) / 2.0 + 1e-12);
+    }
+
+    #[test]
+    fn range_checks() {
+        let lim = Limits { vx: 0.4, vy: 0.25, wz: 0.4 };
+        let cmd = |vx: f64, frame: &str| VelocityCommand { header: Header::new(0.0, frame, 0), vx, vy: 0.0, wz: 0.0 };
+        assert!(check_velocity(&cmd(0.4, "base"), &lim).is_ok());
+        assert!(check_velocity(&cmd(0.41, "base"), &lim).unwrap_err().contains("vx"));
+        assert!(check_velocity(&cmd(0.1, "world"), &lim).unwrap_err().contains("frame"));
+        let goal = |x: f64| Goal { header: Header::new(0.0, "world", 0), x, y: 0.0, yaw: 0.0 };
+        assert!(check_goal(&goal(4.0)).is_ok());
+        assert!(check_goal(&goal(1e9)).unwrap_err().contains("beyond"));
+        assert!(check_map(&map(vec![Circle { x: 0.0, y: 0.0, radius: 1e6 }], vec![])).is_err());
+        assert!(check_map(&map(vec![], vec![Polygon { points: vec![[0.0, 0.0], [500.0, 0.0], [0.0, 500.0]] }])).is_err());
+    }
+
+    #[test]
+    fn inputs_count_rejections_and_keep_the_last_good_value() {
+        let inputs = Inputs::new(Limits { vx: 0.4, vy: 0.25, wz: 0.4 }, None);
+        let good = br#"{"header":{"stamp":0,"frame":"base","seq":0},"vx":0.1,"vy":0,"wz":0}"#;
+        inputs.on_sample(Topic::VelocityCommand, "k", good);
+        for bad in [
+            &b"not json"[..],
+            br#"{"header":{"stamp":0,"frame":"base","seq":0},"vx":"fast","vy":0,"wz":0}"#,
+            br#"{"header":{"stamp":0,"frame":"base","seq":0},"vx":1e400,"vy":0,"wz":0}"#,
+            br#"{"header":{"stamp":0,"frame":"base","seq":0},"vx":9,"vy":0,"wz":0}"#,
+        ] {
+            inputs.on_sample(Topic::VelocityCommand, "k", bad);
+        }
+        assert_eq!((inputs.received(), inputs.rejected()), (1, 4));
+        let mut seen = 0;
+        assert_eq!(inputs.velocity.take_newer(&mut seen).map(|c| c.vx), Some(0.1));
+        assert!(inputs.velocity.take_newer(&mut seen).is_none());
+    }
+}

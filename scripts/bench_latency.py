@@ -1,0 +1,103 @@
+"""Command-to-applied latency of the controller node on loopback.
+
+1. Real time: with the robot standing (or stopping), publish a velocity command stamped with the
+   send time and measure until the first `state` whose mode shows the command applied
+   (`starting`); then command zero until it stops again, and repeat. This includes the wait for
+   the next 100 ms NMPC iteration, so expect a spread of about one period.
+2. Lockstep: `clock` tick to its `plan/footsteps` (round trip plus one NMPC iteration).
+
+    .venv/bin/python scripts/bench_latency.py [--cycles 40] [--ticks 300] [--port 17695]
+"""
+
+from __future__ import annotations
+
+import argparse
+import random
+import statistics
+import sys
+import time
+
+from footfall_client import Client, Controller, Lockstep, header
+
+
+def quantiles(xs: list[float]) -> dict:
+    s = sorted(xs)
+    q = lambda p: s[min(len(s) - 1, round(p * (len(s) - 1)))]  # noqa: E731
+    return {"n": len(s), "p50_ms": q(0.5) * 1e3, "p99_ms": q(0.99) * 1e3, "max_ms": s[-1] * 1e3, "mean_ms": statistics.fmean(s) * 1e3}
+
+
+def fmt(name: str, r: dict) -> str:
+    return f"{name}: n={r['n']} p50 {r['p50_ms']:.1f} ms, p99 {r['p99_ms']:.1f} ms, max {r['max_ms']:.1f} ms, mean {r['mean_ms']:.1f} ms"
+
+
+def real_time(port: int, cycles: int) -> dict:
+    ctl = Controller(port, "--command-timeout", "5")
+    client = Client([ctl.endpoint])
+    try:
+        client.subscribe("state")
+        client.wait_connected()
+        client.wait_matching("cmd/velocity")
+        rec = client["state"]
+        if rec.wait_for(lambda m: True, 10.0) is None:
+            raise RuntimeError("no state from the controller")
+        seq = 0
+        lat = []
+        for _ in range(cycles):
+            time.sleep(random.uniform(0.0, 0.1))  # random phase against the 100 ms iterations
+            start = rec.count()
+            seq += 1
+            sent = time.monotonic()
+            client.put("cmd/velocity", {"header": header(seq, stamp=time.time(), frame="base"), "vx": 0.1, "vy": 0.0, "wz": 0.0})
+            m = rec.wait_for(lambda m: m["mode"] in ("starting", "walking"), 5.0, start=start)
+            if m is None:
+                raise RuntimeError("command not applied within 5 s")
+            with rec.lock:
+                t = next(t for t, x in rec.items[start:] if x is m)
+            lat.append(t - sent)
+            seq += 1
+            client.put("cmd/velocity", {"header": header(seq, stamp=time.time(), frame="base"), "vx": 0.0, "vy": 0.0, "wz": 0.0})
+            start = rec.count()
+            if rec.wait_for(lambda m: m["mode"] in ("stopping", "standing"), 15.0, start=start) is None:
+                raise RuntimeError("did not stop within 15 s")
+        return quantiles(lat)
+    finally:
+        client.close()
+        ctl.stop()
+
+
+def lockstep(port: int, ticks: int) -> dict:
+    ctl = Controller(port, "--lockstep")
+    client = Client([ctl.endpoint])
+    try:
+        client.subscribe("plan/footsteps")
+        client.wait_connected()
+        client.wait_matching("cmd/velocity")
+        step = Lockstep(client)
+        rtt = []
+        for i in range(ticks):
+            if i % 5 == 0:
+                client.put("cmd/velocity", {"header": header(i, frame="base"), "vx": 0.2, "vy": 0.0, "wz": 0.1})
+            t = time.monotonic()
+            step.tick()
+            rtt.append(time.monotonic() - t)
+        return quantiles(rtt[10:])
+    finally:
+        client.close()
+        ctl.stop()
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--cycles", type=int, default=40, help="start/stop cycles in real time")
+    p.add_argument("--ticks", type=int, default=300, help="lockstep ticks")
+    p.add_argument("--port", type=int, default=17695, help="controller port (the lockstep one uses the next)")
+    args = p.parse_args(argv)
+    rt = real_time(args.port, args.cycles)
+    print(fmt("command -> applied (real time, state mode)", rt), flush=True)
+    ls = lockstep(args.port + 1, args.ticks)
+    print(fmt("clock tick -> footstep plan (lockstep round trip)", ls))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

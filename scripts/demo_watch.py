@@ -1,0 +1,155 @@
+"""Watches a Footfall run until the robot stands at the goal, then prints a summary and writes a
+top-view plot (matplotlib) and the summary as JSON.
+
+    demo_watch.py --connect tcp/127.0.0.1:17680 --map config/maps/default.toml --out out/demo
+
+Exit status 0 if the robot reached the goal and stopped, 1 on timeout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+from footfall_client import Client
+
+MARGIN = 0.4  # config/hrp2.toml [obstacles] security_margin
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--connect", action="append", required=True, help="endpoint (repeatable)")
+    p.add_argument("--robot", default="hrp2")
+    p.add_argument("--map", required=True, help="map TOML: obstacles and goal")
+    p.add_argument("--out", default="out/demo")
+    p.add_argument("--timeout", type=float, default=180.0, help="give up after this many seconds")
+    p.add_argument("--tolerance", type=float, default=0.15, help="goal reached within this distance (m)")
+    p.add_argument("--ready-file", help="touch this file once connected")
+    return p.parse_args(argv)
+
+
+def wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    world = tomllib.loads(Path(args.map).read_text())
+    goal = world["goal"]
+    circles = world.get("circles", [])
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    client = Client(args.connect, robot=args.robot)
+    client.subscribe("state", "diagnostics", "plan/footsteps", "plan/waypoints")
+    client.wait_connected(30.0)
+    if args.ready_file:
+        Path(args.ready_file).touch()
+    t0 = time.monotonic()
+    reached = None
+    while time.monotonic() - t0 < args.timeout:
+        time.sleep(0.2)
+        s = client["state"].last()
+        if s is None or s["mode"] != "standing":
+            continue
+        walked = any(m["mode"] == "walking" for m in client["state"].messages()[-4000:])
+        d = math.hypot(s["com"]["x"] - goal["x"], s["com"]["y"] - goal["y"])
+        if walked and d <= args.tolerance:
+            reached = s
+            break
+    states = client["state"].messages()
+    plans = client["plan/footsteps"].messages()
+    diag = client["diagnostics"].last() or {}
+    waypoints = client["plan/waypoints"].last()
+    bad = sum(len(client[t].bad) for t in client.received)
+    client.close()
+
+    xy = [(m["com"]["x"], m["com"]["y"]) for m in states]
+    length = sum(math.dist(a, b) for a, b in zip(xy, xy[1:]))
+    walking = [m["t"] for m in states if m["mode"] != "standing"]
+    landed = []
+    for p in plans:
+        f = p["support_foot"]
+        if not landed or (f["x"], f["y"]) != landed[-1][1:3]:
+            landed.append((f["side"], f["x"], f["y"], f["yaw"]))
+    clearances = [math.hypot(x - c["x"], y - c["y"]) - c["radius"] for _, x, y, _ in landed for c in circles]
+    com_clear = [math.hypot(x - c["x"], y - c["y"]) - c["radius"] for x, y in xy for c in circles]
+    final = states[-1] if states else None
+    summary = {
+        "reached_goal": reached is not None,
+        "goal": goal,
+        "final_com": {"x": final["com"]["x"], "y": final["com"]["y"]} if final else None,
+        "final_yaw": wrap((final["left_foot"]["yaw"] + final["right_foot"]["yaw"]) / 2) if final else None,
+        "goal_error_m": math.hypot(final["com"]["x"] - goal["x"], final["com"]["y"] - goal["y"]) if final else None,
+        "distance_m": round(length, 3),
+        "walk_time_s": round(walking[-1] - walking[0], 2) if walking else 0.0,
+        "sim_time_s": final["t"] if final else 0.0,
+        "steps": len(landed),
+        "min_step_clearance_m": round(min(clearances), 3) if clearances else None,
+        "min_step_clearance_to_keep_out_m": round(min(clearances) - MARGIN, 3) if clearances else None,
+        "min_com_clearance_m": round(min(com_clear), 3) if com_clear else None,
+        "fallbacks": diag.get("fallbacks"),
+        "qp_failures": diag.get("qp_failures"),
+        "deadline_misses": diag.get("deadline_misses"),
+        "rejected_messages": diag.get("rejected_messages"),
+        "solve_us_median": diag.get("solve_us_median"),
+        "solve_us_p99": diag.get("solve_us_p99"),
+        "iterations": diag.get("iterations"),
+        "non_finite_or_bad_payloads": bad,
+        "states_received": len(states),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plot(out / "walk.png", world, xy, landed, waypoints, summary)
+    for k, v in summary.items():
+        print(f"  {k:34s} {v}")
+    return 0 if reached is not None else 1
+
+
+def plot(path: Path, world: dict, xy, landed, waypoints, summary) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Polygon, Rectangle
+
+    fig, ax = plt.subplots(figsize=(9, 7))
+    for c in world.get("circles", []):
+        ax.add_patch(Circle((c["x"], c["y"]), c["radius"], color="0.35"))
+        ax.add_patch(Circle((c["x"], c["y"]), c["radius"] + MARGIN, fill=False, ls="--", color="0.6"))
+    for p in world.get("polygons", []):
+        ax.add_patch(Polygon(p["points"], color="0.35"))
+    for side, x, y, yaw in landed:
+        r = Rectangle((-0.1086, -0.069), 0.2172, 0.138, color="tab:red" if side == "right" else "tab:blue", alpha=0.5)
+        r.set_transform(matplotlib.transforms.Affine2D().rotate(yaw).translate(x, y) + ax.transData)
+        ax.add_patch(r)
+    if xy:
+        ax.plot([p[0] for p in xy], [p[1] for p in xy], color="k", lw=1, label="CoM")
+    if waypoints and waypoints["waypoints"]:
+        ax.plot([w["x"] for w in waypoints["waypoints"]], [w["y"] for w in waypoints["waypoints"]], "o:", color="tab:green", ms=4, label="last waypoints")
+    g = world["goal"]
+    ax.plot([g["x"]], [g["y"]], "*", color="gold", ms=18, mec="k", label="goal")
+    if "start" in world:
+        ax.plot([world["start"]["x"]], [world["start"]["y"]], "s", color="tab:purple", label="start")
+    b = world.get("bounds")
+    if b:
+        ax.set_xlim(*b["x"])
+        ax.set_ylim(*b["y"])
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left")
+    ax.set_title(
+        f"{world.get('name', 'map')}: {summary['distance_m']:.2f} m in {summary['walk_time_s']:.1f} s, {summary['steps']} steps, "
+        f"min step clearance {summary['min_step_clearance_m']} m, fallbacks {summary['fallbacks']}"
+    )
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

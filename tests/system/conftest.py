@@ -1,0 +1,76 @@
+"""System tests of the controller node: real processes, real Zenoh on loopback (ports 17600-17699,
+multicast scouting off, explicit endpoints). The controller binary comes from
+``$FOOTFALL_CONTROLLER`` or a release build in target-node/ (built here if missing)."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "scripts"))
+
+from footfall_client import Client, Controller, controller_binary  # noqa: E402
+
+_ports = itertools.count(17600 + (os.getpid() % 10) * 10)
+
+
+def free_port() -> int:
+    """A free TCP port in 17600-17699 on 127.0.0.1."""
+    for port in _ports:
+        if port > 17699:
+            break
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    raise RuntimeError("no free port left in 17600-17699")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def binary() -> Path:
+    path = controller_binary()
+    if not path.exists():
+        env = dict(os.environ, CARGO_TARGET_DIR=str(REPO / "target-node"))
+        subprocess.run(["cargo", "build", "--release", "-p", "controller"], cwd=REPO, env=env, check=True)
+    return path
+
+
+@pytest.fixture
+def start_controller(tmp_path):
+    """``start_controller(*args)`` runs a controller node on a fresh port; all are stopped at the end."""
+    started: list[Controller] = []
+
+    def start(*args: str) -> Controller:
+        c = Controller(free_port(), *args, log_dir=tmp_path, name=f"controller{len(started)}")
+        started.append(c)
+        return c
+
+    yield start
+    for c in started:
+        c.stop()
+
+
+@pytest.fixture
+def connect():
+    """``connect(controller)`` opens a client session to the controller, waits for the link."""
+    clients: list[Client] = []
+
+    def open_client(controller: Controller, *subscriptions: str) -> Client:
+        c = Client([controller.endpoint])
+        clients.append(c)
+        c.subscribe(*subscriptions)
+        c.wait_connected()
+        return c
+
+    yield open_client
+    for c in clients:
+        c.close()
