@@ -118,11 +118,23 @@ fn nmpc_qp(rng: &mut Rng) -> (QpProblem, DVector<f64>) {
     let (ix, ifx, iy, ify, ith) = (0, N, N + 2, 2 * N + 2, 2 * N + 4);
     let n = 2 * N + 6;
     let n_rem = 1 + rng.below(8);
-    let step_of = |i: usize| if i < n_rem { None } else if i < n_rem + 8 { Some(0) } else { Some(1) };
+    let step_of = |i: usize| {
+        if i < n_rem {
+            None
+        } else if i < n_rem + 8 {
+            Some(0)
+        } else {
+            Some(1)
+        }
+    };
     let pvu = DMatrix::from_fn(N, N, |i, j| if j <= i { (2.0 * (i - j) as f64 + 1.0) * t * t / 2.0 } else { 0.0 });
     let pzu = DMatrix::from_fn(N, N, |i, j| {
         let d = (i - j.min(i)) as f64;
-        if j <= i { (3.0 * d * d + 3.0 * d + 1.0) * t.powi(3) / 6.0 - t * h / grav } else { 0.0 }
+        if j <= i {
+            (3.0 * d * d + 3.0 * d + 1.0) * t.powi(3) / 6.0 - t * h / grav
+        } else {
+            0.0
+        }
     });
     let v = DMatrix::from_fn(N, 2, |i, j| if step_of(i) == Some(j) { 1.0 } else { 0.0 });
     let qxx = pvu.transpose() * &pvu * alpha + pzu.transpose() * &pzu * beta + DMatrix::identity(N, N) * gamma;
@@ -284,19 +296,30 @@ fn drifting(rng: &mut Rng, (base, x0): &(QpProblem, DVector<f64>), steps: usize)
 }
 
 /// `sequences` drifting sequences of `steps` QPs each, from bases made by `make`.
-fn sequences(seed: u64, sequences: usize, steps: usize, make: impl Fn(&mut Rng) -> (QpProblem, DVector<f64>)) -> Vec<Vec<QpProblem>> {
+fn sequences(
+    seed: u64,
+    sequences: usize,
+    steps: usize,
+    make: impl Fn(&mut Rng) -> (QpProblem, DVector<f64>),
+) -> Vec<Vec<QpProblem>> {
     let mut rng = Rng(seed);
-    (0..sequences).map(|_| {
-        let base = make(&mut rng);
-        drifting(&mut rng, &base, steps)
-    }).collect()
+    (0..sequences)
+        .map(|_| {
+            let base = make(&mut rng);
+            drifting(&mut rng, &base, steps)
+        })
+        .collect()
 }
 
 /// Runs `solver` over the sequences in order (calling `reset` at the start of each), returning
 /// the time of each solve after the first of its sequence, and the total active-set changes
 /// reported by `changes` over those solves. The first solve of each sequence is untimed: it only
 /// gives the warm start something to start from.
-fn timed_pass<S: QpSolver>(solver: &mut S, seqs: &[Vec<QpProblem>], changes: impl Fn(&S) -> usize) -> (Vec<Duration>, usize, usize) {
+fn timed_pass<S: QpSolver>(
+    solver: &mut S,
+    seqs: &[Vec<QpProblem>],
+    changes: impl Fn(&S) -> usize,
+) -> (Vec<Duration>, usize, usize) {
     let mut times = Vec::new();
     let (mut total_changes, mut failures) = (0, 0);
     for seq in seqs {
@@ -330,7 +353,8 @@ fn report<S: QpSolver>(label: &str, solver: &mut S, seqs: &[Vec<QpProblem>], cha
 }
 
 fn cold() -> ActiveSetSolver {
-    ActiveSetSolver::with_settings(ActiveSetSettings { warm_start: false, ..Default::default() }).expect("valid settings")
+    ActiveSetSolver::with_settings(ActiveSetSettings { warm_start: false, ..Default::default() })
+        .expect("valid settings")
 }
 
 /// One criterion benchmark: each iteration solves the next QP of the sequences, in order, timing

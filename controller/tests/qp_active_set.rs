@@ -463,12 +463,20 @@ fn cross_check(
             }
             if let reference::Outcome::Solved(xr) = &r {
                 let agree = agreement(qp, &a, xr);
-                assert!(agree.objective <= 1e-6, "{tag}: objective differs from the reference's by {:e}", agree.objective);
+                assert!(
+                    agree.objective <= 1e-6,
+                    "{tag}: objective differs from the reference's by {:e}",
+                    agree.objective
+                );
                 worst.objective_reference = worst.objective_reference.max(agree.objective);
                 if agree.x <= 1e-6 {
                     worst.x_reference = worst.x_reference.max(agree.x);
                 } else {
-                    assert!(agree.explained_by_reference_gap, "{tag}: x differs from the reference by {:e}, not explained", agree.x);
+                    assert!(
+                        agree.explained_by_reference_gap,
+                        "{tag}: x differs from the reference by {:e}, not explained",
+                        agree.x
+                    );
                     worst.x_explained += 1;
                 }
             }

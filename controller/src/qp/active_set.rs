@@ -135,8 +135,7 @@ impl ActiveSetSolver {
     fn attempt(&mut self, qp: &QpProblem, out: &mut QpSolution, hot: bool) -> QpStatus {
         let mut engine = Engine::new(qp, &self.settings, &mut self.factor, &mut self.ws);
         let warm = if hot { Some(self.warm.as_slice()) } else { None };
-        let mut status =
-            if engine.start(self.hessian.j0(), warm) { engine.run() } else { QpStatus::IterationLimit };
+        let mut status = if engine.start(self.hessian.j0(), warm) { engine.run() } else { QpStatus::IterationLimit };
         let stationarity = engine.write(out);
         if status == QpStatus::Solved
             && !(engine.finite()

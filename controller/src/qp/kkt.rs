@@ -8,8 +8,11 @@
 //! - complementarity: the worst `min(w / (1 + |(y, z)|), s / (1 + max(|b|, |a|'|x|)))` over sides
 //!   with multiplier `w > 0` and slack `s >= 0` (absolute: the worst `w s`);
 //! - dual sign: the worst multiplier on a side whose bound is infinite, over `1 + |(y, z)|`.
+//!
+//! [`agreement`] compares a solution with a reference one (e.g. from another solver).
 
 use super::{QpProblem, QpSolution};
+use nalgebra::DVector;
 
 /// Residuals of the KKT conditions at a solution; see the [module documentation](self).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -80,4 +83,33 @@ pub fn kkt_residuals(qp: &QpProblem, sol: &QpSolution) -> KktResiduals {
     }
     out.dual_sign = out.dual_sign_abs / (1.0 + wmax);
     out
+}
+
+/// How a solution agrees with a reference solution `xr` of the same QP.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Agreement {
+    /// `|x - xr|_inf / (1 + max(|x|_inf, |xr|_inf))`.
+    pub x: f64,
+    /// `|f(x) - f(xr)| / (1 + |f(x)|)`.
+    pub objective: f64,
+    /// The difference in `x` is explained by the reference being suboptimal: with `sol` optimal,
+    /// every `xr` satisfies `f(xr) - f(x) >= 1/2 |xr - x|_H^2 - sum_i |w_i| viol_i(xr)` (`w` the
+    /// multipliers of `sol`), and this holds here (to a relative `1e-3` and `1e-12 (1 + |f|)`).
+    /// False when `sol` is not the optimum while `xr` is.
+    pub explained_by_reference_gap: bool,
+}
+
+/// Compares `sol` (assumed optimal, with its multipliers) with a reference point `xr`.
+pub fn agreement(qp: &QpProblem, sol: &QpSolution, xr: &DVector<f64>) -> Agreement {
+    let x = &sol.x;
+    let (f, fr) = (qp.objective(x), qp.objective(xr));
+    let e = xr - x;
+    let curvature = 0.5 * e.dot(&(&qp.h * &e));
+    let w1 = sol.y.lp_norm(1) + sol.z.lp_norm(1);
+    let slack = 1e-12 * (1.0 + f.abs()) + w1 * qp.max_violation(xr);
+    Agreement {
+        x: e.amax() / (1.0 + x.amax().max(xr.amax())),
+        objective: (f - fr).abs() / (1.0 + f.abs()),
+        explained_by_reference_gap: curvature <= (fr - f) * (1.0 + 1e-3) + slack,
+    }
 }

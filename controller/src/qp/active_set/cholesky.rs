@@ -87,7 +87,8 @@ impl HessianCache {
             self.slots[k].last_used = self.clock;
             return true;
         }
-        let k = (0..CACHE_SLOTS).min_by_key(|&k| (self.slots[k].version.is_some(), self.slots[k].last_used)).unwrap_or(0);
+        let k =
+            (0..CACHE_SLOTS).min_by_key(|&k| (self.slots[k].version.is_some(), self.slots[k].last_used)).unwrap_or(0);
         self.current = k;
         let slot = &mut self.slots[k];
         slot.version = None;
