@@ -239,7 +239,7 @@ pub struct SolverSettings {
 
 impl Default for SolverSettings {
     fn default() -> Self {
-        Self { backend: Backend::Clarabel, pin_samples: 2, max_consecutive_fallbacks: 3, terminal_capture_point: true }
+        Self { backend: Backend::ActiveSet, pin_samples: 2, max_consecutive_fallbacks: 3, terminal_capture_point: true }
     }
 }
 
