@@ -153,8 +153,8 @@ fn nmpc_qp(rng: &mut Rng) -> (QpProblem, DVector<f64>) {
         qp.h.view_mut((o + N, o), (2, N)).copy_from(&qxf.transpose());
         qp.h.view_mut((o + N, o + N), (2, 2)).copy_from(&qff);
     }
-    for j in 0..2 {
-        qp.h[(ith + j, ith + j)] = alpha * counts[j].max(1.0);
+    for (j, count) in counts.iter().enumerate() {
+        qp.h[(ith + j, ith + j)] = alpha * count.max(1.0);
     }
     // A plan u0 and the current support foot (position f_k, yaw th_k).
     let th_k = rng.uniform(-3.0, 3.0);

@@ -116,7 +116,7 @@ fn cholesky(h: &DMatrix<f64>, l: &mut [f64]) -> bool {
     }
     for j in 0..n {
         let d = l[j * n + j];
-        if !(d > PIVOT_TOL * max_diag) || !d.is_finite() {
+        if !(d.is_finite() && d > PIVOT_TOL * max_diag) {
             return false;
         }
         let d = d.sqrt();

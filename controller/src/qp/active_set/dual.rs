@@ -91,11 +91,17 @@ pub(crate) fn bounds(qp: &QpProblem, c: usize) -> (f64, f64) {
     }
 }
 
+/// True for the lower side (`a'x >= lo`) of a constraint.
+#[inline]
+fn is_lower(id: usize) -> bool {
+    id.is_multiple_of(2)
+}
+
 /// The bound of side `id` (`lo` or `hi`).
 #[inline]
 fn bounds_side(qp: &QpProblem, id: usize) -> f64 {
     let (lo, hi) = bounds(qp, id / 2);
-    if id % 2 == 0 {
+    if is_lower(id) {
         lo
     } else {
         hi
@@ -112,7 +118,7 @@ fn is_equality(qp: &QpProblem, c: usize) -> bool {
 #[inline]
 fn rhs(qp: &QpProblem, id: usize) -> f64 {
     let (lo, hi) = bounds(qp, id / 2);
-    if id % 2 == 0 {
+    if is_lower(id) {
         lo
     } else {
         -hi
@@ -157,7 +163,7 @@ impl<'a> Engine<'a> {
     fn load_normal(&mut self, id: usize) {
         let c = id / 2;
         if c < self.ws.m {
-            let sign = if id % 2 == 0 { 1.0 } else { -1.0 };
+            let sign = if is_lower(id) { 1.0 } else { -1.0 };
             for (j, v) in self.ws.normal.iter_mut().enumerate() {
                 *v = sign * self.qp.a[(c, j)];
             }
@@ -170,7 +176,7 @@ impl<'a> Engine<'a> {
         if c < m {
             self.f.jt_times(&self.ws.normal, &mut self.ws.d);
         } else {
-            let sign = if id % 2 == 0 { 1.0 } else { -1.0 };
+            let sign = if is_lower(id) { 1.0 } else { -1.0 };
             self.f.jt_unit(c - m, sign, &mut self.ws.d);
         }
     }
@@ -180,7 +186,7 @@ impl<'a> Engine<'a> {
         let (c, m) = (id / 2, self.ws.m);
         let nx = if c < m {
             dot(&self.ws.normal, self.ws.x.as_slice())
-        } else if id % 2 == 0 {
+        } else if is_lower(id) {
             self.ws.x[c - m]
         } else {
             -self.ws.x[c - m]
@@ -193,7 +199,7 @@ impl<'a> Engine<'a> {
         let q = self.f.q();
         let tail: f64 = self.ws.d[q..].iter().map(|v| v * v).sum();
         let all: f64 = tail + self.ws.d[..q].iter().map(|v| v * v).sum::<f64>();
-        (tail, !(tail > DEPENDENCE_TOL * DEPENDENCE_TOL * all))
+        (tail, tail.is_nan() || tail <= DEPENDENCE_TOL * DEPENDENCE_TOL * all)
     }
 
     /// Enters `id` into the factorisation without a step; false (and nothing done) if its normal
@@ -472,7 +478,7 @@ impl<'a> Engine<'a> {
         out.z.fill(0.0);
         for (&id, &u) in self.f.ids.iter().zip(&self.f.u) {
             let c = id / 2;
-            let mult = if id % 2 == 0 { -u } else { u };
+            let mult = if is_lower(id) { -u } else { u };
             if c < m {
                 out.y[c] = mult;
             } else {

@@ -100,8 +100,7 @@ impl ActiveFactor {
     /// `z = J2 d2 = sum_{k >= q} d_k J_k`, the primal step direction.
     pub(crate) fn null_space_step(&self, d: &[f64], z: &mut [f64]) {
         z.iter_mut().for_each(|v| *v = 0.0);
-        for k in self.q()..self.n {
-            let dk = d[k];
+        for (k, &dk) in d.iter().enumerate().skip(self.q()) {
             if dk != 0.0 {
                 for (zi, ji) in z.iter_mut().zip(self.col(k)) {
                     *zi += dk * ji;
@@ -147,14 +146,13 @@ impl ActiveFactor {
             d[q] -= alpha;
             let beta = 1.0 / (sigma * d[q].abs());
             self.w.iter_mut().for_each(|v| *v = 0.0);
-            for k in q..n {
-                let vk = d[k];
+            for (k, &vk) in d.iter().enumerate().skip(q) {
                 for (wi, ji) in self.w.iter_mut().zip(&self.j[k * n..(k + 1) * n]) {
                     *wi += vk * ji;
                 }
             }
-            for k in q..n {
-                let f = beta * d[k];
+            for (k, &vk) in d.iter().enumerate().skip(q) {
+                let f = beta * vk;
                 for (ji, wi) in self.j[k * n..(k + 1) * n].iter_mut().zip(&self.w) {
                     *ji -= f * wi;
                 }
