@@ -50,6 +50,8 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Push-recovery sweep (paper Sec. V-B): largest survivable force per situation, direction and onset.
+    PushSweep(cli::push_sweep::PushSweepArgs),
     /// Run the controller node on Zenoh (velocity commands, goals, obstacle maps in; state, footstep plans, diagnostics out).
     #[cfg(feature = "node")]
     Run(node::RunArgs),
@@ -66,6 +68,7 @@ fn main() -> ExitCode {
             println!("wrote {}", out.display());
             Ok::<(), String>(())
         })(),
+        Command::PushSweep(args) => cli::push_sweep::push_sweep(&args),
         #[cfg(feature = "node")]
         Command::Run(args) => node::run(args),
     };

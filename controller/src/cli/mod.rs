@@ -1,6 +1,7 @@
 //! The command-line shells around the library.
 
 pub mod plot;
+pub mod push_sweep;
 pub mod simulate;
 
 use footfall::scenario::Scenario;

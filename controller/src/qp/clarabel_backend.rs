@@ -1,8 +1,10 @@
 //! [`QpSolver`] backed by Clarabel (interior point, sparse LDL).
 //!
-//! The two-sided rows become two blocks of a nonnegative cone, `[A; -A; I; -I] x <= [ub; -lb; xub; -xlb]`.
-//! The sparsity pattern is dense and stored once (structural zeros kept), so that every later solve
-//! is an in-place data update (`presolve` and `input_sparse_dropzeros` are off, as updates require).
+//! Each finite side of a row or bound becomes one row of a nonnegative cone: `a_i x <= ub_i` as
+//! `a_i x + s = ub_i`, `a_i x >= lb_i` as `-a_i x + s = -lb_i`. The set of sides only grows (a side
+//! that turns infinite is kept as the trivial `0 <= 1`), so after the first iterations every solve
+//! is an in-place data update of a fixed pattern (structural zeros kept, `presolve` and
+//! `input_sparse_dropzeros` off, as Clarabel's updates require).
 
 use super::{data_is_valid, QpProblem, QpSolution, QpSolver, QpStatus};
 use clarabel::algebra::CscMatrix;
@@ -11,10 +13,20 @@ use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, I
 /// Bounds at or beyond this magnitude are treated as infinite.
 pub const INFINITE_BOUND: f64 = 1e6;
 
+/// One cone row: which constraint (`row < m` a general row, else the bound of `x[row - m]`) and side.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Side {
+    row: usize,
+    upper: bool,
+}
+
 pub struct ClarabelSolver {
     settings: DefaultSettings<f64>,
     solver: Option<DefaultSolver<f64>>,
     dims: (usize, usize),
+    /// `(upper, lower)` present in the pattern, per general row then per variable.
+    present: Vec<(bool, bool)>,
+    sides: Vec<Side>,
     p_vals: Vec<f64>,
     a_vals: Vec<f64>,
     q: Vec<f64>,
@@ -27,6 +39,10 @@ impl Default for ClarabelSolver {
     }
 }
 
+fn finite(v: f64) -> bool {
+    v.is_finite() && v.abs() < INFINITE_BOUND
+}
+
 impl ClarabelSolver {
     pub fn new() -> Self {
         let settings = DefaultSettingsBuilder::default()
@@ -36,12 +52,47 @@ impl ClarabelSolver {
             .max_iter(200)
             .build()
             .expect("valid Clarabel settings");
-        Self { settings, solver: None, dims: (0, 0), p_vals: vec![], a_vals: vec![], q: vec![], b: vec![] }
+        Self { settings, solver: None, dims: (0, 0), present: vec![], sides: vec![], p_vals: vec![], a_vals: vec![], q: vec![], b: vec![] }
     }
 
-    /// Copies the problem into the column-major value arrays of the fixed patterns. A side of a
-    /// row (or bound) that is infinite becomes the trivial `0 <= 1`, which keeps the pattern and
-    /// the scaling of the interior-point iterates.
+    /// Adds the sides `qp` needs to the pattern; true if the pattern changed.
+    fn grow_pattern(&mut self, qp: &QpProblem) -> bool {
+        let (n, m) = (qp.n(), qp.m());
+        if self.dims != (n, m) {
+            self.dims = (n, m);
+            self.present = vec![(false, false); m + n];
+            self.sides.clear();
+            self.solver = None;
+        }
+        let mut changed = false;
+        for r in 0..m + n {
+            let (lo, hi) = if r < m { (qp.lb[r], qp.ub[r]) } else { (qp.xlb[r - m], qp.xub[r - m]) };
+            let p = &mut self.present[r];
+            if finite(hi) && !p.0 {
+                p.0 = true;
+                changed = true;
+            }
+            if finite(lo) && !p.1 {
+                p.1 = true;
+                changed = true;
+            }
+        }
+        if changed {
+            self.sides.clear();
+            for (row, p) in self.present.iter().enumerate() {
+                if p.0 {
+                    self.sides.push(Side { row, upper: true });
+                }
+                if p.1 {
+                    self.sides.push(Side { row, upper: false });
+                }
+            }
+        }
+        changed
+    }
+
+    /// Column-major values of the fixed patterns: `P` upper triangle dense; `A` dense over the
+    /// sides of general rows and one entry per bound side.
     fn fill(&mut self, qp: &QpProblem) {
         let (n, m) = (qp.n(), qp.m());
         self.p_vals.clear();
@@ -50,26 +101,30 @@ impl ClarabelSolver {
                 self.p_vals.push(0.5 * (qp.h[(i, j)] + qp.h[(j, i)]));
             }
         }
-        let finite = |v: f64| v.is_finite() && v.abs() < INFINITE_BOUND;
         self.a_vals.clear();
         for j in 0..n {
-            for i in 0..m {
-                self.a_vals.push(if finite(qp.ub[i]) { qp.a[(i, j)] } else { 0.0 });
+            for s in &self.sides {
+                let (lo, hi) = if s.row < m { (qp.lb[s.row], qp.ub[s.row]) } else { (qp.xlb[s.row - m], qp.xub[s.row - m]) };
+                let active = if s.upper { finite(hi) } else { finite(lo) };
+                let sign = if s.upper { 1.0 } else { -1.0 };
+                if s.row < m {
+                    self.a_vals.push(if active { sign * qp.a[(s.row, j)] } else { 0.0 });
+                } else if s.row - m == j {
+                    self.a_vals.push(if active { sign } else { 0.0 });
+                }
             }
-            for i in 0..m {
-                self.a_vals.push(if finite(qp.lb[i]) { -qp.a[(i, j)] } else { 0.0 });
-            }
-            self.a_vals.push(if finite(qp.xub[j]) { 1.0 } else { 0.0 });
-            self.a_vals.push(if finite(qp.xlb[j]) { -1.0 } else { 0.0 });
         }
         self.q.clear();
         self.q.extend(qp.g.iter());
-        let side = |v: f64, sign: f64| if finite(v) { sign * v } else { 1.0 };
         self.b.clear();
-        self.b.extend(qp.ub.iter().map(|&v| side(v, 1.0)));
-        self.b.extend(qp.lb.iter().map(|&v| side(v, -1.0)));
-        self.b.extend(qp.xub.iter().map(|&v| side(v, 1.0)));
-        self.b.extend(qp.xlb.iter().map(|&v| side(v, -1.0)));
+        for s in &self.sides {
+            let (lo, hi) = if s.row < m { (qp.lb[s.row], qp.ub[s.row]) } else { (qp.xlb[s.row - m], qp.xub[s.row - m]) };
+            self.b.push(match (s.upper, finite(hi), finite(lo)) {
+                (true, true, _) => hi,
+                (false, _, true) => -lo,
+                _ => 1.0,
+            });
+        }
     }
 
     fn build(&mut self, n: usize, m: usize) -> Option<DefaultSolver<f64>> {
@@ -81,17 +136,18 @@ impl ClarabelSolver {
             colptr.push(rowval.len());
         }
         let p = CscMatrix::new(n, n, colptr, rowval, self.p_vals.clone());
-        let rows = 2 * m + 2 * n;
         let mut colptr = Vec::with_capacity(n + 1);
         let mut rowval = Vec::new();
         colptr.push(0);
         for j in 0..n {
-            rowval.extend(0..2 * m);
-            rowval.push(2 * m + j);
-            rowval.push(2 * m + n + j);
+            for (k, s) in self.sides.iter().enumerate() {
+                if s.row < m || s.row - m == j {
+                    rowval.push(k);
+                }
+            }
             colptr.push(rowval.len());
         }
-        // Column j holds rows 0..2m, then 2m+j and 2m+n+j: already sorted.
+        let rows = self.sides.len();
         let a = CscMatrix::new(rows, n, colptr, rowval, self.a_vals.clone());
         let cones = [SupportedConeT::NonnegativeConeT(rows)];
         DefaultSolver::new(&p, &self.q, &a, &self.b, &cones, self.settings.clone()).ok()
@@ -99,21 +155,19 @@ impl ClarabelSolver {
 
     fn solve_inner(&mut self, qp: &QpProblem, out: &mut QpSolution) -> QpStatus {
         let (n, m) = (qp.n(), qp.m());
+        if self.grow_pattern(qp) {
+            self.solver = None;
+        }
         self.fill(qp);
-        let reuse = self.dims == (n, m) && self.solver.is_some();
-        if reuse {
-            let s = self.solver.as_mut().expect("checked above");
-            let ok = s.update_P(&self.p_vals).is_ok()
-                && s.update_A(&self.a_vals).is_ok()
-                && s.update_q(&self.q).is_ok()
-                && s.update_b(&self.b).is_ok();
+        if self.solver.is_some() {
+            let s = self.solver.as_mut().expect("built");
+            let ok = s.update_P(&self.p_vals).is_ok() && s.update_A(&self.a_vals).is_ok() && s.update_q(&self.q).is_ok() && s.update_b(&self.b).is_ok();
             if !ok {
                 self.solver = None;
             }
         }
-        if self.solver.is_none() || self.dims != (n, m) {
+        if self.solver.is_none() {
             self.solver = self.build(n, m);
-            self.dims = (n, m);
         }
         let Some(s) = self.solver.as_mut() else {
             return QpStatus::NumericalFailure;
@@ -130,12 +184,16 @@ impl ClarabelSolver {
         if sol.x.len() != n || sol.x.iter().any(|v| !v.is_finite()) {
             return if status == QpStatus::Solved { QpStatus::NumericalFailure } else { status };
         }
-        for j in 0..n {
-            out.x[j] = sol.x[j];
-            out.z[j] = sol.z[2 * m + j] - sol.z[2 * m + n + j];
-        }
-        for i in 0..m {
-            out.y[i] = sol.z[i] - sol.z[m + i];
+        out.x.copy_from_slice(&sol.x);
+        out.y.fill(0.0);
+        out.z.fill(0.0);
+        for (k, side) in self.sides.iter().enumerate() {
+            let v = if side.upper { sol.z[k] } else { -sol.z[k] };
+            if side.row < m {
+                out.y[side.row] += v;
+            } else {
+                out.z[side.row - m] += v;
+            }
         }
         out.objective = qp.objective(&out.x);
         if status == QpStatus::Solved && qp.max_violation(&out.x) > 1e-6 {
@@ -151,7 +209,7 @@ impl QpSolver for ClarabelSolver {
     }
 
     fn solve(&mut self, qp: &QpProblem, out: &mut QpSolution) -> QpStatus {
-        let status = if !data_is_valid(qp) || out.x.len() != qp.n() || out.y.len() != qp.m() {
+        let status = if !data_is_valid(qp) || out.x.len() != qp.n() || out.y.len() != qp.m() || out.z.len() != qp.n() {
             QpStatus::NumericalFailure
         } else {
             match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.solve_inner(qp, out))) {
@@ -168,5 +226,6 @@ impl QpSolver for ClarabelSolver {
 
     fn reset(&mut self) {
         self.solver = None;
+        self.dims = (0, 0);
     }
 }
