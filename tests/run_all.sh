@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# Runs every Footfall test on this machine: installs what the tests need (Debian packages when
+# root, a Python venv in .venv with the planner, Zenoh, OMPL, MCAP and Pinocchio), then the Rust
+# workspace tests (release: the scenario and oracle tests are numeric) and the Python tests,
+# which start their own processes on loopback.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=$(pwd)
+
+step() { printf '\n==> %s\n' "$*"; }
+
+if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+  missing=""
+  for cmd in ip:iproute2 ping:iputils-ping; do
+    command -v "${cmd%%:*}" >/dev/null || missing="$missing ${cmd#*:}"
+  done
+  if [ -n "$missing" ]; then
+    step "apt-get install$missing"
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $missing >/dev/null
+  fi
+fi
+
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import zenoh, ompl.base, mcap, pinocchio, example_robot_data, jsonschema, pytest, footfall_planner' 2>/dev/null; then
+  step "Python environment in .venv"
+  python3 -m venv .venv
+  .venv/bin/pip install -q --upgrade pip
+  .venv/bin/pip install -q "eclipse-zenoh==1.10.2" ompl mcap pytest jsonschema pin example-robot-data numpy matplotlib
+  .venv/bin/pip install -q -e planner
+fi
+export FOOTFALL_PYTHON="$root/.venv/bin/python"
+
+step "Rust tests (cargo test --release --workspace)"
+cargo test --release --workspace
+
+step "Python tests (planner, bridge schemas, system)"
+set +e
+.venv/bin/python -m pytest -q planner/tests tests/bridge tests/system
+status=$?
+set -e
+# pytest exits 5 when it collected nothing: that is a failure here too.
+exit $status
