@@ -430,11 +430,11 @@ impl<'a> Engine<'a> {
                     }
                 }
             }
-            let t2 = if dependent { f64::INFINITY } else { (-slack / tail).max(0.0) };
-            let t = t1.min(t2);
-            if t.is_nan() {
+            if !(slack.is_finite() && tail.is_finite()) {
                 return Err(QpStatus::NumericalFailure);
             }
+            let t2 = if dependent { f64::INFINITY } else { (-slack / tail).max(0.0) };
+            let t = t1.min(t2);
             if t.is_infinite() {
                 // Dependent and unblocked: infeasible, unless the violation is rounding of `a'x`.
                 let c = id / 2;
