@@ -386,9 +386,11 @@ impl DynamicFilter {
             }
         }
         for axis in 0..2 {
-            self.dz[axis].resize(n, 0.0);
-            self.dc[axis].resize(n, PreviewState::default());
-            self.last_dc[axis].resize(n, PreviewState::default());
+            // Grow only: the last call's `last_dc` must stay indexable by the last call's samples.
+            let len = self.dz[axis].len().max(n);
+            self.dz[axis].resize(len, 0.0);
+            self.dc[axis].resize(len, PreviewState::default());
+            self.last_dc[axis].resize(len, PreviewState::default());
         }
     }
 

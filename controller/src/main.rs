@@ -49,6 +49,9 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Also run the dynamic filter (Sec. IV) with the multi-body model of config/robots/hrp2.urdf.
+        #[arg(long)]
+        filter: bool,
     },
     /// Push-recovery sweep (paper Sec. V-B): largest survivable force per situation, direction and onset.
     PushSweep(cli::push_sweep::PushSweepArgs),
@@ -60,10 +63,10 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Simulate { scenario, out, config, backend, quiet } => (|| {
+        Command::Simulate { scenario, out, config, backend, quiet, filter } => (|| {
             let settings = cli::load_settings(&config, backend.map(Into::into))?;
             let scenario = cli::load_scenario(&scenario)?;
-            let summary = cli::simulate::simulate(&settings, &scenario, &out, !quiet).map_err(|e| e.to_string())?;
+            let summary = cli::simulate::simulate(&settings, &scenario, &out, !quiet, filter).map_err(|e| e.to_string())?;
             println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
             println!("wrote {}", out.display());
             Ok::<(), String>(())

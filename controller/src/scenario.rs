@@ -321,3 +321,85 @@ impl Summary {
         s
     }
 }
+
+/// A run passed through the dynamic filter of Sec. IV.
+#[derive(Debug, Clone, Default)]
+pub struct FilteredRun {
+    pub t: Vec<f64>,
+    pub zmp_ref: Vec<[f64; 2]>,
+    pub zmp_before: Vec<[f64; 2]>,
+    pub zmp_after: Vec<[f64; 2]>,
+    pub corrected_com: Vec<[f64; 3]>,
+    pub q: Vec<nalgebra::DVector<f64>>,
+    pub qdot: Vec<nalgebra::DVector<f64>>,
+    pub joint_names: Vec<String>,
+    pub error_before: ZmpError,
+    pub error_after: ZmpError,
+    pub ik_failures: usize,
+    /// The first IK failure kept, for the report.
+    pub first_ik_failure: Option<String>,
+}
+
+/// RMS and largest distance between the reference ZMP and the multi-body ZMP (m).
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct ZmpError {
+    pub rms: f64,
+    pub max: f64,
+}
+
+fn zmp_error(a: &[[f64; 2]], b: &[[f64; 2]]) -> ZmpError {
+    let d: Vec<f64> = a.iter().zip(b).map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1])).collect();
+    let n = d.len().max(1) as f64;
+    ZmpError { rms: (d.iter().map(|x| x * x).sum::<f64>() / n).sqrt(), max: d.iter().copied().fold(0.0, f64::max) }
+}
+
+/// Runs the dynamic filter over a recorded walk as the controller would online: every NMPC period
+/// it filters the reference of the next `window` samples (one step) and keeps the first `stride`
+/// corrected samples. Offline, the reference ahead is the one the walk went on to execute.
+pub fn filter_run(filter: &mut crate::filter::DynamicFilter, rec: &RunRecord, window: usize, stride: usize) -> Result<FilteredRun, crate::filter::FilterError> {
+    use crate::filter::ReferenceSample;
+    let reference: Vec<ReferenceSample> = rec
+        .samples
+        .iter()
+        .map(|o| ReferenceSample {
+            t: o.t,
+            com: o.com,
+            com_vel: [o.com_vel[0], o.com_vel[1], 0.0],
+            com_acc: [o.com_acc[0], o.com_acc[1], 0.0],
+            zmp: o.cop,
+            left_foot: o.left,
+            right_foot: o.right,
+        })
+        .collect();
+    let mut out = FilteredRun::default();
+    let mut window_out = crate::filter::FilterOutput::default();
+    filter.reset();
+    let mut k = 0;
+    while k + 3 <= reference.len() {
+        let w = &reference[k..(k + window).min(reference.len())];
+        filter.filter_into(w, &mut window_out)?;
+        let keep = stride.min(w.len());
+        for fail in window_out.ik_failures.iter().filter(|f| f.sample < keep) {
+            out.ik_failures += 1;
+            if out.first_ik_failure.is_none() {
+                out.first_ik_failure = Some(format!("t = {:.3} s, pass {}: {:?}", w[fail.sample].t, fail.pass, fail.status));
+            }
+        }
+        for i in 0..keep {
+            out.t.push(w[i].t);
+            out.zmp_ref.push(w[i].zmp);
+            out.zmp_before.push(window_out.zmp_mb_before[i]);
+            out.zmp_after.push(window_out.zmp_mb_after[i]);
+            out.corrected_com.push(window_out.corrected_com[i]);
+            out.q.push(window_out.q[i].clone());
+            out.qdot.push(window_out.qdot[i].clone());
+        }
+        if out.joint_names.is_empty() {
+            out.joint_names = window_out.joint_names.clone();
+        }
+        k += stride;
+    }
+    out.error_before = zmp_error(&out.zmp_ref, &out.zmp_before);
+    out.error_after = zmp_error(&out.zmp_ref, &out.zmp_after);
+    Ok(out)
+}

@@ -1,5 +1,6 @@
 //! The command-line shells around the library.
 
+pub mod filter;
 pub mod plot;
 pub mod push_sweep;
 pub mod simulate;

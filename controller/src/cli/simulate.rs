@@ -62,8 +62,9 @@ pub fn write_iterations(rec: &RunRecord) -> String {
 }
 
 /// Runs `scenario` and writes `trajectory.csv`, `steps.csv`, `iterations.csv`, `summary.json`,
-/// `plot.png` and `plot.svg` into `out`.
-pub fn simulate(settings: &WpgSettings, scenario: &Scenario, out: &Path, progress: bool) -> Result<Summary, Box<dyn std::error::Error>> {
+/// `plot.png` and `plot.svg` into `out`; with `filter`, also the dynamic filter's `joints.csv`,
+/// `filter_zmp.csv` and `filter.png`/`.svg`.
+pub fn simulate(settings: &WpgSettings, scenario: &Scenario, out: &Path, progress: bool, filter: bool) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let total = (scenario.duration / settings.timing.sample_period).round() as u64;
     let bar = if progress { ProgressBar::new(total) } else { ProgressBar::hidden() };
@@ -82,6 +83,20 @@ pub fn simulate(settings: &WpgSettings, scenario: &Scenario, out: &Path, progres
     std::fs::write(out.join("trajectory.csv"), write_trajectory(&rec))?;
     std::fs::write(out.join("steps.csv"), write_steps(&rec))?;
     std::fs::write(out.join("iterations.csv"), write_iterations(&rec))?;
+    let mut summary = serde_json::to_value(&summary)?;
+    if filter {
+        let sub = settings.timing.substeps();
+        let f = super::filter::run_filter(&rec, sub * settings.timing.samples_per_step, sub)?;
+        super::filter::write_files(out, &f)?;
+        super::filter::write_plot(out, &f)?;
+        summary["filter"] = serde_json::json!({
+            "zmp_error_before": f.error_before,
+            "zmp_error_after": f.error_after,
+            "rms_ratio": f.error_after.rms / f.error_before.rms,
+            "ik_failures": f.ik_failures,
+            "first_ik_failure": f.first_ik_failure,
+        });
+    }
     std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")?;
     let obstacles = scenario.obstacles_at(f64::INFINITY);
     super::plot::write_plots(out, &format!("{}: {}", scenario.name, scenario.description.chars().take(90).collect::<String>()), settings, &rec, &obstacles)?;
