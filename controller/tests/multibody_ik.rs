@@ -2,6 +2,9 @@
 //! limits respected, or an explicit failure status. Shipped model and Talos (located in the
 //! Python environment at test time, `$FOOTFALL_PYTHON`, default `<repo>/.venv/bin/python`).
 
+mod common;
+
+use common::{achieved, within_limits};
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -61,42 +64,6 @@ fn talos_half_sitting(model: &Model) -> DVector<f64> {
         q[7 + model.joint_index(name).unwrap()] = v;
     }
     q
-}
-
-struct Achieved {
-    com: f64,
-    feet_pos: f64,
-    feet_rot: f64,
-    waist: f64,
-}
-
-fn achieved(model: &Model, legs: &LegConfig, target: &IkTarget, q: &DVector<f64>) -> Achieved {
-    let mut d = Data::new(model);
-    forward_kinematics(model, &mut d, q);
-    let c = center_of_mass(model, &mut d);
-    let mut a = Achieved {
-        com: (c - nalgebra::Vector3::from(target.com)).amax(),
-        feet_pos: 0.0,
-        feet_rot: 0.0,
-        waist: log3(&(rot_z(target.waist_yaw) * d.world_m_body[0].r.transpose())).amax(),
-    };
-    for (name, f) in [(&legs.left_foot, target.left_foot), (&legs.right_foot, target.right_foot)] {
-        let x = frame_placement(model, &d, model.frame_index(name).unwrap());
-        a.feet_pos = a.feet_pos.max((x.p - nalgebra::Vector3::new(f[0], f[1], f[2])).amax());
-        a.feet_rot = a.feet_rot.max(log3(&(rot_z(f[3]) * x.r.transpose())).amax());
-    }
-    a
-}
-
-fn within_limits(model: &Model, q: &DVector<f64>) -> Result<(), String> {
-    for (k, b) in model.bodies.iter().skip(1).enumerate() {
-        let j = b.joint.as_ref().unwrap();
-        let v = q[7 + k];
-        if v < j.lower || v > j.upper {
-            return Err(format!("{} = {v} outside [{}, {}]", j.name, j.lower, j.upper));
-        }
-    }
-    Ok(())
 }
 
 /// Solves every sample warm-started from the previous one and checks the achieved tasks.

@@ -122,3 +122,43 @@ pub fn mean_velocity(rec: &RunRecord, t0: f64, t1: f64) -> [f64; 3] {
     let wz = (heading(w[w.len() - 1]) - heading(w[0])) / (w[w.len() - 1].t - w[0].t);
     [vx, vy, wz]
 }
+
+/// Worst errors of an IK solution against its target.
+pub struct Achieved {
+    pub com: f64,
+    pub feet_pos: f64,
+    pub feet_rot: f64,
+    pub waist: f64,
+}
+
+/// CoM, feet and waist errors of `q` against `target`, by forward kinematics.
+pub fn achieved(model: &footfall::multibody::Model, legs: &footfall::multibody::LegConfig, target: &footfall::multibody::IkTarget, q: &nalgebra::DVector<f64>) -> Achieved {
+    let mut d = footfall::multibody::kinematics::Data::new(model);
+    footfall::multibody::kinematics::forward_kinematics(model, &mut d, q);
+    let c = footfall::multibody::kinematics::center_of_mass(model, &mut d);
+    let mut a = Achieved {
+        com: (c - nalgebra::Vector3::from(target.com)).amax(),
+        feet_pos: 0.0,
+        feet_rot: 0.0,
+        waist: footfall::multibody::spatial::log3(&(footfall::multibody::spatial::rot_z(target.waist_yaw) * d.world_m_body[0].r.transpose())).amax(),
+    };
+    for (name, f) in [(&legs.left_foot, target.left_foot), (&legs.right_foot, target.right_foot)] {
+        let x = footfall::multibody::kinematics::frame_placement(model, &d, model.frame_index(name).unwrap());
+        a.feet_pos = a.feet_pos.max((x.p - nalgebra::Vector3::new(f[0], f[1], f[2])).amax());
+        a.feet_rot = a.feet_rot.max(footfall::multibody::spatial::log3(&(footfall::multibody::spatial::rot_z(f[3]) * x.r.transpose())).amax());
+    }
+    a
+}
+
+/// `Err` naming the first joint outside its limits.
+pub fn within_limits(model: &footfall::multibody::Model, q: &nalgebra::DVector<f64>) -> Result<(), String> {
+    for (k, b) in model.bodies.iter().skip(1).enumerate() {
+        let j = b.joint.as_ref().unwrap();
+        let v = q[7 + k];
+        if v < j.lower || v > j.upper {
+            return Err(format!("{} = {v} outside [{}, {}]", j.name, j.lower, j.upper));
+        }
+    }
+    Ok(())
+}
+

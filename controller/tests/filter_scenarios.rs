@@ -1,0 +1,53 @@
+//! The multi-body side on the walks of the shipped scenarios: whole-body IK reaches every
+//! reference (or says it cannot), and the dynamic filter halves the ZMP error (Fig. 6).
+
+mod common;
+
+use common::*;
+use footfall::filter::{DynamicFilter, FilterSettings};
+use footfall::multibody::{hrp2, IkSettings, IkStatus, IkTarget, LegConfig, WholeBodyIk};
+
+#[test]
+fn ik_reaches_every_scenario_reference_or_reports_it_cannot() {
+    let model = hrp2::model();
+    let legs = LegConfig::hrp2();
+    for name in scenario_names() {
+        let rec = shipped_run(&name);
+        let mut ik = WholeBodyIk::new(&model, &legs, IkSettings::default()).unwrap();
+        let mut q = hrp2::nominal_posture(&model).unwrap();
+        let (mut converged, mut refused, mut worst) = (0usize, 0usize, 0.0f64);
+        for o in &rec.samples {
+            let target = IkTarget::new(o.com, o.left, o.right);
+            match ik.solve(&model, &target, &mut q) {
+                IkStatus::Converged { .. } => {
+                    converged += 1;
+                    within_limits(&model, &q).unwrap_or_else(|e| panic!("{name} t = {:.3}: converged outside limits: {e}", o.t));
+                    let a = achieved(&model, &legs, &target, &q);
+                    let err = a.com.max(a.feet_pos).max(a.feet_rot);
+                    assert!(err < 1e-6, "{name} t = {:.3}: converged with error {err:.2e}", o.t);
+                    worst = worst.max(err);
+                }
+                IkStatus::JointLimit { .. } | IkStatus::NotConverged { .. } => refused += 1,
+            }
+        }
+        println!("{name}: {converged} samples reached (worst error {worst:.1e}), {refused} refused");
+        // Wide side steps (0.35-0.4 m between the ankles) take the model's hip and ankle roll to
+        // their limits: the IK says so. Straight walking must be reached everywhere.
+        if name == "forward" || name == "backward" {
+            assert!(refused * 20 < rec.samples.len(), "{name}: IK refused {refused} of {} samples", rec.samples.len());
+        }
+        assert!(converged > rec.samples.len() / 2, "{name}: IK reached only {converged} samples");
+    }
+}
+
+#[test]
+fn dynamic_filter_halves_the_zmp_error_of_experiment_a() {
+    let rec = shipped_run("experiment_a");
+    let mut filter = DynamicFilter::new(hrp2::model(), FilterSettings::default()).unwrap();
+    let f = footfall::scenario::filter_run(&mut filter, rec, 160, 20).unwrap();
+    assert_eq!(f.t.len(), rec.samples.len());
+    println!("experiment A: ZMP error RMS {:.2} -> {:.2} mm, max {:.2} -> {:.2} mm", f.error_before.rms * 1e3, f.error_after.rms * 1e3, f.error_before.max * 1e3, f.error_after.max * 1e3);
+    assert!(f.error_before.rms > 1e-3, "the template model should differ from the multi-body one");
+    assert!(f.error_after.rms < 0.5 * f.error_before.rms, "the filter did not halve the RMS error");
+    assert!(f.error_after.max < f.error_before.max);
+}
