@@ -23,3 +23,4 @@ pub mod settings;
 pub mod swing;
 pub mod wpg;
 pub mod scenario;
+pub mod push;
