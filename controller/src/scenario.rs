@@ -151,15 +151,22 @@ pub struct RunRecord {
 }
 
 /// Runs a scenario; `on_iteration` sees the controller after every iteration (progress, recording).
-pub fn run(settings: &WpgSettings, scenario: &Scenario, mut on_iteration: impl FnMut(&Wpg, &IterationRecord)) -> Result<RunRecord, ConfigError> {
-    scenario.validate()?;
+pub fn run(settings: &WpgSettings, scenario: &Scenario, on_iteration: impl FnMut(&Wpg, &IterationRecord)) -> Result<RunRecord, ConfigError> {
     let initial = InitialState::standing(scenario.initial.x, scenario.initial.y, scenario.initial.yaw, settings.robot.feet_distance);
-    let mut wpg = Wpg::new(settings.clone(), initial)?;
+    run_with(Wpg::new(settings.clone(), initial)?, scenario, on_iteration)
+}
+
+/// Runs a scenario on a controller built by the caller (e.g. with another QP solver); the
+/// controller must stand at the scenario's initial stance.
+pub fn run_with(mut wpg: Wpg, scenario: &Scenario, mut on_iteration: impl FnMut(&Wpg, &IterationRecord)) -> Result<RunRecord, ConfigError> {
+    scenario.validate()?;
+    let settings = wpg.settings.clone();
+    let (left, right) = wpg.feet();
     let period = settings.timing.sample_period;
     let sub = settings.timing.substeps();
     let dt = period / sub as f64;
     let iterations = (scenario.duration / period).round() as usize;
-    let mut rec = RunRecord { initial: Some((initial.left, initial.right)), ..Default::default() };
+    let mut rec = RunRecord { initial: Some((left, right)), ..Default::default() };
     rec.samples.reserve(iterations * sub);
     let mut forces = vec![[0.0; 2]; sub];
     let mut last_command = None;

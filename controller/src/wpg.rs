@@ -221,6 +221,15 @@ fn side_index(s: Side) -> usize {
 }
 
 impl Wpg {
+    /// A controller whose every QP (primary and recovery) is solved by `solver` (no secondary).
+    pub fn with_solver(settings: WpgSettings, initial: InitialState, solver: impl Fn() -> Box<dyn QpSolver>) -> Result<Self, crate::settings::ConfigError> {
+        let mut w = Self::new(settings, initial)?;
+        w.primary = solver();
+        w.soft_solver = solver();
+        w.secondary = None;
+        Ok(w)
+    }
+
     pub fn new(settings: WpgSettings, initial: InitialState) -> Result<Self, crate::settings::ConfigError> {
         settings.validate()?;
         let formulation = Formulation::new(&settings);

@@ -44,12 +44,22 @@ fn finite(v: f64) -> bool {
 }
 
 impl ClarabelSolver {
+    /// Clarabel's default tolerances (duality gap 1e-8).
     pub fn new() -> Self {
+        Self::with_tolerance(1e-8)
+    }
+
+    /// Gap and feasibility tolerances `tol` (e.g. 1e-12 for a reference solution in tests).
+    pub fn with_tolerance(tol: f64) -> Self {
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
-            .max_iter(200)
+            .max_iter(400)
+            .tol_gap_abs(tol)
+            .tol_gap_rel(tol)
+            .tol_feas(tol)
+            .tol_ktratio(tol.min(1e-6))
             .build()
             .expect("valid Clarabel settings");
         Self { settings, solver: None, dims: (0, 0), present: vec![], sides: vec![], p_vals: vec![], a_vals: vec![], q: vec![], b: vec![] }

@@ -1,0 +1,146 @@
+//! The active-set backend against Clarabel on the QPs the shipped scenarios produce, recorded
+//! during simulation, plus random perturbations of them; and whole runs with either backend.
+
+mod common;
+
+use common::*;
+use footfall::qp::active_set::ActiveSetSolver;
+use footfall::qp::kkt::{agreement, kkt_residuals};
+use footfall::qp::{ClarabelSolver, QpProblem, QpSolution, QpSolver, QpStatus};
+use footfall::scenario::{run, run_with};
+use footfall::wpg::{InitialState, Wpg};
+
+struct Rng(u64);
+impl Rng {
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        lo + (hi - lo) * ((self.0.wrapping_mul(0x2545F4914F6CDD1D) >> 11) as f64 / (1u64 << 53) as f64)
+    }
+}
+
+fn recorded_qps() -> Vec<QpProblem> {
+    let mut qps = Vec::new();
+    for name in scenario_names() {
+        run(&settings(), &scenario(&name), |w, _| qps.push(w.last_qp().clone())).unwrap();
+    }
+    qps
+}
+
+/// A perturbed copy: noise on the gradient and on the finite bounds; every fourth one also
+/// tightens a random block of rows, which makes some of them infeasible.
+fn perturb(qp: &QpProblem, rng: &mut Rng, k: usize) -> QpProblem {
+    let mut p = qp.clone();
+    let gmax = p.g.amax().max(1e-9);
+    for v in p.g.iter_mut() {
+        *v += rng.uniform(-0.01, 0.01) * gmax;
+    }
+    for i in 0..p.m() {
+        let d = rng.uniform(-2e-3, 2e-3);
+        if p.lb[i].is_finite() {
+            p.lb[i] += d;
+        }
+        if p.ub[i].is_finite() {
+            p.ub[i] += d;
+        }
+    }
+    if k % 4 == 3 {
+        let start = (rng.uniform(0.0, p.m() as f64) as usize).min(p.m() - 1);
+        for i in start..(start + 24).min(p.m()) {
+            if p.ub[i].is_finite() {
+                p.ub[i] -= rng.uniform(0.0, 0.2);
+            }
+        }
+    }
+    p
+}
+
+#[test]
+fn active_set_agrees_with_clarabel_on_recorded_and_perturbed_qps() {
+    let recorded = recorded_qps();
+    let mut rng = Rng(0xF00F);
+    let mut all: Vec<(QpProblem, bool)> = recorded.iter().map(|q| (q.clone(), true)).collect();
+    for (k, q) in recorded.iter().enumerate() {
+        for j in 0..4 {
+            all.push((perturb(q, &mut rng, 4 * k + j), false));
+        }
+    }
+    assert!(all.len() >= 10_000, "only {} QPs", all.len());
+    let halves: Vec<&[(QpProblem, bool)]> = all.chunks(all.len().div_ceil(2)).collect();
+    let results: Vec<[usize; 6]> = std::thread::scope(|s| {
+        let handles: Vec<_> = halves
+            .iter()
+            .map(|chunk| {
+                s.spawn(move || {
+                    // [solved, infeasible, explained_by_reference, worst x 1e-9 units, worst kkt 1e-12 units, recorded]
+                    let mut stats = [0usize; 6];
+                    let (mut warm, mut cold, mut reference) = (ActiveSetSolver::default(), ActiveSetSolver::default(), ClarabelSolver::with_tolerance(1e-11));
+                    for (qp, is_recorded) in chunk.iter() {
+                        let (mut a, mut r) = (QpSolution::new(qp.n(), qp.m()), QpSolution::new(qp.n(), qp.m()));
+                        let solver = if *is_recorded { &mut warm } else { &mut cold };
+                        let sa = solver.solve(qp, &mut a);
+                        let sr = reference.solve(qp, &mut r);
+                        stats[5] += usize::from(*is_recorded);
+                        if *is_recorded {
+                            assert_eq!(sa, QpStatus::Solved, "a recorded QP did not solve");
+                        }
+                        match (sa, sr) {
+                            (QpStatus::Solved, QpStatus::Solved) => {
+                                stats[0] += 1;
+                                let kkt = kkt_residuals(qp, &a).max();
+                                assert!(kkt < 1e-8, "KKT residual {kkt:.2e}");
+                                let ag = agreement(qp, &a, &r.x);
+                                assert!(ag.objective < 1e-6, "objective differs by {:.2e}", ag.objective);
+                                if ag.x > 1e-6 {
+                                    assert!(ag.explained_by_reference_gap, "x differs by {:.2e} and the reference is not suboptimal", ag.x);
+                                    stats[2] += 1;
+                                }
+                                stats[3] = stats[3].max((ag.x * 1e9) as usize);
+                                stats[4] = stats[4].max((kkt * 1e12) as usize);
+                            }
+                            (QpStatus::Infeasible, QpStatus::Infeasible) => stats[1] += 1,
+                            other => panic!("statuses differ: active set {:?}, clarabel {:?}", other.0, other.1),
+                        }
+                    }
+                    stats
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let total: [usize; 6] = results.iter().fold([0; 6], |a, b| [a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3].max(b[3]), a[4].max(b[4]), a[5] + b[5]]);
+    println!(
+        "{} QPs ({} recorded): {} solved by both, {} infeasible for both; x within 1e-6 except {} where the reference is suboptimal; worst x {:.1e}, worst scaled KKT {:.1e}",
+        all.len(),
+        total[5],
+        total[0],
+        total[1],
+        total[2],
+        total[3] as f64 * 1e-9,
+        total[4] as f64 * 1e-12
+    );
+    assert!(total[1] >= 50, "too few infeasible QPs exercised ({})", total[1]);
+    assert!(total[2] * 50 <= total[0], "x disagreements beyond 1e-6 in {} of {} QPs", total[2], total[0]);
+}
+
+#[test]
+fn whole_runs_match_between_backends() {
+    let s = settings();
+    for name in ["forward", "experiment_a", "experiment_b", "turn_on_spot"] {
+        let sc = scenario(&name);
+        let active = shipped_run(&name);
+        let init = InitialState::standing(sc.initial.x, sc.initial.y, sc.initial.yaw, s.robot.feet_distance);
+        let wpg = Wpg::with_solver(s.clone(), init, || Box::new(ClarabelSolver::with_tolerance(1e-11))).unwrap();
+        let clarabel = run_with(wpg, &sc, |_, _| {}).unwrap();
+        assert!(clarabel.iterations.iter().all(|i| i.report.backend == "clarabel"));
+        let mut worst: f64 = 0.0;
+        for (a, b) in active.samples.iter().zip(&clarabel.samples) {
+            for (x, y) in a.com.iter().chain(&a.cop).chain(&a.left).chain(&a.right).zip(b.com.iter().chain(&b.cop).chain(&b.left).chain(&b.right)) {
+                worst = worst.max((x - y).abs());
+            }
+        }
+        println!("{name}: largest difference between the active-set and Clarabel runs {worst:.2e} m");
+        assert!(worst < 1e-6, "{name}: runs differ by {worst:.2e} m");
+    }
+}
