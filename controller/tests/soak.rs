@@ -1,0 +1,197 @@
+//! Soak: seeded random velocity commands (within the limits) changing every few seconds and random
+//! obstacles within reach (never over a foot or the next two planned steps), for many simulated
+//! minutes. Every 5 ms CoP in its support region, every landed step reachable and outside every
+//! obstacle, no NaN, every QP failure handled by a fallback and counted, counters consistent with
+//! the reports, and memory flat.
+//!
+//! 5 simulated minutes by default; `FOOTFALL_SOAK_MINUTES=60 cargo test --release --test soak` for
+//! a long run (`FOOTFALL_SOAK_SEED` picks another seed).
+
+mod common;
+
+use footfall::formulation::Obstacle;
+use footfall::geometry::{ConvexPolygon, Pose2, Side};
+use footfall::qp::QpStatus;
+use footfall::wpg::{FallbackReason, InitialState, Wpg};
+
+/// splitmix64: small, seeded, good enough to draw test inputs.
+struct Rng(u64);
+
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[lo, hi)`.
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Resident set size in bytes from `/proc/self/statm` (4 KiB pages, as on x86-64 Linux).
+fn rss_bytes() -> u64 {
+    let statm = std::fs::read_to_string("/proc/self/statm").expect("/proc/self/statm");
+    statm.split_whitespace().nth(1).and_then(|v| v.parse::<u64>().ok()).expect("statm resident field") * 4096
+}
+
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+#[derive(Default, Debug)]
+struct Tally {
+    iterations: u64,
+    fallbacks: u64,
+    soft_recoveries: u64,
+    hard_fallbacks: u64,
+    safe_mode_iterations: u64,
+    steps: u64,
+    commands: u64,
+    obstacle_sets: u64,
+    obstacle_step_pairs: u64,
+    rejected_obstacles: u64,
+    worst_cop: f64,
+    worst_reach: f64,
+    worst_clearance: f64,
+}
+
+/// A random obstacle set: up to 3 circles 0.05 to 1.0 m beyond their keep-out radius from the
+/// support foot, none within its keep-out radius (+ 5 cm) of a foot or the next two planned steps.
+fn random_obstacles(rng: &mut Rng, w: &Wpg) -> Vec<Obstacle> {
+    let margin = w.settings.obstacles.security_margin;
+    let (_, support) = w.support();
+    let (l, r) = w.feet();
+    let mut keep_clear: Vec<[f64; 2]> = vec![[l.x, l.y], [r.x, r.y]];
+    keep_clear.extend(w.planned_steps().map(|(_, p, _)| [p.x, p.y]));
+    let count = (rng.next_u64() % 4) as usize;
+    let mut out = Vec::new();
+    let mut attempts = 0;
+    while out.len() < count && attempts < 100 {
+        attempts += 1;
+        let radius = rng.uniform(0.05, 0.3);
+        let keep_out = radius + margin;
+        let (d, a) = (keep_out + rng.uniform(0.05, 1.0), rng.uniform(-std::f64::consts::PI, std::f64::consts::PI));
+        let c = [support.x + d * a.cos(), support.y + d * a.sin()];
+        if keep_clear.iter().all(|p| (p[0] - c[0]).hypot(p[1] - c[1]) >= keep_out + 0.05) {
+            out.push(Obstacle { x: c[0], y: c[1], radius });
+        }
+    }
+    out
+}
+
+fn soak(minutes: f64, seed: u64) -> Tally {
+    let s = common::settings();
+    let mut rng = Rng(seed);
+    let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
+    let reach = ConvexPolygon::from_vertices(&s.reachability.vertices).unwrap();
+    let period = s.timing.sample_period;
+    let iterations = (minutes * 60.0 / period).round() as u64;
+    let warmup = (60.0 / period) as u64;
+    let mut t = Tally { worst_cop: f64::NEG_INFINITY, worst_reach: f64::NEG_INFINITY, worst_clearance: f64::INFINITY, ..Default::default() };
+    let (mut next_command, mut next_obstacles) = (0.0, 2.0);
+    let mut rss_after_warmup = None;
+    let mut rss_max = 0u64;
+    for k in 0..iterations {
+        let now = w.time();
+        if now >= next_command {
+            // One command in ten is zero (the robot stops, then starts again).
+            let lim = &s.limits;
+            let cmd = if rng.next_u64() % 10 == 0 {
+                [0.0; 3]
+            } else {
+                [rng.uniform(-lim.vx_max, lim.vx_max), rng.uniform(-lim.vy_max, lim.vy_max), rng.uniform(-lim.wz_max, lim.wz_max)]
+            };
+            w.set_command(cmd).unwrap_or_else(|e| panic!("a command within the limits was refused: {e}"));
+            t.commands += 1;
+            next_command = now + rng.uniform(2.0, 6.0);
+        }
+        if now >= next_obstacles {
+            let obstacles = random_obstacles(&mut rng, &w);
+            match w.set_obstacles(&obstacles) {
+                Ok(()) => t.obstacle_sets += 1,
+                Err(e) => panic!("t = {now:.1}: an obstacle set clear of the feet was refused: {e}"),
+            }
+            next_obstacles = now + rng.uniform(3.0, 8.0);
+        }
+        let report = w.step(&[]);
+        t.iterations += 1;
+        if report.qp_status != QpStatus::Solved {
+            assert!(report.fallback.is_some(), "t = {:.1}: QP {:?} without a fallback", report.t, report.qp_status);
+        }
+        match report.fallback {
+            None => {}
+            Some(FallbackReason::SoftRecovery { .. }) => {
+                t.fallbacks += 1;
+                t.soft_recoveries += 1;
+            }
+            Some(_) => {
+                t.fallbacks += 1;
+                t.hard_fallbacks += 1;
+            }
+        }
+        t.safe_mode_iterations += report.safe_mode as u64;
+        for o in w.output() {
+            let all = o.com.iter().chain(&o.com_vel).chain(&o.com_acc).chain(&o.cop).chain(&o.left).chain(&o.right);
+            assert!(all.copied().all(f64::is_finite), "non-finite output at t = {}", o.t);
+            let v = common::cop_violation(&s, o);
+            t.worst_cop = t.worst_cop.max(v);
+            assert!(v <= 1e-6, "CoP {v:.3e} m outside its support region at t = {:.3} (fallback {:?})", o.t, report.fallback);
+        }
+        if let Some(st) = report.landed {
+            t.steps += 1;
+            let poly = if st.side == Side::Right { reach.clone() } else { reach.mirrored() };
+            let v = poly.signed_violation(st.from.to_local([st.pose.x, st.pose.y]));
+            t.worst_reach = t.worst_reach.max(v);
+            assert!(v <= 1e-3, "step at t = {:.2} lands {v:.2e} m outside the reachable polygon", st.t);
+            assert!((st.pose.yaw - st.from.yaw).abs() <= s.reachability.theta_max + 1e-9, "step at t = {:.2} turns too much", st.t);
+            let keep_out = |o: &Obstacle, p: &Pose2| (p.x - o.x).hypot(p.y - o.y) - (o.radius + s.obstacles.security_margin);
+            for o in w.obstacles() {
+                let c = keep_out(o, &st.pose);
+                t.worst_clearance = t.worst_clearance.min(c);
+                t.obstacle_step_pairs += 1;
+                assert!(c >= -1e-3, "step at t = {:.2} is {:.3} m inside the keep-out circle of {o:?}", st.t, -c);
+            }
+        }
+        if (k + 1) % warmup == 0 {
+            let rss = rss_bytes();
+            match rss_after_warmup {
+                None => rss_after_warmup = Some(rss),
+                Some(_) => rss_max = rss_max.max(rss),
+            }
+        }
+    }
+    let c = w.counters();
+    assert_eq!(c.iterations, t.iterations);
+    assert_eq!(c.fallbacks, t.fallbacks, "fallback counter vs reports");
+    assert_eq!(c.soft_recoveries, t.soft_recoveries, "soft recovery counter vs reports");
+    assert_eq!(c.qp_failures, t.fallbacks, "every QP failure is one fallback");
+    assert!(c.primary_failures >= c.qp_failures);
+    assert_eq!(c.safe_mode_iterations, t.safe_mode_iterations);
+    assert_eq!(c.rejected_commands, 0);
+    assert_eq!(c.rejected_obstacles, t.rejected_obstacles);
+    if let Some(base) = rss_after_warmup.filter(|_| rss_max > 0) {
+        let growth = rss_max.saturating_sub(base);
+        eprintln!("RSS after warm-up {} KiB, max after {} KiB, growth {} KiB", base / 1024, rss_max / 1024, growth / 1024);
+        assert!(growth <= 2 << 20, "RSS grew by {} KiB after the warm-up minute", growth / 1024);
+    }
+    t
+}
+
+#[test]
+fn soak_random_commands_and_obstacles() {
+    let minutes = env_or("FOOTFALL_SOAK_MINUTES", 5.0);
+    let seed = env_or("FOOTFALL_SOAK_SEED", 0x5eed_f007_fa11_u64);
+    let t = soak(minutes, seed);
+    eprintln!("soak {minutes} min, seed {seed:#x}: {t:?}");
+    let expected = (minutes * 60.0 / 0.1).round() as u64;
+    assert_eq!(t.iterations, expected);
+    // The inputs did exercise the walk: many steps, several command and obstacle changes, and
+    // obstacles next to landed steps.
+    assert!(t.steps as f64 >= minutes * 30.0, "only {} steps in {minutes} min", t.steps);
+    assert!(t.commands as f64 >= minutes * 10.0 && t.obstacle_sets as f64 >= minutes * 6.0);
+    assert!(t.obstacle_step_pairs > 0);
+}
