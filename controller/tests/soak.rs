@@ -83,6 +83,9 @@ fn random_obstacles(rng: &mut Rng, w: &Wpg) -> Vec<Obstacle> {
     out
 }
 
+/// Iterations kept for the failure messages.
+const HISTORY: usize = 24;
+
 fn soak(minutes: f64, seed: u64) -> Tally {
     let s = common::settings();
     let mut rng = Rng(seed);
@@ -95,6 +98,8 @@ fn soak(minutes: f64, seed: u64) -> Tally {
     let (mut next_command, mut next_obstacles) = (0.0, 2.0);
     let mut rss_after_warmup = None;
     let mut rss_max = 0u64;
+    // The last iterations, for the failure messages (bounded: memory must stay flat).
+    let mut recent: std::collections::VecDeque<String> = std::collections::VecDeque::with_capacity(HISTORY);
     for k in 0..iterations {
         let now = w.time();
         if now >= next_command {
@@ -119,6 +124,21 @@ fn soak(minutes: f64, seed: u64) -> Tally {
         }
         let report = w.step(&[]);
         t.iterations += 1;
+        if recent.len() == HISTORY {
+            recent.pop_front();
+        }
+        recent.push_back(format!(
+            "t {:.1} {:?} rem {} {:?} fallback {:?} safe {} cmd {:?} obstacles {:?}",
+            report.t,
+            report.mode,
+            report.remaining,
+            report.qp_status,
+            report.fallback,
+            report.safe_mode,
+            w.command(),
+            w.obstacles()
+        ));
+        let history = || recent.iter().cloned().collect::<Vec<_>>().join("\n");
         if report.qp_status != QpStatus::Solved {
             assert!(report.fallback.is_some(), "t = {:.1}: QP {:?} without a fallback", report.t, report.qp_status);
         }
@@ -139,21 +159,21 @@ fn soak(minutes: f64, seed: u64) -> Tally {
             assert!(all.copied().all(f64::is_finite), "non-finite output at t = {}", o.t);
             let v = common::cop_violation(&s, o);
             t.worst_cop = t.worst_cop.max(v);
-            assert!(v <= 1e-6, "CoP {v:.3e} m outside its support region at t = {:.3} (fallback {:?})", o.t, report.fallback);
+            assert!(v <= 1e-6, "CoP {v:.3e} m outside its support region at t = {:.3}; last iterations:\n{}", o.t, history());
         }
         if let Some(st) = report.landed {
             t.steps += 1;
             let poly = if st.side == Side::Right { reach.clone() } else { reach.mirrored() };
             let v = poly.signed_violation(st.from.to_local([st.pose.x, st.pose.y]));
             t.worst_reach = t.worst_reach.max(v);
-            assert!(v <= 1e-3, "step at t = {:.2} lands {v:.2e} m outside the reachable polygon", st.t);
+            assert!(v <= 1e-3, "step {st:?} lands {v:.2e} m outside the reachable polygon; last iterations:\n{}", history());
             assert!((st.pose.yaw - st.from.yaw).abs() <= s.reachability.theta_max + 1e-9, "step at t = {:.2} turns too much", st.t);
             let keep_out = |o: &Obstacle, p: &Pose2| (p.x - o.x).hypot(p.y - o.y) - (o.radius + s.obstacles.security_margin);
             for o in w.obstacles() {
                 let c = keep_out(o, &st.pose);
                 t.worst_clearance = t.worst_clearance.min(c);
                 t.obstacle_step_pairs += 1;
-                assert!(c >= -1e-3, "step at t = {:.2} is {:.3} m inside the keep-out circle of {o:?}", st.t, -c);
+                assert!(c >= -1e-3, "step {st:?} is {:.3} m inside the keep-out circle of {o:?}; last iterations:\n{}", -c, history());
             }
         }
         if (k + 1) % warmup == 0 {
@@ -194,4 +214,43 @@ fn soak_random_commands_and_obstacles() {
     assert!(t.steps as f64 >= minutes * 30.0, "only {} steps in {minutes} min", t.steps);
     assert!(t.commands as f64 >= minutes * 10.0 && t.obstacle_sets as f64 >= minutes * 6.0);
     assert!(t.obstacle_step_pairs > 0);
+}
+
+/// Found by the 600-minute soak (seed 0x5eedf007fa11, t = 807 s): a command given in the very
+/// iteration the walk switches to `Stopping` restarts from double support with the CoM still
+/// moving; the hard QP is infeasible at every iteration, the soft recovery's slack grows (21 mm to
+/// 597 mm in 1.2 s) and, since a soft recovery resets the failure count, safe mode never engages: a
+/// step lands 0.32 m outside the reachable polygon. Ignored until the WPG handles it (wpg.rs).
+#[test]
+#[ignore = "wpg.rs: restart while stopping (issue 6 report)"]
+fn a_command_in_the_first_stopping_iteration_keeps_the_constraints() {
+    let s = common::settings();
+    let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
+    let reach = ConvexPolygon::from_vertices(&s.reachability.vertices).unwrap();
+    w.set_command([0.2, 0.0, 0.0]).unwrap();
+    for _ in 0..40 {
+        w.step(&[]);
+    }
+    w.set_command([0.0; 3]).unwrap();
+    let mut steps = 0;
+    while w.mode() != footfall::wpg::Mode::Stopping {
+        w.step(&[]);
+        steps += 1;
+        assert!(steps < 100, "never stopped");
+    }
+    w.set_command([0.393, 0.092, 0.188]).unwrap();
+    let mut soft = 0;
+    for _ in 0..40 {
+        let r = w.step(&[]);
+        soft += matches!(r.fallback, Some(FallbackReason::SoftRecovery { .. })) as usize;
+        for o in w.output() {
+            let v = common::cop_violation(&s, o);
+            assert!(v <= 1e-6, "CoP {v:.3e} m outside at t = {:.2}", o.t);
+        }
+        if let Some(st) = r.landed {
+            let poly = if st.side == Side::Right { reach.clone() } else { reach.mirrored() };
+            let v = poly.signed_violation(st.from.to_local([st.pose.x, st.pose.y]));
+            assert!(v <= 1e-3, "step at t = {:.2} lands {v:.3} m outside the reachable polygon after {soft} soft recoveries", st.t);
+        }
+    }
 }
