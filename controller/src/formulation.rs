@@ -22,7 +22,7 @@
 //!   distance, its linearisation is the tangent half-plane at the radial projection of `f_j(U0)`
 //!   on the keep-out circle (DESIGN.md 7.5 and 7.7).
 
-use crate::geometry::{convex_hull, double_support_quad, rotate_to_local_derivative, rotate_to_world, ConvexPolygon, Pose2, Side};
+use crate::geometry::{double_support_quad, rotate_to_local_derivative, rotate_to_world, ConvexPolygon, Pose2, Side};
 use crate::lipm::{AxisState, Preview};
 use crate::qp::QpProblem;
 use crate::schedule::{Schedule, Support};
@@ -400,11 +400,11 @@ impl Formulation {
         let double = self.double_support_region(data);
         let (lf, rf) = data.left_right();
         let mut corners = [[0.0; 2]; 8];
-        for (k, v) in self.cop_box.vertices.iter().enumerate() {
+        for (k, v) in self.cop_box.vertices().iter().enumerate() {
             corners[k] = lf.to_world(*v);
             corners[4 + k] = rf.to_world(*v);
         }
-        let both_feet = ConvexPolygon::from_vertices(&convex_hull(&corners));
+        let both_feet = ConvexPolygon::hull_of(&corners);
         let ux = u.rows(l.jerk_x(0), n);
         let uy = u.rows(l.jerk_y(0), n);
         for r in rows.transfer..rows.reach {

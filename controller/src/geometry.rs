@@ -81,19 +81,26 @@ impl Side {
     }
 }
 
-/// A convex polygon `{p : n_e . p <= b_e}` with unit outward normals, one row per edge.
-#[derive(Debug, Clone, PartialEq)]
+/// Most edges of a [`ConvexPolygon`] (fixed so that polygons live on the stack: the control loop
+/// builds some every iteration and must not allocate).
+pub const MAX_EDGES: usize = 8;
+
+/// A convex polygon `{p : n_e . p <= b_e}` with unit outward normals, one row per edge
+/// (`normals[..edges()]`, `offsets[..edges()]`), vertices counter-clockwise or as given.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ConvexPolygon {
-    pub normals: Vec<[f64; 2]>,
-    pub offsets: Vec<f64>,
-    pub vertices: Vec<[f64; 2]>,
+    pub normals: [[f64; 2]; MAX_EDGES],
+    pub offsets: [f64; MAX_EDGES],
+    verts: [[f64; 2]; MAX_EDGES],
+    n: usize,
 }
 
 impl ConvexPolygon {
-    /// From the vertices of a convex polygon in either orientation; `None` if not strictly convex.
+    /// From the vertices of a convex polygon in either orientation; `None` if not strictly convex
+    /// or with more than [`MAX_EDGES`] vertices.
     pub fn from_vertices(vertices: &[[f64; 2]]) -> Option<Self> {
         let n = vertices.len();
-        if n < 3 {
+        if !(3..=MAX_EDGES).contains(&n) {
             return None;
         }
         let area2: f64 = (0..n)
@@ -106,8 +113,8 @@ impl ConvexPolygon {
             return None;
         }
         let orientation = area2.signum();
-        let mut normals = Vec::with_capacity(n);
-        let mut offsets = Vec::with_capacity(n);
+        let mut poly = Self { normals: [[0.0; 2]; MAX_EDGES], offsets: [0.0; MAX_EDGES], verts: [[0.0; 2]; MAX_EDGES], n };
+        poly.verts[..n].copy_from_slice(vertices);
         for i in 0..n {
             let (a, b) = (vertices[i], vertices[(i + 1) % n]);
             let e = [b[0] - a[0], b[1] - a[1]];
@@ -116,12 +123,12 @@ impl ConvexPolygon {
                 return None;
             }
             let normal = [orientation * e[1] / len, -orientation * e[0] / len];
-            offsets.push(normal[0] * a[0] + normal[1] * a[1]);
-            normals.push(normal);
+            poly.offsets[i] = normal[0] * a[0] + normal[1] * a[1];
+            poly.normals[i] = normal;
         }
-        let poly = Self { normals, offsets, vertices: vertices.to_vec() };
         // Strict convexity: every vertex not on an edge lies strictly inside that edge's half-plane.
-        for (e, (nrm, b)) in poly.normals.iter().zip(&poly.offsets).enumerate() {
+        for e in 0..n {
+            let (nrm, b) = (poly.normals[e], poly.offsets[e]);
             for (k, v) in vertices.iter().enumerate() {
                 if k != e && k != (e + 1) % n && nrm[0] * v[0] + nrm[1] * v[1] - b > -1e-12 {
                     return None;
@@ -131,81 +138,107 @@ impl ConvexPolygon {
         Some(poly)
     }
 
+    /// The convex hull of at most 16 points, `None` if degenerate.
+    pub fn hull_of(points: &[[f64; 2]]) -> Option<Self> {
+        let mut hull = [[0.0; 2]; 2 * 16];
+        let n = convex_hull(points, &mut hull);
+        Self::from_vertices(&hull[..n])
+    }
+
     /// The axis-aligned box `|x| <= hx, |y| <= hy`.
     pub fn centred_box(hx: f64, hy: f64) -> Self {
         Self::from_vertices(&[[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]]).expect("a box with positive sides is convex")
     }
 
+    pub fn vertices(&self) -> &[[f64; 2]] {
+        &self.verts[..self.n]
+    }
+
     /// The polygon mirrored about the x axis (y negated).
     pub fn mirrored(&self) -> Self {
-        let v: Vec<[f64; 2]> = self.vertices.iter().rev().map(|p| [p[0], -p[1]]).collect();
-        Self::from_vertices(&v).expect("the mirror of a convex polygon is convex")
+        let mut v = [[0.0; 2]; MAX_EDGES];
+        for (k, p) in self.vertices().iter().rev().enumerate() {
+            v[k] = [p[0], -p[1]];
+        }
+        Self::from_vertices(&v[..self.n]).expect("the mirror of a convex polygon is convex")
     }
 
     pub fn edges(&self) -> usize {
-        self.normals.len()
+        self.n
     }
 
     /// Largest `n_e . p - b_e` (<= 0 inside).
     pub fn signed_violation(&self, p: [f64; 2]) -> f64 {
-        self.normals
-            .iter()
-            .zip(&self.offsets)
-            .map(|(n, b)| n[0] * p[0] + n[1] * p[1] - b)
-            .fold(f64::NEG_INFINITY, f64::max)
+        (0..self.n).map(|e| self.normals[e][0] * p[0] + self.normals[e][1] * p[1] - self.offsets[e]).fold(f64::NEG_INFINITY, f64::max)
     }
 
     /// The polygon placed at a foot pose (vertices and half-planes in the world frame).
     pub fn placed(&self, pose: &Pose2) -> Self {
-        let v: Vec<[f64; 2]> = self.vertices.iter().map(|p| pose.to_world(*p)).collect();
-        Self::from_vertices(&v).expect("a rigid motion keeps a polygon convex")
+        let mut v = [[0.0; 2]; MAX_EDGES];
+        for (k, p) in self.vertices().iter().enumerate() {
+            v[k] = pose.to_world(*p);
+        }
+        Self::from_vertices(&v[..self.n]).expect("a rigid motion keeps a polygon convex")
     }
 }
 
-/// Convex hull (counter-clockwise, collinear points dropped) by the monotone chain.
-pub fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
-    let mut p: Vec<[f64; 2]> = points.to_vec();
-    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
-    p.dedup();
-    if p.len() < 3 {
-        return p;
+/// Convex hull of at most 16 points, counter-clockwise, collinear points dropped (monotone
+/// chain), written into `out`; returns the number of vertices. No allocation.
+pub fn convex_hull(points: &[[f64; 2]], out: &mut [[f64; 2]; 32]) -> usize {
+    let mut p = [[0.0; 2]; 16];
+    let mut np = 0;
+    let mut sorted = [[0.0; 2]; 16];
+    let m = points.len().min(16);
+    sorted[..m].copy_from_slice(&points[..m]);
+    sorted[..m].sort_unstable_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    for q in &sorted[..m] {
+        if np == 0 || p[np - 1] != *q {
+            p[np] = *q;
+            np += 1;
+        }
+    }
+    if np < 3 {
+        out[..np].copy_from_slice(&p[..np]);
+        return np;
     }
     let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
-    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
+    let mut k = 0;
     for pass in 0..2 {
-        let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
-        for &q in iter {
-            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
-                hull.pop();
+        let start = k;
+        for idx in 0..np {
+            let q = if pass == 0 { p[idx] } else { p[np - 1 - idx] };
+            while k >= start + 2 && cross(out[k - 2], out[k - 1], q) <= 0.0 {
+                k -= 1;
             }
-            hull.push(q);
+            out[k] = q;
+            k += 1;
         }
-        hull.pop();
+        k -= 1;
     }
     // Drop vertices that are collinear with their neighbours to rounding (points whose x differ
     // only by rounding can leave one on an edge).
     let mut changed = true;
-    while changed && hull.len() > 3 {
+    while changed && k > 3 {
         changed = false;
-        for i in 0..hull.len() {
-            let (a, b, c) = (hull[(i + hull.len() - 1) % hull.len()], hull[i], hull[(i + 1) % hull.len()]);
+        for i in 0..k {
+            let (a, b, c) = (out[(i + k - 1) % k], out[i], out[(i + 1) % k]);
             let scale = ((c[0] - a[0]).powi(2) + (c[1] - a[1]).powi(2)).max(1e-300);
             if cross(a, b, c) <= 1e-9 * scale {
-                hull.remove(i);
+                out.copy_within(i + 1..k, i);
+                k -= 1;
                 changed = true;
                 break;
             }
         }
     }
-    hull
+    k
 }
 
 /// The double-support CoP region as a quadrilateral inside the convex hull of both feet's CoP
 /// boxes: the two outer corners of each box. Fixed size (4 rows) so that the QP keeps its shape;
 /// exact when the feet are side by side. `None` if the four corners are not strictly convex.
 pub fn double_support_quad(support_box: &ConvexPolygon, left: &Pose2, right: &Pose2) -> Option<ConvexPolygon> {
-    let (hx, hy) = (support_box.vertices[0][0].abs(), support_box.vertices[0][1].abs());
+    let (hx, hy) = (support_box.vertices()[0][0].abs(), support_box.vertices()[0][1].abs());
     let v = [
         right.to_world([-hx, -hy]),
         right.to_world([hx, -hy]),
@@ -260,12 +293,14 @@ mod tests {
         let b = ConvexPolygon::centred_box(0.02, 0.02);
         let l = b.placed(&Pose2::new(0.1, 0.1, 0.0));
         let r = b.placed(&Pose2::new(0.0, -0.1, 0.0));
-        let pts: Vec<_> = l.vertices.iter().chain(&r.vertices).copied().collect();
-        let hull = convex_hull(&pts);
-        assert_eq!(hull.len(), 6);
+        let pts: Vec<_> = l.vertices().iter().chain(r.vertices()).copied().collect();
+        let mut hull = [[0.0; 2]; 32];
+        let k = convex_hull(&pts, &mut hull);
+        assert_eq!(k, 6);
+        let hull = &hull[..k];
         let quad = double_support_quad(&b, &Pose2::new(0.1, 0.1, 0.0), &Pose2::new(0.0, -0.1, 0.0)).unwrap();
-        let hp = ConvexPolygon::from_vertices(&hull).unwrap();
-        for v in &quad.vertices {
+        let hp = ConvexPolygon::from_vertices(hull).unwrap();
+        for v in quad.vertices() {
             assert!(hp.signed_violation(*v) < 1e-12);
         }
     }
@@ -278,10 +313,10 @@ mod hull_tests {
     #[test]
     fn hull_of_aligned_boxes_is_a_rectangle() {
         let b = ConvexPolygon::centred_box(0.0186, 0.019);
-        let pts: Vec<_> = b.placed(&Pose2::new(0.0, 0.299999993, 0.0)).vertices.into_iter().chain(b.placed(&Pose2::new(0.0, 0.099999993, -0.0)).vertices).collect();
-        let hull = convex_hull(&pts);
-        assert_eq!(hull.len(), 4, "{hull:?}");
-        let poly = ConvexPolygon::from_vertices(&hull).unwrap();
+        let (l, r) = (b.placed(&Pose2::new(0.0, 0.299999993, 0.0)), b.placed(&Pose2::new(0.0, 0.099999993, -0.0)));
+        let pts: Vec<_> = l.vertices().iter().chain(r.vertices()).copied().collect();
+        let poly = ConvexPolygon::hull_of(&pts).unwrap();
+        assert_eq!(poly.edges(), 4, "{poly:?}");
         assert!(poly.signed_violation([0.0, 0.2]) < 0.0);
     }
 }

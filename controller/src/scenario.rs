@@ -2,7 +2,7 @@
 //! run offline through the walking pattern generator as fast as it goes.
 
 use crate::formulation::Obstacle;
-use crate::geometry::{convex_hull, ConvexPolygon, Pose2, Side};
+use crate::geometry::{ConvexPolygon, Pose2, Side};
 use crate::settings::{ConfigError, WpgSettings};
 use crate::wpg::{InitialState, IterationReport, LandedStep, OutputSample, SupportLabel, Wpg};
 use serde::{Deserialize, Serialize};
@@ -250,8 +250,11 @@ pub fn support_region(settings: &WpgSettings, s: &OutputSample) -> ConvexPolygon
         SupportLabel::Left => b.placed(&pose(&s.left)),
         SupportLabel::Right => b.placed(&pose(&s.right)),
         SupportLabel::Double => {
-            let pts: Vec<[f64; 2]> = b.placed(&pose(&s.left)).vertices.into_iter().chain(b.placed(&pose(&s.right)).vertices).collect();
-            ConvexPolygon::from_vertices(&convex_hull(&pts)).unwrap_or(b.placed(&pose(&s.left)))
+            let (l, r) = (b.placed(&pose(&s.left)), b.placed(&pose(&s.right)));
+            let mut pts = [[0.0; 2]; 8];
+            pts[..4].copy_from_slice(l.vertices());
+            pts[4..].copy_from_slice(r.vertices());
+            ConvexPolygon::hull_of(&pts).unwrap_or(l)
         }
     }
 }

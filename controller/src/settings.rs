@@ -289,8 +289,8 @@ impl WpgSettings {
             return Err(invalid("support_polygon.half_width", "larger than half the foot width"));
         }
         let v = &self.reachability.vertices;
-        if v.len() < 3 || v.iter().flatten().any(|x| !x.is_finite()) {
-            return Err(invalid("reachability.vertices", "needs at least 3 finite vertices"));
+        if v.len() < 3 || v.len() > crate::geometry::MAX_EDGES || v.iter().flatten().any(|x| !x.is_finite()) {
+            return Err(invalid("reachability.vertices", "needs 3 to 8 finite vertices"));
         }
         if crate::geometry::ConvexPolygon::from_vertices(v).is_none() {
             return Err(invalid("reachability.vertices", "not a convex polygon with non-zero area"));

@@ -98,7 +98,7 @@ where
             .iter()
             .map(|s| {
                 let poly = support_region(settings, s);
-                let v: Vec<f64> = poly.vertices.iter().map(|p| p[axis]).collect();
+                let v: Vec<f64> = poly.vertices().iter().map(|p| p[axis]).collect();
                 (s.t, v.iter().copied().fold(f64::INFINITY, f64::min), v.iter().copied().fold(f64::NEG_INFINITY, f64::max))
             })
             .collect();
