@@ -591,9 +591,9 @@ impl Formulation {
     }
 
     /// The recovery QP of DESIGN.md 7.6: `qp` with one slack `s >= 0` (cost `rho/2 s^2 + rho s`)
-    /// that relaxes every row except those of the executed period, the transfer and the yaw rows.
-    /// Its first `n` variables are those of `qp`.
-    pub fn soften(&self, data: &IterationData, qp: &QpProblem, soft: &mut QpProblem, rho: f64) {
+    /// that relaxes every row except those of the executed period, the transfer rows and the yaw
+    /// rows. Its first `n` variables are those of `qp`.
+    pub fn soften(&self, qp: &QpProblem, soft: &mut QpProblem, rho: f64) {
         let (n, m) = (qp.n(), qp.m());
         let k = n;
         soft.h.fill(0.0);
@@ -608,7 +608,6 @@ impl Formulation {
         soft.xub.rows_mut(0, n).copy_from(&qp.xub);
         soft.xlb[k] = 0.0;
         soft.xub[k] = f64::INFINITY;
-        let _ = data;
         let rows = self.rows;
         for r in 0..m {
             let hard = r < rows.cop + 12 || (rows.transfer..rows.reach).contains(&r) || (rows.yaw..rows.obstacle).contains(&r);

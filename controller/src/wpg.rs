@@ -171,6 +171,8 @@ pub struct Counters {
 /// Penalty of the slack of the recovery QP (quadratic and linear), far above any multiplier of
 /// the hard problem so that the slack is zero whenever the hard rows are feasible.
 const SOFT_PENALTY: f64 = 1e7;
+/// A recovery QP that needs more relaxation than this (m) is not applied.
+const MAX_SOFT_SLACK: f64 = 0.03;
 /// Recovered after this many consecutive successful solves in safe mode.
 const SAFE_MODE_RECOVERY: usize = 8;
 /// Stopping waits for the feet to be side by side, or for this many steps.
@@ -446,9 +448,17 @@ impl Wpg {
         let sps = self.settings.timing.samples_per_step;
         match self.mode {
             Mode::Standing | Mode::Stopping if !self.command_is_zero() => {
-                // Swing first the foot on the side of the motion.
+                // At rest, swing first the foot on the side of the motion; still moving (a restart
+                // while stopping), support on the foot nearer the capture point, where the CoM goes.
                 let [_, vy, wz] = self.command;
-                let first_swing = if vy > 1e-9 || (vy.abs() <= 1e-9 && wz > 1e-9) { Side::Left } else { Side::Right };
+                let mut first_swing = if vy > 1e-9 || (vy.abs() <= 1e-9 && wz > 1e-9) { Side::Left } else { Side::Right };
+                let w_inv = self.formulation.preview.h_over_g.sqrt();
+                let (xi_x, xi_y) = (self.com_x[0] + w_inv * self.com_x[1], self.com_y[0] + w_inv * self.com_y[1]);
+                let moving = self.com_x[1].hypot(self.com_y[1]) > 0.02;
+                if moving {
+                    let d = |f: &Pose2| (f.x - xi_x).hypot(f.y - xi_y);
+                    first_swing = if d(&self.feet[0]) < d(&self.feet[1]) { Side::Right } else { Side::Left };
+                }
                 self.set_support(first_swing.other());
                 self.mode = Mode::Starting;
                 self.double_support = self.settings.timing.start_double_support_samples;
@@ -520,12 +530,12 @@ impl Wpg {
             return (status, backend, None);
         }
         self.counters.qp_failures += 1;
-        self.formulation.soften(&self.data, &self.qp, &mut self.soft_qp, SOFT_PENALTY);
+        self.formulation.soften(&self.qp, &mut self.soft_qp, SOFT_PENALTY);
         let soft = self.soft_solver.solve(&self.soft_qp, &mut self.soft_solution);
         let n = self.qp.n();
-        if soft == QpStatus::Solved && self.soft_solution.x.iter().all(|v| v.is_finite()) {
+        let slack = self.soft_solution.x[n].max(0.0);
+        if soft == QpStatus::Solved && self.soft_solution.x.iter().all(|v| v.is_finite()) && slack <= MAX_SOFT_SLACK {
             self.counters.soft_recoveries += 1;
-            let slack = self.soft_solution.x[n].max(0.0);
             self.u.copy_from(&self.u0);
             self.u += &self.soft_solution.x.rows(0, n);
             self.solution.iterations += self.soft_solution.iterations;
@@ -545,8 +555,9 @@ impl Wpg {
         let started = Instant::now();
         let (status, backend, fallback) = self.solve_iteration();
         let solve_us = started.elapsed().as_secs_f64() * 1e6;
+        // A soft recovery counts as a failure: repeated ones decelerate the walk (safe mode).
         match fallback {
-            None | Some(FallbackReason::SoftRecovery { .. }) => {
+            None => {
                 self.consecutive_failures = 0;
                 if self.safe_mode {
                     self.safe_mode_successes += 1;
