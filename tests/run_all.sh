@@ -29,13 +29,15 @@ if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import zenoh, ompl.base, 
 fi
 export FOOTFALL_PYTHON="$root/.venv/bin/python"
 
-step "Rust tests (cargo test --release --workspace)"
-cargo test --release --workspace
-
-step "Python tests (planner, bridge schemas, system)"
+# Run both suites whatever the first gives, and fail if either failed (pytest's 5, "no tests
+# collected", is a failure too).
 set +e
+step "Rust tests (cargo test --release --workspace --no-fail-fast)"
+cargo test --release --workspace --no-fail-fast
+rust=$?
+step "Python tests (planner, bridge schemas, system)"
 .venv/bin/python -m pytest -q planner/tests tests/bridge tests/system
-status=$?
+python=$?
 set -e
-# pytest exits 5 when it collected nothing: that is a failure here too.
-exit $status
+echo "rust tests: exit $rust; python tests: exit $python"
+[ "$rust" = 0 ] && [ "$python" = 0 ]
