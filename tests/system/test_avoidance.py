@@ -1,4 +1,6 @@
-"""A client that is not the planner sends a goal and an obstacle; the controller's footsteps avoid it."""
+"""A client that is not the planner sends a goal and an obstacle; the controller's footsteps avoid it:
+every planned step (the plan holds the steps touching down within the NMPC horizon) and every
+landed step is outside the keep-out circle R + margin."""
 
 from __future__ import annotations
 

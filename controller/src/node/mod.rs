@@ -36,8 +36,8 @@ pub struct RunArgs {
     #[command(flatten)]
     pub zenoh: footfall_link::ZenohArgs,
     /// Walking pattern generator settings.
-    #[arg(long, value_name = "FILE", default_value = "config/hrp2.toml")]
-    pub config: PathBuf,
+    #[arg(long = "config", id = "wpg_config", value_name = "FILE", default_value = "config/hrp2.toml")]
+    pub wpg_config: PathBuf,
     /// Run one NMPC iteration per message on `clock` instead of in real time.
     #[arg(long)]
     pub lockstep: bool,
@@ -122,7 +122,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     if ![x, y, yaw].iter().all(|v| v.is_finite()) {
         return Err("--start must be finite".into());
     }
-    let settings = crate::cli::load_settings(&args.config, None)?;
+    let settings = crate::cli::load_settings(&args.wpg_config, None)?;
     let stance = InitialState::standing(x, y, yaw, settings.robot.feet_distance);
     let period = Duration::from_secs_f64(settings.timing.sample_period);
     let dt = Duration::from_secs_f64(settings.timing.control_period);
@@ -228,6 +228,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         out.refused,
         out.failed.load(Ordering::Relaxed)
     );
-    println!("  final pose ({:.3}, {:.3}, {:.3}), mode {}, last command source {}", r.x, r.y, r.yaw, ctl.wpg.mode().as_str(), ctl.source.as_str());
+    let goal = ctl.goal().map(|g| format!(", goal ({:.3}, {:.3}, {:.3})", g.x, g.y, g.yaw)).unwrap_or_default();
+    println!("  final pose ({:.3}, {:.3}, {:.3}), mode {}, last command source {}{goal}", r.x, r.y, r.yaw, ctl.wpg.mode().as_str(), ctl.source.as_str());
     Ok(())
 }

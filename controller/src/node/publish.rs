@@ -152,8 +152,12 @@ pub fn status(report: &IterationReport) -> String {
     report.fallback.map(|f| f.describe()).unwrap_or_else(|| "solved".into())
 }
 
-/// `plan/footsteps` after an iteration.
+/// `plan/footsteps` after an iteration: the previewed steps that touch down within the horizon of
+/// the iteration just solved (a later one is the unseen nominal guess of the shifted plan, not
+/// yet constrained by the QP, e.g. by obstacles).
 pub fn footsteps(wpg: &Wpg, report: &IterationReport, seq: u64) -> FootstepPlan {
+    let tm = &wpg.settings.timing;
+    let horizon_end = report.t + tm.horizon as f64 * tm.sample_period - 1e-6;
     let (s, pose) = wpg.support();
     FootstepPlan {
         header: Header::new(report.t.max(0.0), FRAME, seq),
@@ -162,6 +166,7 @@ pub fn footsteps(wpg: &Wpg, report: &IterationReport, seq: u64) -> FootstepPlan 
         support_foot: SupportFoot { side: side(s), x: pose.x, y: pose.y, yaw: pose.yaw },
         steps: wpg
             .planned_steps()
+            .filter(|(_, _, t_land)| *t_land < horizon_end)
             .map(|(s, p, t_land)| Footstep { side: side(s), x: p.x, y: p.y, yaw: p.yaw, t_land })
             .collect(),
     }

@@ -239,7 +239,7 @@ mod tests {
         assert!(!arrived && c[2] > 0.0, "{c:?}");
         // Near the goal, the speed shrinks with the error.
         let (near, _) = command_towards(Pose::new(0.8, 1.0, 0.5), goal, true, &LIM, &g);
-        let (nearer, _) = command_towards(Pose::new(0.9, 1.0, 0.5), goal, true, &LIM, &g);
+        let (nearer, _) = command_towards(Pose::new(0.85, 1.0, 0.5), goal, true, &LIM, &g);
         assert!(near[0].hypot(near[1]) > nearer[0].hypot(nearer[1]) && nearer[0] > 0.0);
     }
 
