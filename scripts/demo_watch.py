@@ -76,6 +76,8 @@ def main(argv=None) -> int:
         f = p["support_foot"]
         if not landed or (f["x"], f["y"]) != landed[-1][1:3]:
             landed.append((f["side"], f["x"], f["y"], f["yaw"]))
+    mids = [((a[1] + b[1]) / 2, (a[2] + b[2]) / 2) for a, b in zip(landed, landed[1:])]
+    stance_path = sum(math.dist(a, b) for a, b in zip(mids, mids[1:]))
     clearances = [math.hypot(x - c["x"], y - c["y"]) - c["radius"] for _, x, y, _ in landed for c in circles]
     com_clear = [math.hypot(x - c["x"], y - c["y"]) - c["radius"] for x, y in xy for c in circles]
     final = states[-1] if states else None
@@ -85,7 +87,8 @@ def main(argv=None) -> int:
         "final_com": {"x": final["com"]["x"], "y": final["com"]["y"]} if final else None,
         "final_yaw": wrap((final["left_foot"]["yaw"] + final["right_foot"]["yaw"]) / 2) if final else None,
         "goal_error_m": math.hypot(final["com"]["x"] - goal["x"], final["com"]["y"] - goal["y"]) if final else None,
-        "distance_m": round(length, 3),
+        "distance_m": round(stance_path, 3),
+        "com_path_m": round(length, 3),
         "walk_time_s": round(walking[-1] - walking[0], 2) if walking else 0.0,
         "sim_time_s": final["t"] if final else 0.0,
         "steps": len(landed),
