@@ -3,22 +3,11 @@
 
 mod common;
 
+use common::Rng;
 use footfall::formulation::{Formulation, IterationData, Obstacle};
 use footfall::geometry::{Pose2, Side};
 use footfall::schedule::{Schedule, Support};
 use nalgebra::DVector;
-
-/// Small deterministic generator (xorshift*), uniform in [lo, hi).
-struct Rng(u64);
-impl Rng {
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let r = (self.0.wrapping_mul(0x2545F4914F6CDD1D) >> 11) as f64 / (1u64 << 53) as f64;
-        lo + (hi - lo) * r
-    }
-}
 
 fn random_case(f: &Formulation, rng: &mut Rng, k: usize) -> (IterationData, DVector<f64>) {
     let s = &f.settings;

@@ -10,16 +10,6 @@ use footfall::qp::{ClarabelSolver, QpProblem, QpSolution, QpSolver, QpStatus};
 use footfall::scenario::{run, run_with};
 use footfall::wpg::{InitialState, Wpg};
 
-struct Rng(u64);
-impl Rng {
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        lo + (hi - lo) * ((self.0.wrapping_mul(0x2545F4914F6CDD1D) >> 11) as f64 / (1u64 << 53) as f64)
-    }
-}
-
 fn recorded_qps() -> Vec<QpProblem> {
     let mut qps = Vec::new();
     for name in scenario_names() {
