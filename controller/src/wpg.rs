@@ -600,8 +600,7 @@ impl Wpg {
         }
     }
 
-    /// The swing phase of the current period, if a foot swings: `(foot, target, start, end)` in
-    /// seconds since the touchdown of the current support.
+    /// The foot that swings in this period (index into `feet`) and its target, if walking.
     fn swing_window(&self) -> Option<(usize, Pose2)> {
         if self.mode != Mode::Walking || self.double_support > 0 {
             return None;
@@ -624,11 +623,10 @@ impl Wpg {
         let ds_time = period;
         let phase0 = if self.mode == Mode::Walking && self.double_support == 0 { (sps - self.remaining) as f64 * period } else { 0.0 };
         let swing = self.swing_window();
-        let swing_polys = swing.map(|(foot, target)| {
+        let swing_polys = swing.map(|(_, target)| {
             let tau0 = phase0.max(ds_time);
             let left = (t_step - tau0).max(1e-9);
             let st = &self.swing_state;
-            let _ = foot;
             (
                 Quintic::new(st[0][0], st[0][1], st[0][2], target.x, left),
                 Quintic::new(st[1][0], st[1][1], st[1][2], target.y, left),
