@@ -1,0 +1,57 @@
+"""Observer of the multi-machine test: a Zenoh session (``--mode``, ``--connect``, no multicast
+scouting) subscribed to ``footfall/<robot>/state``, printing one JSON line per ``--every``-th state:
+``{"t": monotonic s, "seq", "x", "y", "vx", "vy", "mode", "feet"}``. ``connected`` once it has a router or
+peer. CLOCK_MONOTONIC is shared by all network namespaces, so ``t`` compares with the test's."""
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+
+import zenoh
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--mode", default="client")
+ap.add_argument("--connect", action="append", required=True)
+ap.add_argument("--robot", default="hrp2")
+ap.add_argument("--every", type=int, default=4)
+a = ap.parse_args()
+
+stop = threading.Event()
+signal.signal(signal.SIGTERM, lambda *_: stop.set())
+signal.signal(signal.SIGINT, lambda *_: stop.set())
+c = zenoh.Config()
+c.insert_json5("mode", json.dumps(a.mode))
+c.insert_json5("connect/endpoints", json.dumps(a.connect))
+c.insert_json5("scouting/multicast/enabled", "false")
+session = zenoh.open(c)
+lock = threading.Lock()
+count = [0]
+
+
+def on_state(sample):
+    t = time.monotonic()
+    m = json.loads(sample.payload.to_bytes())
+    count[0] += 1
+    if count[0] % a.every:
+        return
+    line = json.dumps({"t": t, "seq": m["header"]["seq"], "x": m["com"]["x"], "y": m["com"]["y"],
+                       "vx": m["com"]["vx"], "vy": m["com"]["vy"], "mode": m["mode"],
+                       "feet": [round(m[f][k], 4) for f in ("left_foot", "right_foot") for k in ("x", "y", "yaw")]})
+    with lock:
+        sys.stdout.write(line + "\n")
+        sys.stdout.flush()
+
+
+sub = session.declare_subscriber(f"footfall/{a.robot}/state", on_state)
+while not stop.is_set():
+    if list(session.info.routers_zid()) or list(session.info.peers_zid()):
+        break
+    time.sleep(0.05)
+with lock:
+    print("connected", flush=True)
+stop.wait()
+sub.undeclare()
+session.close()

@@ -1,0 +1,142 @@
+"""Helpers of the multi-machine and replay system tests (test_multimachine.py, test_replay.py):
+binaries, processes with log files that are always stopped, MCAP reading.
+
+Binaries: ``$FOOTFALL_CONTROLLER`` / ``$FOOTFALL_BRIDGE``, else the first release build found in
+target-sys/, target-node/, target-bridge/, target/ (see README.md)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+PYTHON = os.environ.get("FOOTFALL_PYTHON") or str(REPO / ".venv" / "bin" / "python")
+TARGET_DIRS = ("target-sys", "target-node", "target-bridge", "target")
+
+
+def binary(name: str) -> Path:
+    env = os.environ.get(f"FOOTFALL_{name.upper()}")
+    if env:
+        return Path(env)
+    for d in TARGET_DIRS:
+        p = REPO / d / "release" / name
+        if p.exists():
+            return p
+    return REPO / "target-sys" / "release" / name
+
+
+def ensure_binaries() -> tuple[Path, Path]:
+    """The controller and bridge binaries, built into target-sys/ if either is missing."""
+    ctl, br = binary("controller"), binary("bridge")
+    if not (ctl.exists() and br.exists()):
+        env = dict(os.environ, CARGO_TARGET_DIR=str(REPO / "target-sys"))
+        subprocess.run(["cargo", "build", "--release", "-p", "controller", "-p", "bridge"], cwd=REPO, env=env, check=True)
+        ctl, br = binary("controller"), binary("bridge")
+    return ctl, br
+
+
+class Proc:
+    """A child process with stdout/stderr in ``log_dir/name.out|err``; ``stop()`` sends SIGTERM,
+    then SIGKILL after a grace period. Only this process (by its pid) is signalled."""
+
+    def __init__(self, name: str, cmd: list[str], log_dir: Path, *, stdout_pipe: bool = False):
+        self.name, self.cmd = name, [str(c) for c in cmd]
+        self.out_path, self.err_path = log_dir / f"{name}.out", log_dir / f"{name}.err"
+        self._err = open(self.err_path, "wb")
+        self._out = None if stdout_pipe else open(self.out_path, "wb")
+        self.proc = subprocess.Popen(
+            self.cmd, cwd=REPO, stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE if stdout_pipe else self._out, stderr=self._err,
+        )
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def running(self) -> bool:
+        return self.proc.poll() is None
+
+    def wait(self, timeout: float) -> int:
+        return self.proc.wait(timeout)
+
+    def stop(self, grace: float = 10.0) -> int:
+        if self.proc.poll() is None:
+            try:
+                self.proc.send_signal(signal.SIGTERM)
+                self.proc.wait(grace)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        for f in (self._out, self._err):
+            if f:
+                f.close()
+        return self.proc.returncode
+
+    def stdout(self) -> str:
+        return self.out_path.read_text(errors="replace") if self.out_path.exists() else ""
+
+    def stderr(self) -> str:
+        return self.err_path.read_text(errors="replace")
+
+    def tail(self, n: int = 2000) -> str:
+        return f"--- {self.name} {' '.join(self.cmd)}\n[stdout] {self.stdout()[-n:]}\n[stderr] {self.stderr()[-n:]}"
+
+
+class Procs:
+    """Every process started through it is stopped by ``stop_all`` (reverse order)."""
+
+    def __init__(self, log_dir: Path):
+        self.log_dir = log_dir
+        self.items: list[Proc] = []
+
+    def start(self, name: str, cmd: list, **kw) -> Proc:
+        p = Proc(name, cmd, self.log_dir, **kw)
+        self.items.append(p)
+        return p
+
+    def stop_all(self) -> None:
+        for p in reversed(self.items):
+            try:
+                p.stop()
+            except Exception:  # noqa: BLE001 - keep stopping the others
+                pass
+
+    def logs(self) -> str:
+        return "\n".join(p.tail() for p in self.items)
+
+
+def wait_until(pred, timeout: float, step: float = 0.05):
+    deadline = time.monotonic() + timeout
+    while True:
+        v = pred()
+        if v:
+            return v
+        if time.monotonic() > deadline:
+            return v
+        time.sleep(step)
+
+
+def read_mcap(path: Path) -> tuple[dict, list[tuple[str, int, dict]]]:
+    """``({topic: (schema name, schema encoding, message encoding)}, [(topic, log_time, message)])``;
+    uses the summary if there is one, else a linear scan (NonSeekingReader)."""
+    from mcap.reader import NonSeekingReader, make_reader
+
+    channels: dict = {}
+    messages: list = []
+    with open(path, "rb") as f:
+        try:
+            reader = make_reader(f)
+            reader.get_summary()
+            it = reader.iter_messages(log_time_order=False)
+            rows = list(it)
+        except Exception:  # noqa: BLE001 - no summary: linear scan
+            f.seek(0)
+            rows = list(NonSeekingReader(f).iter_messages(log_time_order=False))
+    for schema, channel, message in rows:
+        channels[channel.topic] = (schema.name if schema else None, schema.encoding if schema else None, channel.message_encoding)
+        messages.append((channel.topic, message.log_time, json.loads(message.data)))
+    return channels, messages

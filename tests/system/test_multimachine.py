@@ -1,0 +1,231 @@
+"""Multi-machine deployment in network namespaces: a Zenoh router on one "machine", the controller,
+the planner and the recorder each on their own, joined to the router's by veth pairs (10.213.i.0/24,
+addresses that exist only inside these namespaces). The controller, planner and recorder connect
+to the router; multicast scouting is off everywhere.
+
+The robot walks towards the planner's goal; the controller's link is cut (its veth end in the
+router namespace down): without waypoints the controller stops by itself within the command
+timeout plus the stopping steps; the link comes back: it walks on. The recorder's MCAP file then
+holds the topics with their schemas.
+
+The controller runs in peer mode (connecting to the router and listening on its namespace's
+loopback) so that an observer on the same "machine" sees it while its link is down; Zenoh clients
+do not accept connections. The planner and the recorder are clients. Needs root and iproute2.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import threading
+import time
+
+import pytest
+
+from mm_net import Star
+from mm_procs import PYTHON, REPO, Procs, ensure_binaries, read_mcap, wait_until
+
+OVERALL = 240.0  # s, the whole test
+PUBLISH_PERIOD = 0.25  # s, the planner republishes its waypoints
+COMMAND_TIMEOUT = 0.75  # s, > the publish period
+STOP_STEPS_MAX = 6 * 0.8  # s: the generator stops in at most 6 steps of 0.8 s (wpg.rs STOP_MAX_STEPS)
+STOP_ALLOWANCE = STOP_STEPS_MAX  # s after the command timeout until the feet are at rest
+STOP_LOG = "no command, waypoints or goal for"
+GOAL = (4.0, 0.5)  # config/maps/default.toml
+ROBOT_KEY = "footfall/hrp2"
+HERE = REPO / "tests" / "system"
+
+
+class Observer:
+    """Reads the JSON lines of an ``mm_observer.py`` process."""
+
+    def __init__(self, proc):
+        self.proc = proc
+        self.items: list[dict] = []
+        self.connected = threading.Event()
+        self.lock = threading.Lock()
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self):
+        for line in self.proc.proc.stdout:
+            line = line.strip()
+            if line == b"connected":
+                self.connected.set()
+            elif line.startswith(b"{"):
+                m = json.loads(line)
+                with self.lock:
+                    self.items.append(m)
+
+    def snapshot(self, since: float = -math.inf) -> list[dict]:
+        with self.lock:
+            return [m for m in self.items if m["t"] >= since]
+
+    def last(self) -> dict | None:
+        with self.lock:
+            return self.items[-1] if self.items else None
+
+    def wait_for(self, pred, timeout: float, since: float = -math.inf) -> dict | None:
+        deadline = time.monotonic() + timeout
+        while True:
+            for m in self.snapshot(since):
+                if pred(m):
+                    return m
+            if time.monotonic() > deadline:
+                return None
+            time.sleep(0.05)
+
+
+def speed(m: dict) -> float:
+    return math.hypot(m["vx"], m["vy"])
+
+
+def dist_to_goal(m: dict) -> float:
+    return math.hypot(m["x"] - GOAL[0], m["y"] - GOAL[1])
+
+
+class Overall(Exception):
+    pass
+
+
+def _alarm(*_):
+    raise Overall(f"test_multimachine exceeded {OVERALL:.0f} s")
+
+
+@pytest.fixture
+def star():
+    why = Star.available()
+    if why:
+        pytest.skip(f"multi-machine test skipped: {why}")
+    s = Star(["controller", "planner", "recorder"])
+    try:
+        s.create()
+        yield s
+    finally:
+        errors = s.delete()
+        assert not errors, errors
+
+
+def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
+    controller_bin, bridge_bin = ensure_binaries()
+    procs = Procs(tmp_path)
+    mcap_path = tmp_path / "multimachine.mcap"
+    ctl_h, plan_h, rec_h = (star.hosts[r] for r in ("controller", "planner", "recorder"))
+    t_test = time.monotonic()
+    old = signal.signal(signal.SIGALRM, _alarm)
+    signal.setitimer(signal.ITIMER_REAL, OVERALL)
+    figures: dict[str, float] = {}
+    try:
+        router = procs.start("router", star.exec(star.router_ns, PYTHON, HERE / "mm_router.py", REPO / "config/zenoh/router.json5"))
+        assert wait_until(lambda: "ready" in router.stdout() or not router.running(), 20), procs.logs()
+        assert router.running(), procs.logs()
+        # Observers: one on the router's machine (what crosses the network), one on the
+        # controller's (sees it while its link is down).
+        obs_router = Observer(procs.start("observer-router", star.exec(star.router_ns, PYTHON, HERE / "mm_observer.py", "--connect", "tcp/127.0.0.1:7447"), stdout_pipe=True))
+        ctl = procs.start("controller", star.exec(
+            ctl_h.ns, controller_bin, "run", "--config", REPO / "config/hrp2.toml",
+            "--mode", "peer", "--connect", f"tcp/{ctl_h.router_addr}:7447", "--listen", "tcp/127.0.0.1:7450",
+            "--no-multicast-scouting", "--command-timeout", COMMAND_TIMEOUT,
+        ))
+        assert wait_until(lambda: "liveliness" in ctl.stderr() or not ctl.running(), 20), procs.logs()
+        obs_ctl = Observer(procs.start("observer-controller", star.exec(ctl_h.ns, PYTHON, HERE / "mm_observer.py", "--connect", "tcp/127.0.0.1:7450"), stdout_pipe=True))
+        rec = procs.start("recorder", star.exec(
+            rec_h.ns, bridge_bin, "record", "--out", mcap_path, "--key", f"{ROBOT_KEY}/**",
+            "--mode", "client", "--connect", f"tcp/{rec_h.router_addr}:7447", "--no-multicast-scouting",
+        ))
+        assert wait_until(lambda: "recording" in rec.stderr() or not rec.running(), 20), procs.logs()
+        assert obs_router.connected.wait(20) and obs_ctl.connected.wait(20), procs.logs()
+        time.sleep(0.5)  # the recorder's subscription reaches the router
+        planner = procs.start("planner", star.exec(
+            plan_h.ns, REPO / ".venv/bin/footfall-planner", "--map", REPO / "config/maps/default.toml", "--map-goal",
+            "--seed", "1", "--publish-period", PUBLISH_PERIOD, "--mode", "client", "--connect", f"tcp/{plan_h.router_addr}:7447", "--no-multicast-scouting",
+        ))
+
+        # 1. It walks towards the goal.
+        first = obs_ctl.wait_for(lambda m: True, 20)
+        assert first is not None, procs.logs()
+        d0 = dist_to_goal(first)
+        t_walk = time.monotonic()
+        walked = obs_ctl.wait_for(lambda m: dist_to_goal(m) < d0 - 0.5, 60)
+        assert walked is not None, f"no progress towards the goal: last {obs_ctl.last()}\n{procs.logs()}"
+        figures["walk 0.5 m (s)"] = walked["t"] - t_walk
+        assert obs_router.wait_for(lambda m: m["t"] >= walked["t"] - 0.5, 5) is not None, "states reach the router's machine"
+        assert walked["mode"] == "walking", walked
+
+        # 2. Cut the controller's link: it stops by itself.
+        timeouts_before = ctl.stderr().count(STOP_LOG)
+        star.link("controller", up=False)
+        t_cut = time.monotonic()
+        assert wait_until(lambda: ctl.stderr().count(STOP_LOG) > timeouts_before, COMMAND_TIMEOUT + 5, step=0.01), procs.logs()
+        t_request = time.monotonic()
+        figures["command timeout after cut (s)"] = t_request - t_cut
+        stopped = obs_ctl.wait_for(lambda m: m["mode"] in ("stopping", "standing"), STOP_STEPS_MAX + 5, since=t_cut)
+        assert stopped is not None, f"not stopped within {STOP_STEPS_MAX + 5:.1f} s of the command timeout: last {obs_ctl.last()}\n{procs.logs()}"
+        figures["feet at rest (stopping) after cut (s)"] = stopped["t"] - t_cut
+        rest = obs_ctl.wait_for(lambda m: speed(m) < 0.02, 5, since=stopped["t"])
+        assert rest is not None, f"CoM not at rest: last {obs_ctl.last()}"
+        figures["CoM speed < 0.02 m/s after cut (s)"] = rest["t"] - t_cut
+        time.sleep(1.0)
+        during = obs_ctl.snapshot(t_cut)
+        after = [m for m in during if m["t"] >= stopped["t"]]
+        assert all(m["mode"] in ("stopping", "standing") for m in after), "stays stopped"
+        feet_moved = max(abs(a - b) for m in after for a, b in zip(m["feet"], after[-1]["feet"]))
+        assert feet_moved < 0.01, f"no step after stopping: feet moved {feet_moved:.3f} after {stopped['t'] - t_cut:.2f} s"
+        drift = max(math.hypot(m["x"] - stopped["x"], m["y"] - stopped["y"]) for m in after)
+        assert drift < 0.15, f"the CoM only settles between the feet (about half their distance), moved {drift:.3f} m"
+        assert speed(after[-1]) < 0.05, after[-1]
+        gaps = [b["t"] - a["t"] for a, b in zip(during, during[1:])]
+        figures["largest state gap on the controller's machine during the cut (s)"] = max(gaps)
+        assert max(gaps) < 0.5, "the controller keeps running and publishing while cut off"
+        crossed = obs_router.snapshot(t_cut + 0.5)
+        assert not crossed, f"states crossed the cut link: {crossed[:3]}"
+        assert t_request - t_cut <= COMMAND_TIMEOUT + 0.5, "the command timeout counts from the last waypoints received"
+        assert stopped["t"] - t_cut <= COMMAND_TIMEOUT + STOP_ALLOWANCE, (
+            f"feet at rest {stopped['t'] - t_cut:.2f} s after the cut, more than the command timeout {COMMAND_TIMEOUT} s + {STOP_ALLOWANCE} s"
+        )
+        stopped = rest
+        x_stop, y_stop = stopped["x"], stopped["y"]
+
+        # 3. The link comes back: it walks on.
+        star.link("controller", up=True)
+        t_up = time.monotonic()
+        figures["link down (s)"] = t_up - t_cut
+        moving = obs_ctl.wait_for(lambda m: m["mode"] not in ("stopping", "standing"), 30, since=t_up)
+        assert moving is not None, f"did not start again: last {obs_ctl.last()}\n{procs.logs()}"
+        figures["walking again after restore (s)"] = moving["t"] - t_up
+        on = obs_ctl.wait_for(lambda m: math.hypot(m["x"] - x_stop, m["y"] - y_stop) > 0.3, 30, since=t_up)
+        assert on is not None, f"did not walk on 0.3 m: last {obs_ctl.last()}\n{procs.logs()}"
+        figures["0.3 m further after restore (s)"] = on["t"] - t_up
+        assert dist_to_goal(on) < dist_to_goal(stopped), "walks on towards the goal"
+        assert obs_router.wait_for(lambda m: True, 10, since=t_up) is not None, "states cross the restored link"
+
+        # Orderly shutdown: the recorder writes its summary on SIGTERM.
+        for p in (planner, ctl, rec):
+            assert p.running(), procs.logs()
+        assert planner.stop() == 0, planner.tail()
+        assert ctl.stop() == 0, ctl.tail()
+        time.sleep(0.3)
+        assert rec.stop() == 0, rec.tail()
+        figures["test duration (s)"] = time.monotonic() - t_test
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+        procs.stop_all()
+        print("figures:", json.dumps({k: round(v, 3) for k, v in figures.items()}, indent=1))
+
+    # 4. The recording.
+    channels, messages = read_mcap(mcap_path)
+    expected = {"state": "robot_state", "plan/footsteps": "footstep_plan", "plan/waypoints": "waypoints", "map/obstacles": "obstacle_map"}
+    for suffix, schema in expected.items():
+        key = f"{ROBOT_KEY}/{suffix}"
+        assert key in channels, (key, sorted(channels))
+        assert channels[key] == (schema, "jsonschema", "json"), (key, channels[key])
+        assert any(t == key for t, _, _ in messages), f"no message on {key}"
+    states = [(lt, m) for t, lt, m in messages if t == f"{ROBOT_KEY}/state"]
+    seqs = [m["header"]["seq"] for _, m in states]
+    assert seqs == sorted(seqs), "states recorded in order"
+    times = sorted(lt for lt, _ in states)
+    gap = max(b - a for a, b in zip(times, times[1:])) * 1e-9
+    print(f"recording: {len(messages)} messages, {len(states)} states, largest state gap {gap:.2f} s (the cut)")
+    assert gap > 1.0, "the recorder, across the router, saw the cut"
