@@ -1,0 +1,204 @@
+"""Record and replay: a lockstep session is recorded with ``bridge record``; its input channels
+(velocity commands, goals, waypoints, obstacle maps, clock) are replayed with ``bridge replay``
+into a fresh lockstep controller, whose footstep plans must equal the original ones exactly.
+
+Real processes, Zenoh peers on 127.0.0.1:17700-17799, multicast scouting off. The driver listens;
+the controller, the recorder and the replayer connect to it.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import socket
+import time
+
+import pytest
+
+from footfall_client import Client, header
+from mm_procs import Procs, ensure_binaries, read_mcap, wait_until
+
+ROBOT_KEY = "footfall/hrp2"
+INPUTS = ["cmd/velocity", "goal", "plan/waypoints", "map/obstacles", "clock"]
+ITERATIONS = 120
+PERIOD = 0.1
+# The driver pauses this long after each plan before sending the next inputs, and the replay runs
+# at RATE: a tick is dequeued by the controller before the next inputs arrive with a margin of
+# GAP / RATE (the lockstep node reads its inputs when it starts the iteration, not when the tick
+# arrives; README.md).
+GAP = 0.05
+RATE = 0.5
+MAP_A = {"circles": [{"x": 1.2, "y": 0.1, "radius": 0.25}, {"x": 2.0, "y": -1.1, "radius": 0.3}], "polygons": []}
+MAP_B = {
+    "circles": [{"x": 1.2, "y": 0.1, "radius": 0.25}, {"x": 2.6, "y": 0.9, "radius": 0.2}],
+    "polygons": [{"points": [[3.5, -0.6], [3.9, -0.6], [3.9, -0.2], [3.5, -0.2]]}],
+}
+
+_ports = itertools.count(17700 + (os.getpid() % 10) * 10)
+
+
+def free_port() -> int:
+    for port in _ports:
+        if port > 17799:
+            break
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    raise RuntimeError("no free port left in 17700-17799")
+
+
+def zenoh_args(endpoint: str) -> list[str]:
+    return ["--mode", "peer", "--connect", endpoint, "--no-multicast-scouting"]
+
+
+def inputs_for(i: int) -> list[tuple[str, dict]]:
+    """The messages sent before clock tick i + 1 (iteration i + 1): every input changes over time,
+    so a message taken one iteration early or late changes the plans."""
+    out = []
+    if i == 0:
+        out.append(("map/obstacles", {"header": header(0), **MAP_A}))
+    if i == 60:
+        out.append(("map/obstacles", {"header": header(1), **MAP_B}))
+    if i < 35 and i % 3 == 0:
+        out.append(("cmd/velocity", {"header": header(i, frame="base"), "vx": 0.1 + 0.005 * i, "vy": 0.02 * ((i // 3) % 3 - 1), "wz": 0.1 - 0.004 * i}))
+    if 40 <= i < 80 and i % 4 == 0:
+        out.append(("goal", {"header": header(i), "x": 2.5 + 0.02 * (i - 40), "y": 0.3 + 0.01 * (i - 40), "yaw": 0.5 - 0.01 * (i - 40)}))
+    if i >= 80 and i % 4 == 0:
+        wps = [{"x": 2.0 + 0.5 * k, "y": 0.4 + 0.1 * k + 0.005 * (i - 80), "yaw": 0.2} for k in range(4)]
+        out.append(("plan/waypoints", {"header": header(i), "goal": {"x": 3.6, "y": 0.8, "yaw": 0.0}, "waypoints": wps}))
+    return out
+
+
+class Session:
+    """A driver (listening peer), a lockstep controller and a recorder connected to it."""
+
+    def __init__(self, procs: Procs, name: str, mcap_path, controller_bin, bridge_bin):
+        self.port = free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.client = Client([], listen=[self.endpoint])
+        self.client.subscribe("plan/footsteps")
+        self.ctl = procs.start(f"{name}-controller", [
+            controller_bin, "run", "--lockstep", "--config", "config/hrp2.toml", *zenoh_args(self.endpoint),
+        ])
+        # The controller first: until the recorder runs, only it subscribes to the inputs.
+        self.client.wait_matching(*INPUTS, timeout=20)
+        assert self.client.alive("controller", timeout=5), procs.logs()
+        self.rec = procs.start(f"{name}-recorder", [
+            bridge_bin, "record", "--out", mcap_path, "--key", f"{ROBOT_KEY}/**", *zenoh_args(self.endpoint),
+        ])
+        self.client.wait_matching("probe", timeout=20)  # only the recorder subscribes to it
+
+    def plans(self) -> dict[int, dict]:
+        return {m["iteration"]: m for m in self.client["plan/footsteps"].messages()}
+
+    def finish(self) -> None:
+        time.sleep(0.3)
+        assert self.rec.stop() == 0, self.rec.tail()
+        assert self.ctl.running(), self.ctl.tail()
+        assert self.ctl.stop() == 0, self.ctl.tail()
+        self.client.close()
+
+
+def poses(plan: dict) -> list[tuple]:
+    return [(s["side"], s["x"], s["y"], s["yaw"], s["t_land"]) for s in plan["steps"]]
+
+
+def recorded_plans(messages) -> dict[int, dict]:
+    plans = {}
+    for topic, _, m in messages:
+        if topic == f"{ROBOT_KEY}/plan/footsteps":
+            assert m["iteration"] not in plans, f"iteration {m['iteration']} twice"
+            plans[m["iteration"]] = m
+    return plans
+
+
+def input_sequence(messages) -> list[tuple[str, str]]:
+    """The recorded inputs in file order, clock ticks included."""
+    return [(t, json.dumps(m, sort_keys=True)) for t, _, m in messages if t.removeprefix(ROBOT_KEY + "/") in INPUTS]
+
+
+@pytest.fixture
+def procs(tmp_path):
+    p = Procs(tmp_path)
+    yield p
+    p.stop_all()
+
+
+@pytest.fixture(scope="module")
+def original(tmp_path_factory):
+    """The recorded original session: ``(mcap path, {iteration: plan}, messages, seconds)``."""
+    controller_bin, bridge_bin = ensure_binaries()
+    tmp = tmp_path_factory.mktemp("original")
+    procs = Procs(tmp)
+    t0 = time.monotonic()
+    try:
+        path = tmp / "original.mcap"
+        s = Session(procs, "original", path, controller_bin, bridge_bin)
+        for i in range(ITERATIONS):
+            for suffix, msg in inputs_for(i):
+                s.client.put(suffix, msg)
+            n = i + 1
+            s.client.put("clock", {"header": header(n, n * PERIOD), "t": n * PERIOD})
+            assert s.client["plan/footsteps"].wait_for(lambda m: m["iteration"] == n, 10) is not None, procs.logs()
+            time.sleep(GAP)
+        live = s.plans()
+        s.finish()
+    finally:
+        procs.stop_all()
+    channels, messages = read_mcap(path)
+    plans = recorded_plans(messages)
+    assert sorted(plans) == list(range(1, ITERATIONS + 1)), "every plan recorded"
+    assert plans == live, "the recording holds what the driver received"
+    assert sum(len(p["steps"]) for p in plans.values()) > 100, "the robot walked"
+    for suffix in INPUTS:
+        assert f"{ROBOT_KEY}/{suffix}" in channels, (suffix, sorted(channels))
+    return path, plans, messages, time.monotonic() - t0
+
+
+def replay(procs, tmp_path, orig_path, rate: float):
+    """Replays the inputs of ``orig_path`` at ``rate`` into a fresh lockstep controller:
+    ``(replayer, controller stdout, {iteration: plan} recorded, recorded messages, seconds)``."""
+    controller_bin, bridge_bin = ensure_binaries()
+    t1 = time.monotonic()
+    path = tmp_path / "replayed.mcap"
+    r = Session(procs, "replay", path, controller_bin, bridge_bin)
+    keys = [a for suffix in INPUTS for a in ("--key", f"{ROBOT_KEY}/{suffix}")]
+    rep = procs.start("replayer", [bridge_bin, "replay", orig_path, "--rate", rate, *keys, "--wait", "10", *zenoh_args(r.endpoint)])
+    assert rep.wait(180) == 0, rep.tail()
+    r.client["plan/footsteps"].wait_for(lambda m: m["iteration"] == ITERATIONS, 10)
+    time.sleep(0.5)
+    r.finish()
+    _, messages = read_mcap(path)
+    return rep, r.ctl.stdout(), recorded_plans(messages), messages, time.monotonic() - t1
+
+
+def test_replay_reproduces_the_footstep_plans_exactly(procs, tmp_path, original):
+    orig_path, plans, messages, t_orig = original
+    rep, ctl_out, replayed, replay_messages, t_rep = replay(procs, tmp_path, orig_path, RATE)
+    print(f"original session {t_orig:.1f} s, replay at rate {RATE} {t_rep:.1f} s; {rep.stderr().strip()}")
+    assert input_sequence(replay_messages) == input_sequence(messages), "the replay sent the recorded inputs in order"
+    assert f"{ITERATIONS} iterations" in ctl_out and "rejected 0" in ctl_out, ctl_out
+    assert sorted(replayed) == list(range(1, ITERATIONS + 1)), (sorted(replayed)[-3:], rep.tail())
+    differ = [k for k in plans if poses(plans[k]) != poses(replayed[k])]
+    assert not differ, f"footstep plans differ from iteration {differ[0]} on ({len(differ)} of {ITERATIONS})"
+    assert replayed == plans, "whole footstep plan messages equal"
+
+
+def test_replay_as_fast_as_possible_runs_every_iteration(procs, tmp_path, original):
+    """Rate 0 cannot reproduce the plans (see README.md): the controller takes its inputs when it
+    dequeues a tick, so inputs sent after tick k but received before the control loop reaches it
+    are used by iteration k, and a burst of ticks overflows the output queue. What holds: every
+    input arrives in order and is accepted, every tick runs one iteration."""
+    orig_path, plans, messages, _ = original
+    rep, ctl_out, replayed, replay_messages, t_rep = replay(procs, tmp_path, orig_path, 0.0)
+    same = sum(1 for k in replayed if replayed[k] == plans.get(k))
+    n_inputs = len(input_sequence(messages))
+    print(f"rate 0: replay {t_rep:.1f} s, {len(replayed)} plans received, {same} equal to the original; controller: {ctl_out.strip()}")
+    assert input_sequence(replay_messages) == input_sequence(messages), "the replay sent the recorded inputs in order"
+    assert f"{ITERATIONS} iterations" in ctl_out, ctl_out
+    assert f"messages accepted {n_inputs}, rejected 0" in ctl_out, (n_inputs, ctl_out)
+    assert replayed, "plans published"
