@@ -30,7 +30,10 @@ OVERALL = 240.0  # s, the whole test
 PUBLISH_PERIOD = 0.25  # s, the planner republishes its waypoints
 COMMAND_TIMEOUT = 0.75  # s, > the publish period
 STOP_STEPS_MAX = 6 * 0.8  # s: the generator stops in at most 6 steps of 0.8 s (wpg.rs STOP_MAX_STEPS)
-STOP_ALLOWANCE = STOP_STEPS_MAX  # s after the command timeout until the feet are at rest
+# s after the command timeout until the feet are at rest: the step under way, then at most 6 more
+# (on the planner's curved path the side-by-side test rarely ends it earlier: measured 4.5 s),
+# plus real-time slack on a loaded 2-core machine.
+STOP_ALLOWANCE = STOP_STEPS_MAX + 1.0
 STOP_LOG = "no command, waypoints or goal for"
 GOAL = (4.0, 0.5)  # config/maps/default.toml
 ROBOT_KEY = "footfall/hrp2"
