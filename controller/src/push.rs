@@ -318,6 +318,9 @@ pub struct OnsetResult {
     pub limit: Option<(f64, Trial)>,
     /// The trial at `max_force` (the gait phase at the onset, its fallbacks).
     pub survived: Trial,
+    /// The first failing force again with any number of fallbacks allowed: what the fallbacks
+    /// lead to when they are not counted as a failure.
+    pub unbounded: Option<Trial>,
 }
 
 /// Largest force magnitude survived at one onset: scanned upwards in `coarse_step` until the first
@@ -360,7 +363,19 @@ pub fn sweep_onset(settings: &WpgSettings, situation: Situation, direction: Dire
         }
         bad = Some((hi, hi_trial));
     }
-    OnsetResult { situation, direction, onset, max_force: ok, limit: bad, survived: ok_trial }
+    let unbounded = bad.as_ref().filter(|(_, t)| matches!(t.failure, Some(Failure::Fallbacks { .. }))).map(|(f, _)| {
+        on_trial();
+        trial(settings, situation, [u[0] * f, u[1] * f], onset, &SweepConfig { max_fallbacks: usize::MAX, ..cfg.clone() })
+    });
+    OnsetResult { situation, direction, onset, max_force: ok, limit: bad, survived: ok_trial, unbounded }
+}
+
+/// Capture-point (DCM) offset `F T / (m omega)` (m) that a push of `force` N for `duration` s
+/// gives a LIPM of `settings` (`omega = sqrt(g / h)`): beyond the CoP box the ankles alone cannot
+/// bring it back, a step has to.
+pub fn dcm_offset(settings: &WpgSettings, force: f64, duration: f64) -> f64 {
+    let omega = (settings.robot.gravity / settings.robot.com_height).sqrt();
+    force * duration / (settings.robot.mass * omega)
 }
 
 /// Summary of one situation and direction over the onsets.
@@ -376,6 +391,8 @@ pub struct Cell {
     pub best_onset: f64,
     /// How many onsets ended on each failure kind, e.g. `[("cop", 12), ("fallbacks", 4)]`.
     pub limits: Vec<(&'static str, usize)>,
+    /// The same where the limit was the fallback count, with any number of fallbacks allowed.
+    pub unbounded_limits: Vec<(&'static str, usize)>,
     pub paper: Option<f64>,
 }
 
@@ -384,12 +401,15 @@ pub fn cell(results: &[OnsetResult]) -> Option<Cell> {
     let first = results.first()?;
     let worst = results.iter().min_by(|a, b| a.max_force.total_cmp(&b.max_force))?;
     let best = results.iter().max_by(|a, b| a.max_force.total_cmp(&b.max_force))?;
-    let mut limits: Vec<(&'static str, usize)> = Vec::new();
+    let count = |kinds: &mut Vec<(&'static str, usize)>, kind: &'static str| match kinds.iter_mut().find(|(k, _)| *k == kind) {
+        Some(e) => e.1 += 1,
+        None => kinds.push((kind, 1)),
+    };
+    let (mut limits, mut unbounded_limits) = (Vec::new(), Vec::new());
     for r in results {
-        let kind = r.limit.as_ref().and_then(|(_, t)| t.failure.as_ref()).map(Failure::kind).unwrap_or("none");
-        match limits.iter_mut().find(|(k, _)| *k == kind) {
-            Some(e) => e.1 += 1,
-            None => limits.push((kind, 1)),
+        count(&mut limits, r.limit.as_ref().and_then(|(_, t)| t.failure.as_ref()).map(Failure::kind).unwrap_or("none"));
+        if let Some(t) = &r.unbounded {
+            count(&mut unbounded_limits, t.failure.as_ref().map(Failure::kind).unwrap_or("none"));
         }
     }
     Some(Cell {
@@ -400,6 +420,7 @@ pub fn cell(results: &[OnsetResult]) -> Option<Cell> {
         worst_onset: worst.onset,
         best_onset: best.onset,
         limits,
+        unbounded_limits,
         paper: paper_force(first.situation, first.direction),
     })
 }

@@ -1,6 +1,6 @@
 //! `controller push-sweep`: the push-recovery table of the paper's Sec. V-B.
 
-use footfall::push::{cell, sweep_onset, Cell, Direction, OnsetResult, Situation, SweepConfig};
+use footfall::push::{cell, dcm_offset, sweep_onset, Cell, Direction, OnsetResult, Situation, SweepConfig};
 use footfall::settings::WpgSettings;
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::prelude::*;
@@ -99,27 +99,29 @@ fn paper(c: &Cell) -> String {
     }
 }
 
-fn limits(c: &Cell) -> String {
-    c.limits.iter().map(|(k, n)| format!("{k} x{n}")).collect::<Vec<_>>().join(", ")
+fn kinds(v: &[(&str, usize)]) -> String {
+    v.iter().map(|(k, n)| format!("{k} x{n}")).collect::<Vec<_>>().join(", ")
 }
 
 fn table_md(cells: &[Cell], cfg: &SweepConfig, settings: &WpgSettings, trials: u64) -> String {
     let mut s = String::from("# Push recovery (paper Sec. V-B)\n\n");
-    s.push_str("| situation | push | paper (N) | Footfall guaranteed (N) | worst onset (s) | Footfall best (N) | best onset (s) | what ends the walk at the limit (onsets) |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| situation | push | paper (N) | Footfall guaranteed (N) | worst onset (s) | DCM offset of the guaranteed push (mm) | Footfall best (N) | best onset (s) | what ends the walk just above the limit (onsets) | the same with any number of fallbacks allowed |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
     for c in cells {
         let sg = c.direction.sign();
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {:+.0} | {:.2} | {:+.0} | {:.2} | {} |",
+            "| {} | {} | {} | {:+.0} | {:.2} | {:.1} | {:+.0} | {:.2} | {} | {} |",
             c.situation.name(),
             c.direction.name(),
             paper(c),
             sg * c.guaranteed,
             c.worst_onset - cfg.warmup,
+            dcm_offset(settings, c.guaranteed, cfg.duration) * 1e3,
             sg * c.best,
             c.best_onset - cfg.warmup,
-            limits(c)
+            kinds(&c.limits),
+            kinds(&c.unbounded_limits)
         );
     }
     let _ = write!(
@@ -150,6 +152,37 @@ fn table_md(cells: &[Cell], cfg: &SweepConfig, settings: &WpgSettings, trials: u
         settings.support_polygon.half_length,
         settings.support_polygon.half_width,
     );
+    let (m, t) = (settings.robot.mass, cfg.duration);
+    let hl = settings.support_polygon.half_length;
+    let hw = settings.support_polygon.half_width;
+    let outside: Vec<String> = cells
+        .iter()
+        .filter(|c| c.paper.is_some_and(|p| p < c.guaranteed || p > c.best))
+        .map(|c| format!("{} {}", c.situation.name(), c.direction.name()))
+        .collect();
+    let outside = if outside.is_empty() { "in every cell".to_string() } else { format!("except for {}", outside.join(", ")) };
+    let _ = write!(
+        s,
+        "\n## Reading the table\n\n\
+         - Just above the limit, the QP of the first iteration that sees the pushed state is infeasible and the soft recovery \
+         (DESIGN.md 7.6) takes over; with more than {} fallbacks the walk counts as lost. Allowed any number of fallbacks (last \
+         column), the soft recovery mostly ends with a step landed outside its reachable polygon (`reach`): the hard QP was right, \
+         no reachable step captures that state.\n\
+         - Worst onsets: a push in the iteration before the next step is pinned (`solver.pin_samples`, DESIGN.md 7.9) can only be \
+         caught by the step after next, about 1 s later. There the guaranteed force is what the ankles alone absorb: its \
+         capture-point offset F T / (m omega) (column 6) is of the order of the CoP box half size ({:.1} x {:.1} mm).\n\
+         - Ceiling of the sweep: the NMPC replans every {:.0} ms and the push lasts as long, so during the push the CoM moves \
+         F T^2 / (2 m) off the plan while the planned CoM acceleration stays; the CoP leaves its box within the push iteration \
+         itself from 2 m half-size / T^2 = {:.0} N (x) and {:.0} N (y), whatever the controller.\n\
+         - The paper gives one value per cell and not its onset; it lies between Footfall's guaranteed and best values {}.\n",
+        cfg.max_fallbacks,
+        hl * 1e3,
+        hw * 1e3,
+        t * 1e3,
+        2.0 * m * hl / (t * t),
+        2.0 * m * hw / (t * t),
+        outside,
+    );
     if trials > 0 {
         let _ = writeln!(s, "\n{trials} trials.");
     }
@@ -157,12 +190,12 @@ fn table_md(cells: &[Cell], cfg: &SweepConfig, settings: &WpgSettings, trials: u
 }
 
 fn table_csv(cells: &[Cell]) -> String {
-    let mut s = String::from("situation,direction,paper_n,guaranteed_n,worst_onset_s,best_n,best_onset_s,limits\n");
+    let mut s = String::from("situation,direction,paper_n,guaranteed_n,worst_onset_s,best_n,best_onset_s,limits,unbounded_limits\n");
     for c in cells {
         let sg = c.direction.sign();
         let _ = writeln!(
             s,
-            "{},{},{},{:.1},{:.2},{:.1},{:.2},{}",
+            "{},{},{},{:.1},{:.2},{:.1},{:.2},{},{}",
             c.situation.key(),
             c.direction.name(),
             c.paper.map(|p| format!("{:.0}", sg * p)).unwrap_or_else(|| "not_given".into()),
@@ -170,14 +203,15 @@ fn table_csv(cells: &[Cell]) -> String {
             c.worst_onset,
             sg * c.best,
             c.best_onset,
-            c.limits.iter().map(|(k, n)| format!("{k}:{n}")).collect::<Vec<_>>().join(" ")
+            c.limits.iter().map(|(k, n)| format!("{k}:{n}")).collect::<Vec<_>>().join(" "),
+            c.unbounded_limits.iter().map(|(k, n)| format!("{k}:{n}")).collect::<Vec<_>>().join(" ")
         );
     }
     s
 }
 
 fn onsets_csv(results: &[OnsetResult]) -> String {
-    let mut s = String::from("situation,direction,onset_s,support,remaining_samples,max_force_n,fallbacks_at_max,first_failing_n,failure,detail\n");
+    let mut s = String::from("situation,direction,onset_s,support,remaining_samples,max_force_n,fallbacks_at_max,first_failing_n,failure,detail,unbounded_failure,unbounded_detail\n");
     for r in results {
         let (side, rem) = r.survived.phase.map(|(s, n)| (s.as_str(), n.to_string())).unwrap_or(("", String::new()));
         let (ff, kind, detail) = match &r.limit {
@@ -187,9 +221,14 @@ fn onsets_csv(results: &[OnsetResult]) -> String {
             }
             None => (String::new(), "none", String::new()),
         };
+        let (ukind, udetail) = match r.unbounded.as_ref().map(|t| t.failure.as_ref()) {
+            Some(Some(f)) => (f.kind(), f.describe(r.onset)),
+            Some(None) => ("none", String::new()),
+            None => ("", String::new()),
+        };
         let _ = writeln!(
             s,
-            "{},{},{:.2},{},{},{:.1},{},{},{},\"{}\"",
+            "{},{},{:.2},{},{},{:.1},{},{},{},\"{}\",{},\"{}\"",
             r.situation.key(),
             r.direction.name(),
             r.onset,
@@ -199,7 +238,9 @@ fn onsets_csv(results: &[OnsetResult]) -> String {
             r.survived.fallbacks,
             ff,
             kind,
-            detail.replace('"', "'")
+            detail.replace('"', "'"),
+            ukind,
+            udetail.replace('"', "'")
         );
     }
     s
