@@ -306,6 +306,9 @@ impl WpgSettings {
         if (ratio - ratio.round()).abs() > 1e-9 || ratio.round() < 1.0 {
             return Err(invalid("timing.control_period", "sample_period must be a whole multiple of it"));
         }
+        if ratio.round() > 1000.0 {
+            return Err(invalid("timing.control_period", "at most 1000 output samples per NMPC sample"));
+        }
         if t.samples_per_step < 2 {
             return Err(invalid("timing.samples_per_step", "must be at least 2"));
         }

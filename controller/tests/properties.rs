@@ -232,11 +232,10 @@ proptest! {
     }
 }
 
-/// Found while writing the config fuzz target: `timing.control_period` has no lower bound, and
-/// `Wpg::new` allocates one output sample per control period of an NMPC period, so 1e-9 s asks for
-/// 1e8 samples (about 15 GB) and aborts the process. Ignored until settings.rs bounds the ratio.
+/// Found while writing the config fuzz target: `timing.control_period` had no lower bound, and
+/// `Wpg::new` allocates one output sample per control period of an NMPC period, so 1e-9 s asked
+/// for 1e8 samples (about 15 GB) and aborted the process. Now at most 1000 per NMPC sample.
 #[test]
-#[ignore = "settings.rs: no bound on sample_period / control_period (issue 6 report)"]
 fn a_control_period_that_asks_for_millions_of_output_samples_is_rejected() {
     for cp in ["1e-9", "1e-7", "1e-300"] {
         let text = doc("timing", "control_period", cp);

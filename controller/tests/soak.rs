@@ -220,9 +220,9 @@ fn soak_random_commands_and_obstacles() {
 /// iteration the walk switches to `Stopping` restarts from double support with the CoM still
 /// moving; the hard QP is infeasible at every iteration, the soft recovery's slack grows (21 mm to
 /// 597 mm in 1.2 s) and, since a soft recovery resets the failure count, safe mode never engages: a
-/// step lands 0.32 m outside the reachable polygon. Ignored until the WPG handles it (wpg.rs).
+/// step lands 0.32 m outside the reachable polygon. Fixed in wpg.rs: a restart while moving
+/// supports on the foot nearer the capture point, and soft recoveries count towards safe mode.
 #[test]
-#[ignore = "wpg.rs: restart while stopping (issue 6 report)"]
 fn a_command_in_the_first_stopping_iteration_keeps_the_constraints() {
     let s = common::settings();
     let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
