@@ -33,7 +33,10 @@ def ensure_binaries() -> tuple[Path, Path]:
     """The controller and bridge binaries, built into target-sys/ if either is missing."""
     ctl, br = binary("controller"), binary("bridge")
     if not (ctl.exists() and br.exists()):
-        env = dict(os.environ, CARGO_TARGET_DIR=str(REPO / "target-sys"))
+        # Build next to the one that exists (its dependencies are built there), else in target-sys.
+        have = [p for p in (ctl, br) if p.exists() and p.parent.parent.parent == REPO]
+        target = have[0].parent.parent if have else REPO / "target-sys"
+        env = dict(os.environ, CARGO_TARGET_DIR=str(target))
         subprocess.run(["cargo", "build", "--release", "-p", "controller", "-p", "bridge"], cwd=REPO, env=env, check=True)
         ctl, br = binary("controller"), binary("bridge")
     return ctl, br

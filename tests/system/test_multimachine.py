@@ -34,6 +34,7 @@ STOP_STEPS_MAX = 6 * 0.8  # s: the generator stops in at most 6 steps of 0.8 s (
 # (on the planner's curved path the side-by-side test rarely ends it earlier: measured 4.5 s),
 # plus real-time slack on a loaded 2-core machine.
 STOP_ALLOWANCE = STOP_STEPS_MAX + 1.0
+LEASE = 10.0  # s, Zenoh's default transport lease
 STOP_LOG = "no command, waypoints or goal for"
 GOAL = (4.0, 0.5)  # config/maps/default.toml
 ROBOT_KEY = "footfall/hrp2"
@@ -141,7 +142,7 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
         assert obs_router.connected.wait(20) and obs_ctl.connected.wait(20), procs.logs()
         time.sleep(0.5)  # the recorder's subscription reaches the router
         planner = procs.start("planner", star.exec(
-            plan_h.ns, REPO / ".venv/bin/footfall-planner", "--map", REPO / "config/maps/default.toml", "--map-goal",
+            plan_h.ns, PYTHON, "-m", "footfall_planner", "--map", REPO / "config/maps/default.toml", "--map-goal",
             "--seed", "1", "--publish-period", PUBLISH_PERIOD, "--mode", "client", "--connect", f"tcp/{plan_h.router_addr}:7447", "--no-multicast-scouting",
         ))
 
@@ -156,52 +157,59 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
         assert obs_router.wait_for(lambda m: m["t"] >= walked["t"] - 0.5, 5) is not None, "states reach the router's machine"
         assert walked["mode"] == "walking", walked
 
-        # 2. Cut the controller's link: it stops by itself.
-        timeouts_before = ctl.stderr().count(STOP_LOG)
-        star.link("controller", up=False)
-        t_cut = time.monotonic()
-        assert wait_until(lambda: ctl.stderr().count(STOP_LOG) > timeouts_before, COMMAND_TIMEOUT + 5, step=0.01), procs.logs()
-        t_request = time.monotonic()
-        figures["command timeout after cut (s)"] = t_request - t_cut
-        stopped = obs_ctl.wait_for(lambda m: m["mode"] in ("stopping", "standing"), STOP_STEPS_MAX + 5, since=t_cut)
-        assert stopped is not None, f"not stopped within {STOP_STEPS_MAX + 5:.1f} s of the command timeout: last {obs_ctl.last()}\n{procs.logs()}"
-        figures["feet at rest (stopping) after cut (s)"] = stopped["t"] - t_cut
-        rest = obs_ctl.wait_for(lambda m: speed(m) < 0.02, 5, since=stopped["t"])
-        assert rest is not None, f"CoM not at rest: last {obs_ctl.last()}"
-        figures["CoM speed < 0.02 m/s after cut (s)"] = rest["t"] - t_cut
-        time.sleep(1.0)
-        during = obs_ctl.snapshot(t_cut)
-        after = [m for m in during if m["t"] >= stopped["t"]]
-        assert all(m["mode"] in ("stopping", "standing") for m in after), "stays stopped"
-        feet_moved = max(abs(a - b) for m in after for a, b in zip(m["feet"], after[-1]["feet"]))
-        assert feet_moved < 0.01, f"no step after stopping: feet moved {feet_moved:.3f} after {stopped['t'] - t_cut:.2f} s"
-        drift = max(math.hypot(m["x"] - stopped["x"], m["y"] - stopped["y"]) for m in after)
-        assert drift < 0.15, f"the CoM only settles between the feet (about half their distance), moved {drift:.3f} m"
-        assert speed(after[-1]) < 0.05, after[-1]
-        gaps = [b["t"] - a["t"] for a, b in zip(during, during[1:])]
-        figures["largest state gap on the controller's machine during the cut (s)"] = max(gaps)
-        assert max(gaps) < 0.5, "the controller keeps running and publishing while cut off"
-        crossed = obs_router.snapshot(t_cut + 0.5)
-        assert not crossed, f"states crossed the cut link: {crossed[:3]}"
-        assert t_request - t_cut <= COMMAND_TIMEOUT + 0.5, "the command timeout counts from the last waypoints received"
-        assert stopped["t"] - t_cut <= COMMAND_TIMEOUT + STOP_ALLOWANCE, (
-            f"feet at rest {stopped['t'] - t_cut:.2f} s after the cut, more than the command timeout {COMMAND_TIMEOUT} s + {STOP_ALLOWANCE} s"
-        )
-        stopped = rest
-        x_stop, y_stop = stopped["x"], stopped["y"]
+        def cut(label: str, down_for: float) -> None:
+            """Cuts the controller's link for at least ``down_for`` s: it stops; restores it: it walks on."""
+            timeouts_before = ctl.stderr().count(STOP_LOG)
+            star.link("controller", up=False)
+            t_cut = time.monotonic()
+            assert wait_until(lambda: ctl.stderr().count(STOP_LOG) > timeouts_before, COMMAND_TIMEOUT + 5, step=0.01), procs.logs()
+            t_request = time.monotonic()
+            figures[f"{label}: command timeout after cut (s)"] = t_request - t_cut
+            stopped = obs_ctl.wait_for(lambda m: m["mode"] in ("stopping", "standing"), STOP_STEPS_MAX + 5, since=t_cut)
+            assert stopped is not None, f"not stopped within {STOP_STEPS_MAX + 5:.1f} s of the command timeout: last {obs_ctl.last()}\n{procs.logs()}"
+            figures[f"{label}: feet at rest (stopping) after cut (s)"] = stopped["t"] - t_cut
+            rest = obs_ctl.wait_for(lambda m: speed(m) < 0.02, 5, since=stopped["t"])
+            assert rest is not None, f"CoM not at rest: last {obs_ctl.last()}"
+            figures[f"{label}: CoM speed < 0.02 m/s after cut (s)"] = rest["t"] - t_cut
+            time.sleep(max(1.0, down_for - (time.monotonic() - t_cut)))
+            during = obs_ctl.snapshot(t_cut)
+            after = [m for m in during if m["t"] >= stopped["t"]]
+            assert all(m["mode"] in ("stopping", "standing") for m in after), "stays stopped"
+            feet_moved = max(abs(a - b) for m in after for a, b in zip(m["feet"], after[-1]["feet"]))
+            assert feet_moved < 0.01, f"no step after stopping: feet moved {feet_moved:.3f} after {stopped['t'] - t_cut:.2f} s"
+            drift = max(math.hypot(m["x"] - stopped["x"], m["y"] - stopped["y"]) for m in after)
+            assert drift < 0.15, f"the CoM only settles between the feet (about half their distance), moved {drift:.3f} m"
+            assert speed(after[-1]) < 0.05, after[-1]
+            gaps = [b["t"] - a["t"] for a, b in zip(during, during[1:])]
+            figures[f"{label}: largest state gap on the controller's machine during the cut (s)"] = max(gaps)
+            assert max(gaps) < 0.5, "the controller keeps running and publishing while cut off"
+            crossed = obs_router.snapshot(t_cut + 0.5)
+            assert not crossed, f"states crossed the cut link: {crossed[:3]}"
+            assert t_request - t_cut <= COMMAND_TIMEOUT + 0.5, "the command timeout counts from the last waypoints received"
+            assert stopped["t"] - t_cut <= COMMAND_TIMEOUT + STOP_ALLOWANCE, (
+                f"feet at rest {stopped['t'] - t_cut:.2f} s after the cut, more than the command timeout {COMMAND_TIMEOUT} s + {STOP_ALLOWANCE} s"
+            )
+            stopped = rest
+            x_stop, y_stop = stopped["x"], stopped["y"]
 
-        # 3. The link comes back: it walks on.
-        star.link("controller", up=True)
-        t_up = time.monotonic()
-        figures["link down (s)"] = t_up - t_cut
-        moving = obs_ctl.wait_for(lambda m: m["mode"] not in ("stopping", "standing"), 30, since=t_up)
-        assert moving is not None, f"did not start again: last {obs_ctl.last()}\n{procs.logs()}"
-        figures["walking again after restore (s)"] = moving["t"] - t_up
-        on = obs_ctl.wait_for(lambda m: math.hypot(m["x"] - x_stop, m["y"] - y_stop) > 0.3, 30, since=t_up)
-        assert on is not None, f"did not walk on 0.3 m: last {obs_ctl.last()}\n{procs.logs()}"
-        figures["0.3 m further after restore (s)"] = on["t"] - t_up
-        assert dist_to_goal(on) < dist_to_goal(stopped), "walks on towards the goal"
-        assert obs_router.wait_for(lambda m: True, 10, since=t_up) is not None, "states cross the restored link"
+            # The link comes back: it walks on.
+            star.link("controller", up=True)
+            t_up = time.monotonic()
+            figures[f"{label}: link down (s)"] = t_up - t_cut
+            moving = obs_ctl.wait_for(lambda m: m["mode"] not in ("stopping", "standing"), 30, since=t_up)
+            assert moving is not None, f"did not start again: last {obs_ctl.last()}\n{procs.logs()}"
+            figures[f"{label}: walking again after restore (s)"] = moving["t"] - t_up
+            on = obs_ctl.wait_for(lambda m: math.hypot(m["x"] - x_stop, m["y"] - y_stop) > 0.3, 30, since=t_up)
+            assert on is not None, f"did not walk on 0.3 m: last {obs_ctl.last()}\n{procs.logs()}"
+            figures[f"{label}: 0.3 m further after restore (s)"] = on["t"] - t_up
+            assert dist_to_goal(on) < dist_to_goal(stopped), "walks on towards the goal"
+            assert obs_router.wait_for(lambda m: True, 10, since=t_up) is not None, "states cross the restored link"
+
+        # 2. Cut the controller's link: it stops by itself; the link comes back: it walks on.
+        # Shorter than Zenoh's lease (10 s): the TCP connection survives.
+        cut("short cut", 0.0)
+        # 3. Longer than the lease: both ends close the session; the controller reconnects.
+        cut("long cut", LEASE + 2.0)
 
         # Orderly shutdown: the recorder writes its summary on SIGTERM.
         for p in (planner, ctl, rec):
@@ -217,7 +225,7 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
         procs.stop_all()
         print("figures:", json.dumps({k: round(v, 3) for k, v in figures.items()}, indent=1))
 
-    # 4. The recording.
+    # The recording.
     channels, messages = read_mcap(mcap_path)
     expected = {"state": "robot_state", "plan/footsteps": "footstep_plan", "plan/waypoints": "waypoints", "map/obstacles": "obstacle_map"}
     for suffix, schema in expected.items():
@@ -231,4 +239,4 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
     times = sorted(lt for lt, _ in states)
     gap = max(b - a for a, b in zip(times, times[1:])) * 1e-9
     print(f"recording: {len(messages)} messages, {len(states)} states, largest state gap {gap:.2f} s (the cut)")
-    assert gap > 1.0, "the recorder, across the router, saw the cut"
+    assert gap > LEASE, "the recorder, across the router, saw the long cut"
