@@ -424,3 +424,58 @@ pub fn cell(results: &[OnsetResult]) -> Option<Cell> {
         paper: paper_force(first.situation, first.direction),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings() -> WpgSettings {
+        WpgSettings::from_toml_str(include_str!("../../config/hrp2.toml")).unwrap()
+    }
+
+    #[test]
+    fn an_unpushed_walk_survives_in_both_situations() {
+        let (s, cfg) = (settings(), SweepConfig::default());
+        for situation in Situation::ALL {
+            let t = trial(&s, situation, [0.0; 2], cfg.warmup, &cfg);
+            assert!(t.survived(), "{}: {:?}", situation.name(), t.failure);
+            assert_eq!(t.fallbacks, 0);
+            assert!(t.phase.is_some());
+        }
+    }
+
+    #[test]
+    fn a_push_above_the_one_iteration_ceiling_puts_the_cop_out_within_the_push() {
+        let (s, cfg) = (settings(), SweepConfig::default());
+        let ceiling = 2.0 * s.robot.mass * s.support_polygon.half_length / (cfg.duration * cfg.duration);
+        let onset = cfg.warmup;
+        let t = trial(&s, Situation::OnTheSpot, [1.5 * ceiling, 0.0], onset, &cfg);
+        match t.failure {
+            Some(Failure::Cop { t, .. }) => assert!(t > onset && t <= onset + cfg.duration + 1e-9, "CoP out at {t}"),
+            other => panic!("expected a CoP failure during the push, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_bisection_brackets_the_limit() {
+        let s = settings();
+        let cfg = SweepConfig { coarse_step: 40.0, resolution: 2.0, ..Default::default() };
+        let r = sweep_onset(&s, Situation::Forward, Direction::MinusX, cfg.warmup, &cfg, || {});
+        let (bad, fail) = r.limit.clone().expect("fails below force_max");
+        assert!(bad - r.max_force <= cfg.resolution + 1e-9 && bad > r.max_force);
+        assert!(!fail.survived());
+        let u = Direction::MinusX.unit();
+        assert!(trial(&s, Situation::Forward, [u[0] * r.max_force, u[1] * r.max_force], cfg.warmup, &cfg).survived());
+        assert!(r.max_force > 0.0);
+    }
+
+    #[test]
+    fn the_paper_gives_every_cell() {
+        for s in Situation::ALL {
+            for d in Direction::ALL {
+                assert!(paper_force(s, d).is_some_and(|f| f > 0.0));
+            }
+        }
+        assert_eq!(paper_force(Situation::Forward, Direction::MinusX), Some(160.0));
+    }
+}
