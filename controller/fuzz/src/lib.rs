@@ -7,18 +7,10 @@ use footfall::settings::WpgSettings;
 use footfall::wpg::{InitialState, Wpg};
 use footfall_link::{decode_any, Topic};
 
-/// Output samples per NMPC iteration beyond which a parsed configuration is not stepped (the
-/// output buffer has one sample each; see README.md for why this bound is here).
-pub const MAX_SUBSTEPS: f64 = 10_000.0;
-
 /// `WpgSettings::from_toml_str`; a configuration that validates is built and stepped twice.
 pub fn config(data: &[u8]) {
     let Ok(text) = std::str::from_utf8(data) else { return };
     let Ok(settings) = WpgSettings::from_toml_str(text) else { return };
-    let t = &settings.timing;
-    if t.sample_period / t.control_period > MAX_SUBSTEPS {
-        return;
-    }
     let initial = InitialState::standing(0.0, 0.0, 0.0, settings.robot.feet_distance);
     let Ok(mut wpg) = Wpg::new(settings, initial) else { return };
     let _ = wpg.set_command([0.1, 0.0, 0.0]);
