@@ -1,6 +1,6 @@
 """Command-to-applied latency of the controller node on loopback.
 
-1. Real time: with the robot standing (or stopping), publish a velocity command stamped with the
+1. Real time: with the robot standing, publish a velocity command stamped with the
    send time and measure until the first `state` whose mode shows the command applied
    (`starting`); then command zero until it stops again, and repeat. This includes the wait for
    the next 100 ms NMPC iteration, so expect a spread of about one period.
@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import random
 import statistics
 import sys
@@ -23,11 +24,11 @@ from footfall_client import Client, Controller, Lockstep, header
 def quantiles(xs: list[float]) -> dict:
     s = sorted(xs)
     q = lambda p: s[min(len(s) - 1, round(p * (len(s) - 1)))]  # noqa: E731
-    return {"n": len(s), "p50_ms": q(0.5) * 1e3, "p99_ms": q(0.99) * 1e3, "max_ms": s[-1] * 1e3, "mean_ms": statistics.fmean(s) * 1e3}
+    return {"largest_ms": [round(x * 1e3, 1) for x in s[-5:]], "n": len(s), "p50_ms": q(0.5) * 1e3, "p99_ms": q(0.99) * 1e3, "max_ms": s[-1] * 1e3, "mean_ms": statistics.fmean(s) * 1e3}
 
 
 def fmt(name: str, r: dict) -> str:
-    return f"{name}: n={r['n']} p50 {r['p50_ms']:.1f} ms, p99 {r['p99_ms']:.1f} ms, max {r['max_ms']:.1f} ms, mean {r['mean_ms']:.1f} ms"
+    return f"{name}: n={r['n']} p50 {r['p50_ms']:.1f} ms, p99 {r['p99_ms']:.1f} ms, max {r['max_ms']:.1f} ms, mean {r['mean_ms']:.1f} ms; largest {r['largest_ms']}"
 
 
 def real_time(port: int, cycles: int) -> dict:
@@ -57,8 +58,10 @@ def real_time(port: int, cycles: int) -> dict:
             seq += 1
             client.put("cmd/velocity", {"header": header(seq, stamp=time.time(), frame="base"), "vx": 0.0, "vy": 0.0, "wz": 0.0})
             start = rec.count()
-            if rec.wait_for(lambda m: m["mode"] in ("stopping", "standing"), 15.0, start=start) is None:
-                raise RuntimeError("did not stop within 15 s")
+            # From `standing` only: a restart while `stopping` may wait for the generator's own
+            # conditions (feet side by side), which is not the node's latency.
+            if rec.wait_for(lambda m: m["mode"] == "standing", 30.0, start=start) is None:
+                raise RuntimeError("did not stop within 30 s")
         return quantiles(lat)
     finally:
         client.close()
@@ -92,6 +95,7 @@ def main(argv=None) -> int:
     p.add_argument("--ticks", type=int, default=300, help="lockstep ticks")
     p.add_argument("--port", type=int, default=17695, help="controller port (the lockstep one uses the next)")
     args = p.parse_args(argv)
+    print("load average before: %.2f %.2f %.2f" % os.getloadavg(), flush=True)
     rt = real_time(args.port, args.cycles)
     print(fmt("command -> applied (real time, state mode)", rt), flush=True)
     ls = lockstep(args.port + 1, args.ticks)

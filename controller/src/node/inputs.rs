@@ -298,14 +298,62 @@ pub fn circumscribed(p: &Polygon) -> Circle {
     Circle { x: c[0], y: c[1], radius: r }
 }
 
-/// The NMPC's obstacle set: the map's circles and the polygons' circumscribed circles whose edge
-/// is within `reach` of `robot`, nearest edge first, at most `max`.
+/// The part of a convex polygon with `lo <= p[axis] <= hi` (Sutherland-Hodgman on two lines).
+fn slab(points: &[[f64; 2]], axis: usize, lo: f64, hi: f64) -> Vec<[f64; 2]> {
+    let clip = |pts: Vec<[f64; 2]>, inside: &dyn Fn([f64; 2]) -> f64| {
+        let mut out = Vec::with_capacity(pts.len() + 2);
+        for i in 0..pts.len() {
+            let (a, b) = (pts[i], pts[(i + 1) % pts.len()]);
+            let (da, db) = (inside(a), inside(b));
+            if da >= 0.0 {
+                out.push(a);
+            }
+            if (da >= 0.0) != (db >= 0.0) {
+                let t = da / (da - db);
+                out.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
+            }
+        }
+        out
+    };
+    let lower = clip(points.to_vec(), &|p| p[axis] - lo);
+    clip(lower, &|p| hi - p[axis])
+}
+
+/// Circles covering a convex polygon: the circumscribed circles of slices across its longer
+/// bounding-box side, each slice about as long as the shorter side (one circle for a compact
+/// polygon, a chain for a wall).
+pub fn cover(p: &Polygon) -> Vec<Circle> {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for q in &p.points {
+        for k in 0..2 {
+            lo[k] = lo[k].min(q[k]);
+            hi[k] = hi[k].max(q[k]);
+        }
+    }
+    let size = [hi[0] - lo[0], hi[1] - lo[1]];
+    let axis = if size[0] >= size[1] { 0 } else { 1 };
+    let (long, short) = (size[axis], size[1 - axis]);
+    let n = if short > 0.0 { (long / short).ceil().clamp(1.0, 64.0) as usize } else { 1 };
+    if n == 1 {
+        return vec![circumscribed(p)];
+    }
+    let w = long / n as f64;
+    (0..n)
+        .filter_map(|i| {
+            let piece = slab(&p.points, axis, lo[axis] + i as f64 * w, lo[axis] + (i + 1) as f64 * w);
+            (piece.len() >= 3).then(|| circumscribed(&Polygon { points: piece }))
+        })
+        .collect()
+}
+
+/// The NMPC's obstacle set: the map's circles and the circles covering its polygons ([`cover`])
+/// whose edge is within `reach` of `robot`, nearest edge first, at most `max`.
 pub fn nmpc_obstacles(map: &ObstacleMap, robot: [f64; 2], reach: f64, max: usize) -> Vec<Obstacle> {
     let mut all: Vec<(f64, Obstacle)> = map
         .circles
         .iter()
         .copied()
-        .chain(map.polygons.iter().map(circumscribed))
+        .chain(map.polygons.iter().flat_map(cover))
         .map(|c| ((c.x - robot[0]).hypot(c.y - robot[1]) - c.radius, Obstacle { x: c.x, y: c.y, radius: c.radius }))
         .filter(|(d, _)| *d <= reach)
         .collect();
@@ -331,9 +379,28 @@ mod tests {
         let o = nmpc_obstacles(&m, [0.0, 0.0], 3.0, 8);
         assert_eq!(o.len(), 3);
         assert_eq!((o[0].x, o[1].x), (1.0, 2.0));
-        assert!((o[2].x - 0.5).abs() < 1e-12 && (o[2].y - 2.5).abs() < 1e-12);
+        assert!((o[2].x - 0.5).abs() < 1e-12 && (o[2].y - 2.5).abs() < 1e-12, "{o:?}");
         assert!((o[2].radius - 0.5f64.hypot(0.5)).abs() < 1e-12);
         assert_eq!(nmpc_obstacles(&m, [0.0, 0.0], 3.0, 1).len(), 1);
+    }
+
+    #[test]
+    fn walls_are_covered_by_a_chain_of_small_circles() {
+        let wall = Polygon { points: vec![[1.8, 0.55], [2.2, 0.55], [2.2, 3.5], [1.8, 3.5]] };
+        let circles = cover(&wall);
+        assert_eq!(circles.len(), 8);
+        assert!(circles.iter().all(|c| c.radius < 0.3), "{circles:?}");
+        // Every point of the wall is in some circle.
+        for i in 0..=20 {
+            for j in 0..=60 {
+                let (x, y) = (1.8 + 0.4 * i as f64 / 20.0, 0.55 + 2.95 * j as f64 / 60.0);
+                assert!(circles.iter().any(|c| (x - c.x).hypot(y - c.y) <= c.radius + 1e-9), "({x}, {y}) uncovered");
+            }
+        }
+        // The gap next to the wall stays open: the circles bulge less than 10 cm past its end.
+        assert!(circles.iter().all(|c| c.y - c.radius > 0.45));
+        let square = Polygon { points: vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]] };
+        assert_eq!(cover(&square).len(), 1);
     }
 
     #[test]
