@@ -81,7 +81,9 @@ if "$BIN/bridge" --help 2>/dev/null | grep -q '^ *record'; then
 else
     echo "bridge record is not available: no MCAP file"
 fi
-start controller "$BIN/controller" run "${ZENOH[@]}" --listen "$EP_C"
+# The robot starts where the map says (default: the origin, facing +x).
+read -r SX SY SYAW < <("$PY" -c 'import sys, tomllib; s = tomllib.load(open(sys.argv[1], "rb")).get("start", {}); print(s.get("x", 0.0), s.get("y", 0.0), s.get("yaw", 0.0))' "$MAP")
+start controller "$BIN/controller" run "${ZENOH[@]}" --listen "$EP_C" --start "$SX" "$SY" "$SYAW"
 start watcher "$PY" scripts/demo_watch.py --connect "$EP_C" --connect "$EP_P" --map "$MAP" --out "$OUT" \
     --timeout "$TIMEOUT" --ready-file "$OUT/.ready"
 WATCHER=${PIDS[-1]}

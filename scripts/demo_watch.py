@@ -37,11 +37,33 @@ def wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def segment_distance(p, a, b) -> float:
+    (px, py), (ax, ay), (bx, by) = p, a, b
+    dx, dy = bx - ax, by - ay
+    t = max(0.0, min(1.0, ((px - ax) * dx + (py - ay) * dy) / (dx * dx + dy * dy or 1.0)))
+    return math.hypot(px - ax - t * dx, py - ay - t * dy)
+
+
+def polygon_distance(p, points) -> float:
+    """Distance from point ``p`` to a convex polygon (0 inside)."""
+    n = len(points)
+    cross = [(points[(i + 1) % n][0] - points[i][0]) * (p[1] - points[i][1]) - (points[(i + 1) % n][1] - points[i][1]) * (p[0] - points[i][0]) for i in range(n)]
+    if all(c >= 0 for c in cross) or all(c <= 0 for c in cross):
+        return 0.0
+    return min(segment_distance(p, points[i], points[(i + 1) % n]) for i in range(n))
+
+
+def obstacle_distance(p, world: dict) -> float:
+    """Distance from ``p`` to the nearest obstacle edge of the map (inf without obstacles)."""
+    d = [math.hypot(p[0] - c["x"], p[1] - c["y"]) - c["radius"] for c in world.get("circles", [])]
+    d += [polygon_distance(p, q["points"]) for q in world.get("polygons", [])]
+    return min(d, default=math.inf)
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     world = tomllib.loads(Path(args.map).read_text())
     goal = world["goal"]
-    circles = world.get("circles", [])
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     client = Client(args.connect, robot=args.robot)
@@ -78,8 +100,8 @@ def main(argv=None) -> int:
             landed.append((f["side"], f["x"], f["y"], f["yaw"]))
     mids = [((a[1] + b[1]) / 2, (a[2] + b[2]) / 2) for a, b in zip(landed, landed[1:])]
     stance_path = sum(math.dist(a, b) for a, b in zip(mids, mids[1:]))
-    clearances = [math.hypot(x - c["x"], y - c["y"]) - c["radius"] for _, x, y, _ in landed for c in circles]
-    com_clear = [math.hypot(x - c["x"], y - c["y"]) - c["radius"] for x, y in xy for c in circles]
+    clearances = [d for _, x, y, _ in landed if math.isfinite(d := obstacle_distance((x, y), world))]
+    com_clear = [d for p in xy if math.isfinite(d := obstacle_distance(p, world))]
     final = states[-1] if states else None
     summary = {
         "reached_goal": reached is not None,
