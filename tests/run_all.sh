@@ -35,6 +35,11 @@ set +e
 step "Rust tests (cargo test --release --workspace --no-fail-fast)"
 cargo test --release --workspace --no-fail-fast
 rust=$?
+step "Release binaries for the system tests"
+cargo build --release -p controller -p bridge
+target_dir=${CARGO_TARGET_DIR:-target}
+case "$target_dir" in /*) ;; *) target_dir="$root/$target_dir" ;; esac
+export FOOTFALL_CONTROLLER="$target_dir/release/controller" FOOTFALL_BRIDGE="$target_dir/release/bridge"
 step "Python tests (planner, bridge schemas, system)"
 .venv/bin/python -m pytest -q planner/tests tests/bridge tests/system
 python=$?
