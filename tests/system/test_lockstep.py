@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 from footfall_client import Lockstep, header
 
 MAP = {"circles": [{"x": 1.2, "y": 0.1, "radius": 0.25}, {"x": 2.0, "y": -1.1, "radius": 0.3}], "polygons": []}
@@ -39,8 +41,6 @@ def test_no_clock_no_iteration(start_controller, connect):
     step = Lockstep(client)
     step.tick()
     step.tick()
-    import time
-
     time.sleep(0.5)
     assert client["plan/footsteps"].count() == 2
     assert client["state"].wait_for(lambda m: m["header"]["seq"] == 39, 2.0) is not None, "20 states per iteration"
