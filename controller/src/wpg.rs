@@ -364,10 +364,11 @@ impl Wpg {
     /// touchdown time.
     pub fn planned_steps(&self) -> impl Iterator<Item = (Side, Pose2, f64)> + '_ {
         let period = self.settings.timing.sample_period;
-        let sps = self.settings.timing.samples_per_step;
+        let (n, sps) = (self.settings.timing.horizon, self.settings.timing.samples_per_step);
         let walking = matches!(self.mode, Mode::Walking | Mode::Starting);
         let first = self.double_support + self.remaining;
-        (0..self.layout.nf).filter(move |_| walking).map(move |j| {
+        // A step that lands past the preview is only the shift's guess: the QP has not placed it.
+        (0..self.layout.nf).filter(move |&j| walking && first + j * sps + 1 < n).map(move |j| {
             let land = (first + j * sps) as f64 * period;
             (self.data.step_side(j), self.layout.step(&self.u0, j), self.t + land)
         })
