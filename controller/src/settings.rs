@@ -280,8 +280,12 @@ impl WpgSettings {
         positive("robot.foot_width", r.foot_width)?;
         positive("robot.feet_distance", r.feet_distance)?;
         let p = &self.support_polygon;
-        positive("support_polygon.half_length", p.half_length)?;
-        positive("support_polygon.half_width", p.half_width)?;
+        for (key, v) in [("support_polygon.half_length", p.half_length), ("support_polygon.half_width", p.half_width)] {
+            positive(key, v)?;
+            if v < 1e-3 {
+                return Err(invalid(key, format!("must be at least 1 mm, got {v}")));
+            }
+        }
         if p.half_length > r.foot_length / 2.0 {
             return Err(invalid("support_polygon.half_length", "larger than half the foot length"));
         }

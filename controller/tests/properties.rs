@@ -249,10 +249,8 @@ fn a_control_period_that_asks_for_millions_of_output_samples_is_rejected() {
 /// Found by `fuzz_config` (controller/fuzz): a subnormal CoP box side passes validation (it is
 /// finite and > 0), but the box's area underflows, so the support polygon is not convex and
 /// `geometry.rs` panics ("a box with positive sides is convex") on the first step. Either the
-/// settings refuse it by name or the walk steps without panicking. Ignored until settings.rs sets a
-/// lower bound on the box sides.
+/// settings refuse it by name or the walk steps without panicking. Settings now require 1 mm.
 #[test]
-#[ignore = "settings.rs: no lower bound on support_polygon sides (issue 6 report)"]
 fn a_subnormal_support_polygon_side_is_refused_or_walks() {
     for (key, value) in [("half_length", "1e-321"), ("half_width", "1e-321"), ("half_length", "1e-160")] {
         let text = doc("support_polygon", key, value);
