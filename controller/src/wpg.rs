@@ -171,8 +171,6 @@ pub struct Counters {
 /// Penalty of the slack of the recovery QP (quadratic and linear), far above any multiplier of
 /// the hard problem so that the slack is zero whenever the hard rows are feasible.
 const SOFT_PENALTY: f64 = 1e7;
-/// A recovery QP that needs more relaxation than this (m) is not applied.
-const MAX_SOFT_SLACK: f64 = 0.03;
 /// Recovered after this many consecutive successful solves in safe mode.
 const SAFE_MODE_RECOVERY: usize = 8;
 /// Stopping waits for the feet to be side by side, or for this many steps.
@@ -535,7 +533,7 @@ impl Wpg {
         let soft = self.soft_solver.solve(&self.soft_qp, &mut self.soft_solution);
         let n = self.qp.n();
         let slack = self.soft_solution.x[n].max(0.0);
-        if soft == QpStatus::Solved && self.soft_solution.x.iter().all(|v| v.is_finite()) && slack <= MAX_SOFT_SLACK {
+        if soft == QpStatus::Solved && self.soft_solution.x.iter().all(|v| v.is_finite()) {
             self.counters.soft_recoveries += 1;
             self.u.copy_from(&self.u0);
             self.u += &self.soft_solution.x.rows(0, n);
