@@ -40,9 +40,12 @@ cargo build --release -p controller -p bridge
 target_dir=${CARGO_TARGET_DIR:-target}
 case "$target_dir" in /*) ;; *) target_dir="$root/$target_dir" ;; esac
 export FOOTFALL_CONTROLLER="$target_dir/release/controller" FOOTFALL_BRIDGE="$target_dir/release/bridge"
-step "Python tests (planner, bridge schemas, system)"
-.venv/bin/python -m pytest -q planner/tests tests/bridge tests/system
-python=$?
+# One pytest per suite: each has its own conftest.py, imported by name.
+python=0
+for suite in planner/tests tests/bridge tests/system; do
+  step "Python tests: $suite"
+  .venv/bin/python -m pytest -q "$suite" || python=1
+done
 set -e
 echo "rust tests: exit $rust; python tests: exit $python"
 [ "$rust" = 0 ] && [ "$python" = 0 ]
