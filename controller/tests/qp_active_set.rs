@@ -5,6 +5,9 @@
 //! leaves `x` accurate to about `1e-2..1e-4` only; `x` is therefore compared with a
 //! tight-tolerance Clarabel reference (module `reference`).
 
+mod common;
+
+use common::Rng;
 use footfall::qp::active_set::{ActiveSetSettings, ActiveSetSolver};
 use footfall::qp::kkt::{agreement, kkt_residuals, KktResiduals};
 use footfall::qp::{ClarabelSolver, QpProblem, QpSolution, QpSolver, QpStatus};
@@ -57,39 +60,7 @@ fn allocations_in(f: impl FnOnce()) -> usize {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Seeded PRNG (SplitMix64) and random QPs.
-
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `[0, 1)`.
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-
-    fn below(&mut self, k: usize) -> usize {
-        (self.unit() * k as f64) as usize
-    }
-
-    /// Standard normal (Box-Muller).
-    fn normal(&mut self) -> f64 {
-        let u = 1.0 - self.unit();
-        let v = self.unit();
-        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
-    }
-}
+// Random QPs (seeded generator from common).
 
 /// A dense QP: `H = M'M + 1e-5 I` with column scales `10^U(-2.5, 1.5)` (entries of `H` spanning
 /// about `1e-5..1e3`), rows of mixed scale (some sparse), a mix of two-sided, one-sided, free and

@@ -9,28 +9,12 @@
 
 mod common;
 
+use common::Rng;
+
 use footfall::formulation::Obstacle;
 use footfall::geometry::{ConvexPolygon, Pose2, Side};
 use footfall::qp::QpStatus;
 use footfall::wpg::{FallbackReason, InitialState, Wpg};
-
-/// splitmix64: small, seeded, good enough to draw test inputs.
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `[lo, hi)`.
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 /// Resident set size in bytes from `/proc/self/statm` (4 KiB pages, as on x86-64 Linux).
 fn rss_bytes() -> u64 {
