@@ -1,6 +1,8 @@
 //! The dynamic filter on a walking reference: one pass cuts the RMS multi-body ZMP error
 //! `|z_ref - z_mb|` at least in half, on every one-step window along the walk.
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -81,7 +83,7 @@ fn filter_halves_zmp_error_on_talos() {
     let model = Model::from_urdf_str(&std::fs::read_to_string(&urdf).unwrap()).unwrap();
     let legs = LegConfig::talos();
     let mut q = model.neutral();
-    for (name, v) in TALOS_HALF_SITTING {
+    for (name, v) in common::TALOS_HALF_SITTING {
         q[7 + model.joint_index(name).unwrap()] = v;
     }
     let mut d = Data::new(&model);
@@ -97,29 +99,6 @@ fn filter_halves_zmp_error_on_talos() {
     let (rb, ra, worst) = filter_walk("talos", &mut filter, &walk);
     assert!(rb > 1e-3 && ra <= 0.5 * rb && worst <= 0.5, "{rb} -> {ra}, worst window {worst}");
 }
-
-/// Talos half-sitting (example-robot-data `talos.srdf`), other joints zero.
-const TALOS_HALF_SITTING: [(&str, f64); 19] = [
-    ("arm_left_1_joint", 0.25847),
-    ("arm_left_2_joint", 0.173046),
-    ("arm_left_3_joint", -0.0002),
-    ("arm_left_4_joint", -0.525366),
-    ("arm_left_7_joint", 0.1),
-    ("arm_right_1_joint", -0.25847),
-    ("arm_right_2_joint", -0.173046),
-    ("arm_right_3_joint", 0.0002),
-    ("arm_right_4_joint", -0.525366),
-    ("arm_right_7_joint", 0.1),
-    ("leg_left_3_joint", -0.411354),
-    ("leg_left_4_joint", 0.859395),
-    ("leg_left_5_joint", -0.448041),
-    ("leg_left_6_joint", -0.001708),
-    ("leg_right_3_joint", -0.411354),
-    ("leg_right_4_joint", 0.859395),
-    ("leg_right_5_joint", -0.448041),
-    ("leg_right_6_joint", -0.001708),
-    ("torso_2_joint", 0.006761),
-];
 
 /// Consecutive windows share one correction signal: the second window resumes from the first's
 /// state at its start time; after `reset` it starts from zero again.

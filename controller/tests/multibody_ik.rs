@@ -11,7 +11,6 @@ use std::process::Command;
 use footfall::filter::ReferenceSample;
 use footfall::multibody::ik::IkError;
 use footfall::multibody::kinematics::{center_of_mass, forward_kinematics, frame_placement, Data};
-use footfall::multibody::spatial::{log3, rot_z};
 use footfall::multibody::walk::{straight_walk, WalkParams};
 use footfall::multibody::{hrp2, IkSettings, IkStatus, IkTarget, LegConfig, Model, WholeBodyIk};
 use nalgebra::DVector;
@@ -37,30 +36,9 @@ fn talos_urdf() -> String {
 /// Talos half-sitting (example-robot-data `talos.srdf`), base lowered so the soles are on z = 0
 /// by the caller.
 fn talos_half_sitting(model: &Model) -> DVector<f64> {
-    let values = [
-        ("arm_left_1_joint", 0.25847),
-        ("arm_left_2_joint", 0.173046),
-        ("arm_left_3_joint", -0.0002),
-        ("arm_left_4_joint", -0.525366),
-        ("arm_left_7_joint", 0.1),
-        ("arm_right_1_joint", -0.25847),
-        ("arm_right_2_joint", -0.173046),
-        ("arm_right_3_joint", 0.0002),
-        ("arm_right_4_joint", -0.525366),
-        ("arm_right_7_joint", 0.1),
-        ("leg_left_3_joint", -0.411354),
-        ("leg_left_4_joint", 0.859395),
-        ("leg_left_5_joint", -0.448041),
-        ("leg_left_6_joint", -0.001708),
-        ("leg_right_3_joint", -0.411354),
-        ("leg_right_4_joint", 0.859395),
-        ("leg_right_5_joint", -0.448041),
-        ("leg_right_6_joint", -0.001708),
-        ("torso_2_joint", 0.006761),
-    ];
     let mut q = model.neutral();
     q[2] = 1.01927;
-    for (name, v) in values {
+    for (name, v) in common::TALOS_HALF_SITTING {
         q[7 + model.joint_index(name).unwrap()] = v;
     }
     q

@@ -197,3 +197,26 @@ impl Rng {
         (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
     }
 }
+
+/// Talos half-sitting (example-robot-data `talos.srdf`), other joints zero.
+pub const TALOS_HALF_SITTING: [(&str, f64); 19] = [
+    ("arm_left_1_joint", 0.25847),
+    ("arm_left_2_joint", 0.173046),
+    ("arm_left_3_joint", -0.0002),
+    ("arm_left_4_joint", -0.525366),
+    ("arm_left_7_joint", 0.1),
+    ("arm_right_1_joint", -0.25847),
+    ("arm_right_2_joint", -0.173046),
+    ("arm_right_3_joint", 0.0002),
+    ("arm_right_4_joint", -0.525366),
+    ("arm_right_7_joint", 0.1),
+    ("leg_left_3_joint", -0.411354),
+    ("leg_left_4_joint", 0.859395),
+    ("leg_left_5_joint", -0.448041),
+    ("leg_left_6_joint", -0.001708),
+    ("leg_right_3_joint", -0.411354),
+    ("leg_right_4_joint", 0.859395),
+    ("leg_right_5_joint", -0.448041),
+    ("leg_right_6_joint", -0.001708),
+    ("torso_2_joint", 0.006761),
+];
