@@ -13,9 +13,9 @@
 //!   moves from one support to another the inner points are free while the new support is a
 //!   decision variable, and in the hull of both feet once both are on the ground (the transfer rows);
 //!   the period that is executed always has both supports fixed, so its whole CoP curve is guaranteed;
-//! - terminal capture point (optional, on by default): the DCM `c + c'/omega` at the last sample in
-//!   the polygon of its support, so that every plan ends capturable and the next, one sample
-//!   longer, stays feasible (not in the paper; without it a plan can corner the CoM);
+//! - terminal capture point (not in the paper; without it a plan can corner the CoM): the DCM
+//!   `c + c'/omega` at the last sample in the CoP polygon of its support, so that every plan ends
+//!   capturable and the next, one sample longer, stays feasible;
 //! - reachability (eq. 14-15): `A_foot(side) R(theta_{j-1}) (f_j - f_{j-1}) <= b_foot(side)`;
 //! - orientation (eq. 16-17): `|theta_j - theta_{j-1}| <= theta_max`;
 //! - obstacles (eq. 18-19): `|f_j - c| >= R + m` for every obstacle and previewed step. Written on the
@@ -26,7 +26,7 @@ use crate::geometry::{double_support_quad, rotate_to_local_derivative, rotate_to
 use crate::lipm::{AxisState, Preview};
 use crate::qp::QpProblem;
 use crate::schedule::{Schedule, Support};
-use crate::settings::{VelocityTracking, WpgSettings};
+use crate::settings::{TerminalCapture, VelocityTracking, WpgSettings};
 use nalgebra::{DMatrix, DVector};
 
 /// A circular obstacle in the world frame.
@@ -115,11 +115,15 @@ impl IterationData {
 
 /// Rows for one point in the hull of both feet's CoP boxes (at most 8 edges).
 const TRANSFER_EDGES: usize = 8;
+/// Rows for the terminal capture point (a CoP box or the double-support quadrilateral).
+const TERMINAL_EDGES: usize = 4;
 
 /// Row blocks of the constraint vector.
 #[derive(Debug, Clone, Copy)]
 pub struct RowLayout {
+    /// Four rows per CoP point `3 i + k` (the two inner Bézier points and the end of period `i`).
     pub cop: usize,
+    pub terminal: usize,
     /// Inner Bézier points of the period whose CoP moves between two fixed supports, in the hull of both feet.
     pub transfer: usize,
     pub reach: usize,
@@ -164,12 +168,13 @@ impl Formulation {
         let reach_right_support = reach_left_support.mirrored();
         let reach_edges = reach_left_support.edges();
         let cop = 0;
-        let transfer = cop + (3 * n + 1) * 4;
+        let terminal = cop + 3 * n * 4;
+        let transfer = terminal + TERMINAL_EDGES;
         let reach = transfer + 2 * TRANSFER_EDGES;
         let yaw = reach + nf * reach_edges;
         let obstacle = yaw + nf;
         let total = obstacle + settings.obstacles.max_obstacles * nf;
-        let rows = RowLayout { cop, transfer, reach, yaw, obstacle, total, reach_edges };
+        let rows = RowLayout { cop, terminal, transfer, reach, yaw, obstacle, total, reach_edges };
         let window = settings.velocity_window();
         let tw = window as f64 * t.sample_period;
         let (mut velocity_matrix, mut velocity_state) = (DMatrix::zeros(n, n), DMatrix::zeros(n, 3));
@@ -413,19 +418,13 @@ impl Formulation {
             self.upper[r] = f64::INFINITY;
         }
         let mut transfer_used = false;
-        // CoP rows, and the terminal DCM rows as point 3N.
-        let terminal = self.settings.solver.terminal_capture_point;
-        for i in 0..=n {
-            let last = i == n;
-            let (s0, s1) = if last { (sched.sample(n - 1), sched.sample(n - 1)) } else { (sched.period_start(i), sched.sample(i)) };
+        for i in 0..n {
+            let (s0, s1) = (sched.period_start(i), sched.sample(i));
             let transfer = s0 != s1;
             let fixed = |s: Support| !matches!(s, Support::Step(_));
             let use_transfer = transfer && fixed(s0) && fixed(s1) && !transfer_used && both_feet.is_some();
             transfer_used |= use_transfer;
             for k in 0..3 {
-                if last && k > 0 {
-                    break;
-                }
                 let point = 3 * i + k;
                 let zx = self.preview.cop_points.eval(point, &data.com_x, ux.as_slice());
                 let zy = self.preview.cop_points.eval(point, &data.com_y, uy.as_slice());
@@ -446,8 +445,7 @@ impl Formulation {
                         }
                     }
                 }
-                let inner = inner && !last;
-                let support = if (inner && transfer) || (last && !terminal) { None } else { Some(s1) };
+                let support = if inner && transfer { None } else { Some(s1) };
                 for e in 0..4 {
                     let r = rows.cop + 4 * point + e;
                     self.lower[r] = f64::NEG_INFINITY;
@@ -500,6 +498,7 @@ impl Formulation {
                 }
             }
         }
+        self.terminal_rows(data, u, &double, jac.as_deref_mut());
         // Reachability and orientation rows.
         let active_steps = !sched.all_double();
         for j in 0..l.nf {
@@ -570,6 +569,51 @@ impl Formulation {
                 if let Some(jm) = jac.as_deref_mut() {
                     jm[(r, l.step_x(j))] = nrm[0];
                     jm[(r, l.step_y(j))] = nrm[1];
+                }
+            }
+        }
+    }
+
+    /// Terminal capture point rows: the DCM at the last sample (point `3N` of the CoP points) in the
+    /// polygon of the last support, `n_w . (xi - f) <= b` (none with [`TerminalCapture::Off`]).
+    fn terminal_rows(&mut self, data: &IterationData, u: &DVector<f64>, double: &ConvexPolygon, mut jac: Option<&mut DMatrix<f64>>) {
+        let (l, n) = (self.layout, self.layout.n);
+        let rows = self.rows;
+        for r in rows.terminal..rows.transfer {
+            self.values[r] = 0.0;
+            self.lower[r] = f64::NEG_INFINITY;
+            self.upper[r] = f64::INFINITY;
+        }
+        let (polygon, foot, step) = match (self.settings.solver.terminal_capture, data.schedule.sample(n - 1)) {
+            (TerminalCapture::Off, _) => return,
+            (_, Support::Double) => (*double, Pose2::new(0.0, 0.0, 0.0), None),
+            (TerminalCapture::Support, Support::Current) => (self.cop_box, data.support, None),
+            (TerminalCapture::Support, Support::Previous) => (self.cop_box, data.other, None),
+            (TerminalCapture::Support, Support::Step(j)) => (self.cop_box, l.step(u, j), Some(j)),
+        };
+        let point = 3 * n;
+        let xi = [
+            self.preview.cop_points.eval(point, &data.com_x, u.rows(l.jerk_x(0), n).as_slice()),
+            self.preview.cop_points.eval(point, &data.com_y, u.rows(l.jerk_y(0), n).as_slice()),
+        ];
+        let d = [xi[0] - foot.x, xi[1] - foot.y];
+        for e in 0..polygon.edges().min(TERMINAL_EDGES) {
+            let r = rows.terminal + e;
+            let normal = polygon.normals[e];
+            let nw = rotate_to_world(foot.yaw, normal);
+            self.values[r] = nw[0] * d[0] + nw[1] * d[1];
+            self.upper[r] = polygon.offsets[e];
+            if let Some(jm) = jac.as_deref_mut() {
+                for a in 0..n {
+                    let w = self.preview.cop_points.jerk[(point, a)];
+                    jm[(r, l.jerk_x(a))] = nw[0] * w;
+                    jm[(r, l.jerk_y(a))] = nw[1] * w;
+                }
+                if let Some(j) = step {
+                    jm[(r, l.step_x(j))] = -nw[0];
+                    jm[(r, l.step_y(j))] = -nw[1];
+                    let dr = rotate_to_local_derivative(foot.yaw, d);
+                    jm[(r, l.step_yaw(j))] = normal[0] * dr[0] + normal[1] * dr[1];
                 }
             }
         }

@@ -232,14 +232,24 @@ pub struct SolverSettings {
     pub pin_samples: usize,
     /// Consecutive QP failures after which the reference velocity is set to zero (step in place).
     pub max_consecutive_fallbacks: usize,
-    /// Constrain the capture point at the end of the preview to the last support polygon (not in
-    /// the paper: it keeps the real-time iteration recursively feasible near obstacles).
-    pub terminal_capture_point: bool,
+    /// Where the capture point at the end of the preview must lie (not in the paper: it keeps the
+    /// real-time iteration recursively feasible near obstacles).
+    pub terminal_capture: TerminalCapture,
+}
+
+/// Terminal constraint on the DCM `c + c'/omega` at the last previewed sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TerminalCapture {
+    /// No terminal constraint (the paper).
+    Off,
+    /// In the CoP polygon of the last support: the plan could stop there without another step.
+    Support,
 }
 
 impl Default for SolverSettings {
     fn default() -> Self {
-        Self { backend: Backend::ActiveSet, pin_samples: 2, max_consecutive_fallbacks: 3, terminal_capture_point: true }
+        Self { backend: Backend::ActiveSet, pin_samples: 2, max_consecutive_fallbacks: 3, terminal_capture: TerminalCapture::Support }
     }
 }
 
