@@ -113,6 +113,20 @@ impl IterationData {
     }
 }
 
+/// What the recovery QP ([`Formulation::soften`]) may relax, besides every constraint on the
+/// future (CoP after the executed period, terminal capture point).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Recovery {
+    /// Reachability stays hard; obstacle rows keep the step off the obstacle itself and relax only
+    /// its security margin.
+    KeepKinematics,
+    /// Reachability and whole obstacle rows too: the last resort.
+    RelaxAll,
+}
+
+/// Trust region of the recovery QP on each step yaw (rad).
+const RECOVERY_YAW_TRUST: f64 = 0.05;
+
 /// Rows for one point in the hull of both feet's CoP boxes (at most 8 edges).
 const TRANSFER_EDGES: usize = 8;
 /// Rows for the terminal capture point (a CoP box or the double-support quadrilateral).
@@ -140,6 +154,8 @@ pub struct Formulation {
     pub layout: Layout,
     pub rows: RowLayout,
     pub cop_box: ConvexPolygon,
+    /// Half diagonal of the foot: the distance from an obstacle that keeps the sole off it.
+    foot_radius: f64,
     /// Reachable region for the right foot landing next to a left support, and its mirror.
     reach_left_support: ConvexPolygon,
     reach_right_support: ConvexPolygon,
@@ -204,6 +220,7 @@ impl Formulation {
             layout,
             rows,
             cop_box,
+            foot_radius: 0.5 * settings.robot.foot_length.hypot(settings.robot.foot_width),
             reach_left_support,
             reach_right_support,
             velocity_matrix,
@@ -282,14 +299,17 @@ impl Formulation {
         let g = &self.settings.gains;
         let sched = &data.schedule;
         let l = self.layout;
-        let key = sched.hessian_key() * 2 + data.pin_first_step as u64;
+        // Standing, stopping and decelerating to a zero command track the instantaneous velocity:
+        // a mean over a window that reaches into the past would pull the CoM back to where it was.
+        let instantaneous = sched.all_double() || data.command.iter().all(|v| *v == 0.0);
+        let key = (sched.hessian_key() * 2 + data.pin_first_step as u64) * 2 + instantaneous as u64;
         let empty = |j: usize| sched.samples_in_step(j) == 0;
         if key != self.hessian_key || qp.hessian_version == 0 {
             let h = &mut self.hessian;
             h.fill(0.0);
             // Jerk block: alpha M'M + beta Pzu'Pzu + gamma I (same on both axes).
             let pzu = &self.preview.cop.jerk;
-            let vm = if sched.all_double() { &self.preview.velocity.jerk } else { &self.velocity_matrix };
+            let vm = if instantaneous { &self.preview.velocity.jerk } else { &self.velocity_matrix };
             self.jerk_block.gemm_tr(g.alpha, vm, vm, 0.0);
             self.jerk_block.gemm_tr(g.beta, pzu, pzu, 1.0);
             for i in 0..n {
@@ -322,6 +342,9 @@ impl Formulation {
             }
             self.hessian_key = key;
             qp.h.copy_from(&self.hessian);
+            for j in 0..nf {
+                qp.h[(l.step_yaw(j), l.step_yaw(j))] += self.settings.solver.yaw_damping;
+            }
             qp.hessian_version = qp.hessian_version.wrapping_add(1).max(1);
         }
         // Linear term p.
@@ -331,10 +354,8 @@ impl Formulation {
         }
         let p = &mut self.cost_gradient;
         p.fill(0.0);
-        // Standing and stopping track the instantaneous velocity (zero): a mean over a window that
-        // reaches into the past would pull the CoM back to where it was.
-        let mean = g.velocity_tracking == VelocityTracking::MeanOverStep && !sched.all_double();
-        let (vm, vs) = if sched.all_double() {
+        let mean = g.velocity_tracking == VelocityTracking::MeanOverStep && !instantaneous;
+        let (vm, vs) = if instantaneous {
             (&self.preview.velocity.jerk, &self.preview.velocity.state)
         } else {
             (&self.velocity_matrix, &self.velocity_state)
@@ -634,28 +655,53 @@ impl Formulation {
             .fold(0.0, f64::max)
     }
 
-    /// The recovery QP of DESIGN.md 7.6: `qp` with one slack `s >= 0` (cost `rho/2 s^2 + rho s`)
-    /// that relaxes every row except those of the executed period, the transfer rows and the yaw
-    /// rows. Its first `n` variables are those of `qp`.
-    pub fn soften(&self, qp: &QpProblem, soft: &mut QpProblem, rho: f64) {
+    /// The recovery QP of DESIGN.md 7.6: `qp` with two slacks `s >= 0`, each of cost
+    /// `rho/2 s^2 + rho s`, that relax the rows the [`Recovery`] level allows: variable `n` the
+    /// obstacles' security margins (penalty `rho_margin`), variable `n + 1` everything else
+    /// (`rho`, larger: a step into the margin is better than a plan that cannot be walked). Its
+    /// first `n` variables are those of `qp`; its last [`Formulation::contact_rows`] rows keep
+    /// every step off the obstacles themselves (`R` plus the foot's half diagonal).
+    pub fn soften(&self, qp: &QpProblem, soft: &mut QpProblem, [rho_margin, rho]: [f64; 2], level: Recovery) {
         let (n, m) = (qp.n(), qp.m());
-        let k = n;
+        let (km, k) = (n, n + 1);
         soft.h.fill(0.0);
         soft.h.view_mut((0, 0), (n, n)).copy_from(&qp.h);
+        soft.h[(km, km)] = rho_margin;
         soft.h[(k, k)] = rho;
         soft.g.rows_mut(0, n).copy_from(&qp.g);
+        soft.g[km] = rho_margin;
         soft.g[k] = rho;
+        soft.a.fill(0.0);
         soft.a.view_mut((0, 0), (m, n)).copy_from(&qp.a);
-        soft.lb.copy_from(&qp.lb);
-        soft.ub.copy_from(&qp.ub);
+        soft.lb.rows_mut(0, m).copy_from(&qp.lb);
+        soft.ub.rows_mut(0, m).copy_from(&qp.ub);
         soft.xlb.rows_mut(0, n).copy_from(&qp.xlb);
         soft.xub.rows_mut(0, n).copy_from(&qp.xub);
-        soft.xlb[k] = 0.0;
-        soft.xub[k] = f64::INFINITY;
+        for v in [km, k] {
+            soft.xlb[v] = 0.0;
+            soft.xub[v] = f64::INFINITY;
+        }
+        // Trust region on the yaws (widened by what the yaw rows need at `U0`): with slacks priced
+        // far above the cost, the linearised rotation is otherwise exploited at full 2 theta_max.
+        let yaw_violation = |j: usize| {
+            let r = self.rows.yaw + j;
+            if j < self.layout.nf { qp.lb[r].max(-qp.ub[r]).max(0.0) } else { 0.0 }
+        };
+        for j in 0..self.layout.nf {
+            let radius = RECOVERY_YAW_TRUST + yaw_violation(j) + yaw_violation(j + 1);
+            let v = self.layout.step_yaw(j);
+            soft.xlb[v] = soft.xlb[v].max(-radius);
+            soft.xub[v] = soft.xub[v].min(radius);
+        }
         let rows = self.rows;
+        let kinematics = level == Recovery::KeepKinematics;
         for r in 0..m {
-            let hard = r < rows.cop + 12 || (rows.transfer..rows.reach).contains(&r) || (rows.yaw..rows.obstacle).contains(&r);
-            soft.a[(r, k)] = if hard {
+            let hard = r < rows.cop + 12
+                || (rows.transfer..rows.reach).contains(&r)
+                || (rows.yaw..rows.obstacle).contains(&r)
+                || (kinematics && (rows.reach..rows.yaw).contains(&r));
+            let column = if kinematics && r >= rows.obstacle { km } else { k };
+            soft.a[(r, column)] = if hard {
                 0.0
             } else if qp.ub[r].is_finite() {
                 -1.0
@@ -665,7 +711,27 @@ impl Formulation {
                 0.0
             };
         }
+        let relaxed_margin = (self.settings.obstacles.security_margin - self.foot_radius).max(0.0);
+        for c in 0..self.contact_rows() {
+            let (r, sr) = (rows.obstacle + c, m + c);
+            let active = kinematics && qp.lb[r].is_finite();
+            if active {
+                soft.a.view_mut((sr, 0), (1, n)).copy_from(&qp.a.view((r, 0), (1, n)));
+            }
+            soft.lb[sr] = if active { qp.lb[r] - relaxed_margin } else { f64::NEG_INFINITY };
+            soft.ub[sr] = f64::INFINITY;
+        }
         soft.hessian_version = soft.hessian_version.wrapping_add(1).max(1);
+    }
+
+    /// Rows the recovery QP adds to the problem's (one per obstacle and previewed step).
+    pub fn contact_rows(&self) -> usize {
+        self.rows.total - self.rows.obstacle
+    }
+
+    /// A fresh recovery QP for [`Formulation::soften`].
+    pub fn new_recovery_qp(&self) -> QpProblem {
+        QpProblem::new(self.layout.variables() + 2, self.rows.total + self.contact_rows())
     }
 
     /// A fresh QP of this problem's size.

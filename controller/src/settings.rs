@@ -230,6 +230,11 @@ pub struct SolverSettings {
     pub backend: Backend,
     /// Step 0 is pinned when this many samples or fewer remain before its touchdown (DESIGN.md 7.9).
     pub pin_samples: usize,
+    /// Proximal weight `rho/2 dtheta^2` on each step yaw's Gauss-Newton step (Levenberg-Marquardt
+    /// damping; it vanishes at a fixed point, so it does not change the solution). The CoP and
+    /// reachability rows are linearised in the yaws; undamped, the yaws can flip between
+    /// +-theta_max every iteration until the step is pinned at the wrong one.
+    pub yaw_damping: f64,
     /// Consecutive QP failures after which the reference velocity is set to zero (step in place).
     pub max_consecutive_fallbacks: usize,
     /// Where the capture point at the end of the preview must lie (not in the paper: it keeps the
@@ -249,7 +254,7 @@ pub enum TerminalCapture {
 
 impl Default for SolverSettings {
     fn default() -> Self {
-        Self { backend: Backend::ActiveSet, pin_samples: 2, max_consecutive_fallbacks: 3, terminal_capture: TerminalCapture::Support }
+        Self { backend: Backend::ActiveSet, pin_samples: 2, yaw_damping: 100.0, max_consecutive_fallbacks: 3, terminal_capture: TerminalCapture::Support }
     }
 }
 
@@ -359,6 +364,10 @@ impl WpgSettings {
         let h = self.swing.height;
         if !(h.is_finite() && (0.0..0.5).contains(&h)) {
             return Err(invalid("swing.height", "must be in [0, 0.5) m"));
+        }
+        let y = self.solver.yaw_damping;
+        if !(y.is_finite() && y >= 0.0) {
+            return Err(invalid("solver.yaw_damping", format!("must be finite and >= 0, got {y}")));
         }
         if self.solver.pin_samples >= t.samples_per_step {
             return Err(invalid("solver.pin_samples", "must be smaller than timing.samples_per_step"));

@@ -1,7 +1,7 @@
 //! The walking pattern generator: one real-time iteration of the Gauss-Newton SQP per NMPC sample
 //! (eq. 21-22), the support schedule with starting and stopping, fallbacks, and the 5 ms output.
 
-use crate::formulation::{Formulation, IterationData, Layout, Obstacle};
+use crate::formulation::{Formulation, IterationData, Layout, Obstacle, Recovery};
 use crate::geometry::{Pose2, Side};
 use crate::lipm::{self, AxisState};
 use crate::qp::{active_set::ActiveSetSolver, ClarabelSolver, QpProblem, QpSolution, QpSolver, QpStatus};
@@ -114,8 +114,10 @@ pub enum FallbackReason {
     /// The QP "solved" but its solution was not finite.
     NonFiniteSolution,
     /// The QP did not solve; the recovery QP with softened rows (DESIGN.md 7.6) did, with this
-    /// largest relaxation (micrometres), and was applied.
-    SoftRecovery { slack_um: u32 },
+    /// largest relaxation (micrometres), and was applied. With `reach_relaxed` false it relaxed
+    /// only the future and the obstacles' security margins (never the reachable polygon, never
+    /// onto an obstacle); true is the last resort that relaxed every row but the executed period.
+    SoftRecovery { slack_um: u32, reach_relaxed: bool },
 }
 
 impl FallbackReason {
@@ -123,7 +125,8 @@ impl FallbackReason {
         match self {
             FallbackReason::QpFailed(s) => format!("qp_{}", s.as_str()),
             FallbackReason::NonFiniteSolution => "non_finite_solution".into(),
-            FallbackReason::SoftRecovery { .. } => "soft_recovery".into(),
+            FallbackReason::SoftRecovery { reach_relaxed: false, .. } => "soft_recovery".into(),
+            FallbackReason::SoftRecovery { reach_relaxed: true, .. } => "soft_recovery_reach_relaxed".into(),
         }
     }
 }
@@ -171,6 +174,10 @@ pub struct Counters {
 /// Penalty of the slack of the recovery QP (quadratic and linear), far above any multiplier of
 /// the hard problem so that the slack is zero whenever the hard rows are feasible.
 const SOFT_PENALTY: f64 = 1e7;
+/// Penalty of the recovery QP's slack on obstacle security margins: still above the multipliers
+/// of walking, but ten times cheaper than relaxing the dynamics, whose slack, once the plan can
+/// no longer capture the CoM, grows by `e^(omega T)` every iteration (a fall).
+const MARGIN_PENALTY: f64 = 1e6;
 /// Recovered after this many consecutive successful solves in safe mode.
 const SAFE_MODE_RECOVERY: usize = 8;
 /// Stopping waits for the feet to be side by side, or for this many steps.
@@ -236,8 +243,8 @@ impl Wpg {
         let layout = formulation.layout;
         let qp = formulation.new_qp();
         let solution = QpSolution::new(qp.n(), qp.m());
-        let soft_qp = QpProblem::new(qp.n() + 1, qp.m());
-        let soft_solution = QpSolution::new(qp.n() + 1, qp.m());
+        let soft_qp = formulation.new_recovery_qp();
+        let soft_solution = QpSolution::new(soft_qp.n(), soft_qp.m());
         let (primary, secondary): (Box<dyn QpSolver>, Option<Box<dyn QpSolver>>) = match settings.solver.backend {
             Backend::Clarabel => (Box::new(ClarabelSolver::new()), None),
             Backend::ActiveSet => (Box::new(ActiveSetSolver::default()), Some(Box::new(ClarabelSolver::new()))),
@@ -529,16 +536,19 @@ impl Wpg {
             return (status, backend, None);
         }
         self.counters.qp_failures += 1;
-        self.formulation.soften(&self.qp, &mut self.soft_qp, SOFT_PENALTY);
-        let soft = self.soft_solver.solve(&self.soft_qp, &mut self.soft_solution);
         let n = self.qp.n();
-        let slack = self.soft_solution.x[n].max(0.0);
-        if soft == QpStatus::Solved && self.soft_solution.x.iter().all(|v| v.is_finite()) {
-            self.counters.soft_recoveries += 1;
-            self.u.copy_from(&self.u0);
-            self.u += &self.soft_solution.x.rows(0, n);
+        for level in [Recovery::KeepKinematics, Recovery::RelaxAll] {
+            self.formulation.soften(&self.qp, &mut self.soft_qp, [MARGIN_PENALTY, SOFT_PENALTY], level);
+            let soft = self.soft_solver.solve(&self.soft_qp, &mut self.soft_solution);
             self.solution.iterations += self.soft_solution.iterations;
-            return (status, self.soft_solver.name(), Some(FallbackReason::SoftRecovery { slack_um: (slack * 1e6).min(u32::MAX as f64) as u32 }));
+            if soft == QpStatus::Solved && self.soft_solution.x.iter().all(|v| v.is_finite()) {
+                let slack = self.soft_solution.x[n].max(self.soft_solution.x[n + 1]).max(0.0);
+                self.counters.soft_recoveries += 1;
+                self.u.copy_from(&self.u0);
+                self.u += &self.soft_solution.x.rows(0, n);
+                let slack_um = (slack * 1e6).min(u32::MAX as f64) as u32;
+                return (status, self.soft_solver.name(), Some(FallbackReason::SoftRecovery { slack_um, reach_relaxed: level == Recovery::RelaxAll }));
+            }
         }
         self.u.copy_from(&self.u0);
         let reason = if status == QpStatus::Solved { FallbackReason::NonFiniteSolution } else { FallbackReason::QpFailed(status) };

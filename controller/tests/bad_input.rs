@@ -5,7 +5,7 @@ mod common;
 
 use footfall::formulation::Obstacle;
 use footfall::settings::{ConfigError, WpgSettings};
-use footfall::wpg::{InitialState, InputError, Wpg};
+use footfall::wpg::{FallbackReason, InitialState, InputError, Wpg};
 
 fn walking_wpg() -> Wpg {
     let s = common::settings();
@@ -77,14 +77,21 @@ fn an_obstacle_that_appears_over_the_next_footstep_is_avoided_without_panic() {
     let keep_out = ob.radius + w.settings.obstacles.security_margin;
     assert!((step0.x - ob.x).hypot(step0.y - ob.y) < keep_out, "the planned step must start inside the keep-out circle");
     w.set_obstacles(&[ob]).unwrap();
-    let mut landed = 0;
-    for _ in 0..40 {
+    // The step is already under way: the recovery may use the security margin, never the obstacle.
+    let on_obstacle = ob.radius + 0.5 * w.settings.robot.foot_length.hypot(w.settings.robot.foot_width);
+    let (mut landed, mut recovered_at) = (0, None);
+    for k in 0..40 {
         let r = w.step(&[]);
         assert!(w.output().iter().all(|o| o.com.iter().chain(&o.cop).chain(&o.left).chain(&o.right).all(|v| v.is_finite())));
+        if matches!(r.fallback, Some(FallbackReason::SoftRecovery { reach_relaxed: false, .. })) {
+            recovered_at = Some(k);
+        }
         if let Some(l) = r.landed {
             landed += 1;
             let d = (l.pose.x - ob.x).hypot(l.pose.y - ob.y);
-            assert!(d >= keep_out - 1e-3, "step landed {d:.3} m from the obstacle centre");
+            let recovered = recovered_at.is_some_and(|j| k - j < 8);
+            let bound = if recovered { on_obstacle } else { keep_out };
+            assert!(d >= bound - 1e-3, "step landed {d:.3} m from the obstacle centre (recovery: {recovered})");
         }
     }
     assert!(landed >= 3);

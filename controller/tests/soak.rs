@@ -1,8 +1,16 @@
 //! Soak: seeded random velocity commands (within the limits) changing every few seconds and random
 //! obstacles within reach (never over a foot or the next two planned steps), for many simulated
-//! minutes. Every 5 ms CoP in its support region, every landed step reachable and outside every
-//! obstacle, no NaN, every QP failure handled by a fallback and counted, counters consistent with
-//! the reports, and memory flat.
+//! minutes. Every 5 ms CoP in its support region and the CoM over the feet (no fall), every landed
+//! step reachable and outside every obstacle's keep-out circle `R + m`, no NaN, every QP failure
+//! handled by a fallback and counted, counters consistent with the reports, and memory flat.
+//!
+//! Obstacles appear suddenly, within the next steps' reach of a robot walking at up to 0.4 m/s, so
+//! some situations have no plan that keeps every constraint. The recovery QP then keeps the
+//! kinematics (reachable polygon, yaw) and the executed CoP hard, keeps every step off the obstacle
+//! itself (`R` + the foot's half diagonal), and relaxes the security margin `m` before the
+//! dynamics of the future: a step placed within one step period of a soft recovery may land inside
+//! the margin (counted as `margin_intrusions`), never on the obstacle, and the reachable polygon is
+//! never relaxed.
 //!
 //! 5 simulated minutes by default; `FOOTFALL_SOAK_MINUTES=60 cargo test --release --test soak` for
 //! a long run (`FOOTFALL_SOAK_SEED` picks another seed).
@@ -31,16 +39,20 @@ struct Tally {
     iterations: u64,
     fallbacks: u64,
     soft_recoveries: u64,
+    reach_relaxed: u64,
     hard_fallbacks: u64,
     safe_mode_iterations: u64,
     steps: u64,
     commands: u64,
     obstacle_sets: u64,
     obstacle_step_pairs: u64,
+    /// Steps placed by a soft recovery inside an obstacle's security margin (never on the obstacle).
+    margin_intrusions: u64,
     rejected_obstacles: u64,
     worst_cop: f64,
     worst_reach: f64,
     worst_clearance: f64,
+    worst_com_offset: f64,
 }
 
 /// A random obstacle set: up to 3 circles 0.05 to 1.0 m beyond their keep-out radius from the
@@ -68,7 +80,7 @@ fn random_obstacles(rng: &mut Rng, w: &Wpg) -> Vec<Obstacle> {
 }
 
 /// Iterations kept for the failure messages.
-const HISTORY: usize = 24;
+const HISTORY: usize = 60;
 
 fn soak(minutes: f64, seed: u64) -> Tally {
     let s = common::settings();
@@ -79,6 +91,9 @@ fn soak(minutes: f64, seed: u64) -> Tally {
     let iterations = (minutes * 60.0 / period).round() as u64;
     let warmup = (60.0 / period) as u64;
     let mut t = Tally { worst_cop: f64::NEG_INFINITY, worst_reach: f64::NEG_INFINITY, worst_clearance: f64::INFINITY, ..Default::default() };
+    let foot_radius = 0.5 * s.robot.foot_length.hypot(s.robot.foot_width);
+    // Iteration of the last soft recovery: a step it placed may use the security margin.
+    let mut last_soft = None::<u64>;
     let (mut next_command, mut next_obstacles) = (0.0, 2.0);
     let mut rss_after_warmup = None;
     let mut rss_max = 0u64;
@@ -111,8 +126,12 @@ fn soak(minutes: f64, seed: u64) -> Tally {
         if recent.len() == HISTORY {
             recent.pop_front();
         }
+        let (cx, cy) = w.com_state();
+        let (side, support) = w.support();
+        let fmt_pose = |p: &Pose2| format!("({:.3} {:.3} {:.3})", p.x, p.y, p.yaw);
+        let steps: Vec<String> = w.planned_steps().map(|(_, p, _)| fmt_pose(&p)).collect();
         recent.push_back(format!(
-            "t {:.1} {:?} rem {} {:?} fallback {:?} safe {} cmd {:?} obstacles {:?}",
+            "t {:.1} {:?} rem {} {:?} fallback {:?} safe {} cmd {:.2?} com ({:.3} {:.3}) v ({:.3} {:.3}) support {side:?} {} plan [{}] obstacles {:.3?}",
             report.t,
             report.mode,
             report.remaining,
@@ -120,6 +139,12 @@ fn soak(minutes: f64, seed: u64) -> Tally {
             report.fallback,
             report.safe_mode,
             w.command(),
+            cx[0],
+            cy[0],
+            cx[1],
+            cy[1],
+            fmt_pose(&support),
+            steps.join(" "),
             w.obstacles()
         ));
         let history = || recent.iter().cloned().collect::<Vec<_>>().join("\n");
@@ -128,9 +153,11 @@ fn soak(minutes: f64, seed: u64) -> Tally {
         }
         match report.fallback {
             None => {}
-            Some(FallbackReason::SoftRecovery { .. }) => {
+            Some(FallbackReason::SoftRecovery { reach_relaxed, .. }) => {
                 t.fallbacks += 1;
                 t.soft_recoveries += 1;
+                t.reach_relaxed += reach_relaxed as u64;
+                last_soft = Some(k);
             }
             Some(_) => {
                 t.fallbacks += 1;
@@ -144,6 +171,11 @@ fn soak(minutes: f64, seed: u64) -> Tally {
             let v = common::cop_violation(&s, o);
             t.worst_cop = t.worst_cop.max(v);
             assert!(v <= 1e-6, "CoP {v:.3e} m outside its support region at t = {:.3}; last iterations:\n{}", o.t, history());
+            // Not falling: the CoM stays over the feet.
+            let d = |f: &[f64; 4]| (o.com[0] - f[0]).hypot(o.com[1] - f[1]);
+            let offset = d(&o.left).min(d(&o.right));
+            t.worst_com_offset = t.worst_com_offset.max(offset);
+            assert!(offset <= 0.4, "CoM {offset:.2} m from the nearer foot at t = {:.3}; last iterations:\n{}", o.t, history());
         }
         if let Some(st) = report.landed {
             t.steps += 1;
@@ -153,11 +185,18 @@ fn soak(minutes: f64, seed: u64) -> Tally {
             assert!(v <= 1e-3, "step {st:?} lands {v:.2e} m outside the reachable polygon; last iterations:\n{}", history());
             assert!((st.pose.yaw - st.from.yaw).abs() <= s.reachability.theta_max + 1e-9, "step at t = {:.2} turns too much", st.t);
             let keep_out = |o: &Obstacle, p: &Pose2| (p.x - o.x).hypot(p.y - o.y) - (o.radius + s.obstacles.security_margin);
+            let recovered = last_soft.is_some_and(|j| k - j < s.timing.samples_per_step as u64);
             for o in w.obstacles() {
                 let c = keep_out(o, &st.pose);
                 t.worst_clearance = t.worst_clearance.min(c);
                 t.obstacle_step_pairs += 1;
-                assert!(c >= -1e-3, "step {st:?} is {:.3} m inside the keep-out circle of {o:?}; last iterations:\n{}", -c, history());
+                if c < -1e-3 && recovered {
+                    let contact = (st.pose.x - o.x).hypot(st.pose.y - o.y) - (o.radius + foot_radius);
+                    assert!(contact >= -1e-3, "step {st:?} is on {o:?} ({:.3} m) after a soft recovery; last iterations:\n{}", -contact, history());
+                    t.margin_intrusions += 1;
+                } else {
+                    assert!(c >= -1e-3, "step {st:?} is {:.3} m inside the keep-out circle of {o:?}; last iterations:\n{}", -c, history());
+                }
             }
         }
         if (k + 1) % warmup == 0 {
@@ -177,12 +216,26 @@ fn soak(minutes: f64, seed: u64) -> Tally {
     assert_eq!(c.safe_mode_iterations, t.safe_mode_iterations);
     assert_eq!(c.rejected_commands, 0);
     assert_eq!(c.rejected_obstacles, t.rejected_obstacles);
+    assert_eq!(t.reach_relaxed, 0, "the recovery relaxed the reachable polygon");
     if let Some(base) = rss_after_warmup.filter(|_| rss_max > 0) {
         let growth = rss_max.saturating_sub(base);
         eprintln!("RSS after warm-up {} KiB, max after {} KiB, growth {} KiB", base / 1024, rss_max / 1024, growth / 1024);
         assert!(growth <= 2 << 20, "RSS grew by {} KiB after the warm-up minute", growth / 1024);
     }
     t
+}
+
+/// Found by 60-minute soaks of seeds 1 to 3 (t = 1042 s for seed 2): fast walking into obstacles
+/// that appear within reach, the hard QP infeasible after a touchdown, and a recovery QP with one
+/// slack for every row let the pinned step land 38 mm outside the reachable polygon (seed 0x165d29e36a11:
+/// the same slack let the dynamics go and the CoM ran away). Fixed in formulation.rs and wpg.rs:
+/// the recovery keeps the reachable polygon hard and relaxes obstacle margins before dynamics.
+#[test]
+fn obstacles_appearing_within_reach_of_a_fast_walk() {
+    let t = soak(18.0, 2);
+    eprintln!("soak 18 min, seed 2: {t:?}");
+    assert!(t.soft_recoveries > 0, "the dead end of seed 2 was not reached");
+    assert_eq!(t.hard_fallbacks, 0);
 }
 
 #[test]
