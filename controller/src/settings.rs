@@ -163,11 +163,18 @@ pub struct GainSettings {
     /// Steps the mean velocity is taken over (`mean_over_step`): 1 is DESIGN.md 7.2; 2 spans a
     /// whole left-right gait cycle, so that the lateral sway cancels when walking sideways.
     pub velocity_window_steps: usize,
+    /// Integral gain (1/s) of the offset-free correction of the linear velocity command (not in
+    /// the paper; 0 turns it off): the cost trades velocity against CoP centring and jerk, which
+    /// leaves a steady-state deficit (10 % when side-stepping at 0.1 m/s with the paper's gains).
+    /// The robot-frame error of the mean velocity over the window is integrated into a bias added
+    /// to the command, while walking and only when the error is small (anti-windup: blocked by an
+    /// obstacle or pushed, it does not integrate), bounded to 20 % of the command + 1 cm/s.
+    pub velocity_integral: f64,
 }
 
 impl Default for GainSettings {
     fn default() -> Self {
-        Self { alpha: 2.5, beta: 1e3, gamma: 1e-5, unseen_step_weight: 1.0, step_nominal_weight: 0.0, velocity_tracking: VelocityTracking::MeanOverStep, velocity_window_steps: 2 }
+        Self { alpha: 2.5, beta: 1e3, gamma: 1e-5, unseen_step_weight: 1.0, step_nominal_weight: 0.0, velocity_tracking: VelocityTracking::MeanOverStep, velocity_window_steps: 2, velocity_integral: 1.0 }
     }
 }
 
@@ -341,6 +348,9 @@ impl WpgSettings {
             return Err(invalid("timing.start_double_support_samples", "must be in 1..horizon"));
         }
         let g = &self.gains;
+        if !(g.velocity_integral.is_finite() && (0.0..=10.0).contains(&g.velocity_integral)) {
+            return Err(invalid("gains.velocity_integral", format!("must be in [0, 10] 1/s, got {}", g.velocity_integral)));
+        }
         positive("gains.alpha", g.alpha)?;
         positive("gains.beta", g.beta)?;
         positive("gains.gamma", g.gamma)?;

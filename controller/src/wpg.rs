@@ -2,7 +2,7 @@
 //! (eq. 21-22), the support schedule with starting and stopping, fallbacks, and the 5 ms output.
 
 use crate::formulation::{Formulation, IterationData, Layout, Obstacle, Recovery};
-use crate::geometry::{Pose2, Side};
+use crate::geometry::{rotate_to_local, Pose2, Side};
 use crate::lipm::{self, AxisState};
 use crate::qp::{active_set::ActiveSetSolver, ClarabelSolver, QpProblem, QpSolution, QpSolver, QpStatus};
 use crate::schedule::{Schedule, Support};
@@ -178,6 +178,8 @@ const SOFT_PENALTY: f64 = 1e7;
 /// of walking, but ten times cheaper than relaxing the dynamics, whose slack, once the plan can
 /// no longer capture the CoM, grows by `e^(omega T)` every iteration (a fall).
 const MARGIN_PENALTY: f64 = 1e6;
+/// Yaw rate command (rad/s) above which the velocity bias is not integrated.
+const MAX_INTEGRATED_YAW_RATE: f64 = 0.05;
 /// Recovered after this many consecutive successful solves in safe mode.
 const SAFE_MODE_RECOVERY: usize = 8;
 /// Stopping waits for the feet to be side by side, or for this many steps.
@@ -208,6 +210,11 @@ pub struct Wpg {
     /// Swing state of the moving foot: x, y, yaw polynomials and the foot's current state.
     swing_state: [[f64; 3]; 3],
     command: [f64; 3],
+    /// Offset-free correction of the linear command (robot frame), and the command it belongs to.
+    velocity_bias: [f64; 2],
+    bias_command: [f64; 3],
+    /// CoM and heading over the last gait cycle (W + 1 samples, oldest first).
+    com_history: Vec<[f64; 3]>,
     obstacles: Vec<Obstacle>,
     double_support: usize,
     remaining: usize,
@@ -302,6 +309,9 @@ impl Wpg {
             feet: [initial.left, initial.right],
             swing_state: [[0.0; 3]; 3],
             command: [0.0; 3],
+            velocity_bias: [0.0; 2],
+            bias_command: [0.0; 3],
+            com_history: vec![[com[0], com[1], (initial.left.yaw + initial.right.yaw) / 2.0]; settings.velocity_window() + 1],
             obstacles: Vec::with_capacity(settings.obstacles.max_obstacles),
             double_support: n,
             remaining: sps,
@@ -490,7 +500,14 @@ impl Wpg {
     fn prepare(&mut self) {
         let n = self.settings.timing.horizon;
         let period = self.settings.timing.sample_period;
-        let effective = if self.safe_mode || matches!(self.mode, Mode::Standing | Mode::Stopping) { [0.0; 3] } else { self.command };
+        self.update_velocity_bias();
+        let effective = if self.safe_mode || matches!(self.mode, Mode::Standing | Mode::Stopping) {
+            [0.0; 3]
+        } else {
+            let lim = &self.settings.limits;
+            let [vx, vy, wz] = self.command;
+            [(vx + self.velocity_bias[0]).clamp(-lim.vx_max, lim.vx_max), (vy + self.velocity_bias[1]).clamp(-lim.vy_max, lim.vy_max), wz]
+        };
         let d = &mut self.data;
         d.schedule.double_support = self.double_support.min(n);
         d.schedule.remaining = self.remaining;
@@ -515,6 +532,43 @@ impl Wpg {
                 self.layout.set_step(&mut self.u0, j, nom);
             }
         }
+    }
+
+    /// Integrates the robot-frame error of the mean CoM velocity over the last gait cycle into the
+    /// command bias (`gains.velocity_integral`): only while walking with a linear command and
+    /// little turning (the sway cancels over a cycle only if its direction does not turn) on a
+    /// fresh QP solution, and only when the error is small (anti-windup);
+    /// reset when the command changes.
+    fn update_velocity_bias(&mut self) {
+        if self.command != self.bias_command {
+            self.velocity_bias = [0.0; 2];
+            self.bias_command = self.command;
+        }
+        let ki = self.settings.gains.velocity_integral;
+        let [vx, vy, wz] = self.command;
+        let speed = vx.hypot(vy);
+        let turning = wz.abs() > MAX_INTEGRATED_YAW_RATE;
+        if ki == 0.0 || self.mode != Mode::Walking || self.safe_mode || self.consecutive_failures > 0 || speed < 1e-3 || turning {
+            return;
+        }
+        let (first, last) = (self.com_history[0], self.com_history[self.com_history.len() - 1]);
+        let span = (self.com_history.len() - 1) as f64 * self.settings.timing.sample_period;
+        let heading = first[2] + (last[2] - first[2]) / 2.0;
+        let measured = rotate_to_local(heading, [(last[0] - first[0]) / span, (last[1] - first[1]) / span]);
+        let e = [vx - measured[0], vy - measured[1]];
+        if e[0].hypot(e[1]) > 0.3 * speed + 0.02 {
+            return;
+        }
+        let period = self.settings.timing.sample_period;
+        let b = [self.velocity_bias[0] + ki * period * e[0], self.velocity_bias[1] + ki * period * e[1]];
+        let (norm, bound) = (b[0].hypot(b[1]), 0.2 * speed + 0.01);
+        let scale = if norm > bound { bound / norm } else { 1.0 };
+        self.velocity_bias = [b[0] * scale, b[1] * scale];
+    }
+
+    /// The offset-free correction currently added to the linear command (robot frame).
+    pub fn velocity_bias(&self) -> [f64; 2] {
+        self.velocity_bias
     }
 
     /// Solves this iteration's QP into `u`: the primary backend, then the secondary one, then the
@@ -709,6 +763,10 @@ impl Wpg {
         let w = self.data.past_com.len();
         self.data.past_com.copy_within(1..w, 0);
         self.data.past_com[w - 1] = [self.com_x[0], self.com_y[0]];
+        let h = self.com_history.len();
+        self.com_history.copy_within(1..h, 0);
+        let (l, r) = (self.feet[0].yaw, self.feet[1].yaw);
+        self.com_history[h - 1] = [self.com_x[0], self.com_y[0], l + (r - l) / 2.0];
         match self.mode {
             Mode::Standing | Mode::Stopping => None,
             Mode::Starting => {

@@ -129,7 +129,9 @@ fn out_of_range(path: &str) -> Option<&'static [&'static str]> {
         "timing.start_double_support_samples" => &["0", "16", "100"],
         "gains.alpha" | "gains.beta" | "gains.gamma" | "gains.unseen_step_weight" => &["0.0", "-1.0", "nan", "inf"],
         "gains.step_nominal_weight" => &["-1.0", "nan", "inf"],
-        "gains.velocity_tracking" | "solver.backend" => &["\"none\"", "\"\"", "\"MeanOverStep\""],
+        "gains.velocity_tracking" | "solver.backend" | "solver.terminal_capture" => &["\"none\"", "\"\"", "\"MeanOverStep\""],
+        "gains.velocity_integral" => &["-0.1", "11.0", "nan", "inf"],
+        "solver.yaw_damping" => &["-1.0", "nan", "inf"],
         "gains.velocity_window_steps" => &["0", "5", "100"],
         "obstacles.security_margin" => &["-0.1", "nan", "inf"],
         "obstacles.max_obstacles" => &["65", "1000", "-1"],
@@ -141,7 +143,7 @@ fn out_of_range(path: &str) -> Option<&'static [&'static str]> {
 }
 
 /// Fields with no out-of-range value: any value of the right type is meaningful.
-const NO_RANGE: &[&str] = &["robot.name", "solver.max_consecutive_fallbacks", "solver.terminal_capture_point"];
+const NO_RANGE: &[&str] = &["robot.name", "solver.max_consecutive_fallbacks"];
 
 fn doc(section: &str, key: &str, value: &str) -> String {
     format!("[{section}]\n{key} = {value}\n")

@@ -6,6 +6,7 @@ mod common;
 
 use common::*;
 use footfall::geometry::{ConvexPolygon, Side};
+use footfall::scenario::RunRecord;
 
 #[test]
 fn cop_stays_in_the_support_region_at_every_sample() {
@@ -82,6 +83,17 @@ fn lateral_capacity() -> f64 {
     (hi - lo) / (2.0 * s.timing.step_period())
 }
 
+/// Speed of the mid-point of the feet between `t0` and `t1` (net displacement over the time).
+fn feet_midpoint_drift(rec: &RunRecord, t0: f64, t1: f64) -> f64 {
+    let at = |t: f64| rec.samples.iter().min_by(|a, b| (a.t - t).abs().total_cmp(&(b.t - t).abs())).expect("samples");
+    let mid = |t: f64| {
+        let o = at(t);
+        [(o.left[0] + o.right[0]) / 2.0, (o.left[1] + o.right[1]) / 2.0]
+    };
+    let (a, b) = (mid(t0), mid(t1));
+    (b[0] - a[0]).hypot(b[1] - a[1]) / (t1 - t0)
+}
+
 #[test]
 fn velocity_is_tracked_over_the_steady_part_of_each_command() {
     let mut segments = 0;
@@ -106,13 +118,13 @@ fn velocity_is_tracked_over_the_steady_part_of_each_command() {
             if pairs < 1.0 {
                 continue; // too short to reach a steady gait
             }
-            let m = mean_velocity(rec, t0, t0 + 1.6 * pairs);
-            let speed = (m[0] * m[0] + m[1] * m[1]).sqrt();
+            let t1 = t0 + 1.6 * pairs;
+            let m = mean_velocity(rec, t0, t1);
             let cmd_speed = (vx * vx + vy * vy).sqrt();
-            // With the paper's gains (alpha / beta = 1 / 400) pure side-stepping is cost-limited:
-            // 0.1 m/s gives 0.090 m/s. Forward, backward and turning are held to 5 %.
-            let tolerance = if vx == 0.0 && vy != 0.0 { 0.12 } else { 0.05 };
-            assert!((speed - cmd_speed).abs() <= tolerance * cmd_speed + 5e-3, "{name}: command {k} {:?}: mean speed {speed:.4} vs {cmd_speed}", c.velocity);
+            // Turning on the spot, the CoM circles the spot a few cm off centre (its robot-frame
+            // velocity is not zero): what must not move is the spot, the mid-point of the feet.
+            let speed = if cmd_speed == 0.0 { feet_midpoint_drift(rec, t0, t1) } else { m[0].hypot(m[1]) };
+            assert!((speed - cmd_speed).abs() <= 0.05 * cmd_speed + 5e-3, "{name}: command {k} {:?}: mean speed {speed:.4} vs {cmd_speed}", c.velocity);
             assert!((m[2] - wz).abs() <= 0.05 * wz.abs() + 5e-3, "{name}: command {k} {:?}: mean yaw rate {:.4} vs {wz}", c.velocity, m[2]);
             segments += 1;
         }
