@@ -18,9 +18,15 @@
 //! state there (`dc`, its rates and the error sum); otherwise, or after [`DynamicFilter::reset`],
 //! it starts from `dc = 0`. Restarting from rest every window instead makes the controller kick
 //! the CoM at the window start to catch up with the previewed error, which on the test walk
-//! doubles the ZMP error instead of cutting it. The pattern generator should therefore keep its
-//! own (uncorrected) state; if it is re-initialised from `c~`, call `reset` before each window so
-//! the correction is not applied twice.
+//! doubles the ZMP error instead of cutting it. That holds while the pattern generator keeps its
+//! own state ([`Continuation::Resume`]). If it is re-initialised from the corrected state (Fig.
+//! 3), its next reference already contains part of the correction, and resuming `dc` would apply
+//! that part twice. With [`Continuation::Reinitialised`] a resumed window's correction starts at
+//! the last corrected state less the new reference there, so that the corrected CoM goes on
+//! continuously (position, velocity, acceleration), with the error sum moved so that the
+//! controller's jerk goes on too (bumpless transfer); without the sum's move, or restarting from
+//! `dc = 0` ([`DynamicFilter::reset`]), the controller kicks at every window and the walk of
+//! `tests/online_filter.rs` diverges within 1.5 s.
 
 use nalgebra::{DVector, Matrix3, Matrix4, Vector3, Vector4};
 use thiserror::Error;
@@ -44,6 +50,18 @@ pub struct ReferenceSample {
     /// Sole frames as `[x, y, z, yaw]`.
     pub left_foot: [f64; 4],
     pub right_foot: [f64; 4],
+}
+
+/// How a window that resumes the previous one (its first sample on one of the previous window's)
+/// continues it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Continuation {
+    /// The reference is the pattern generator's own: the correction `dc` resumes.
+    #[default]
+    Resume,
+    /// The pattern generator was re-initialised from (part of) the corrected state: `dc` takes
+    /// up what the new reference does not contain of it.
+    Reinitialised,
 }
 
 /// What happens to the preview window past the last reference sample.
@@ -134,6 +152,13 @@ impl PreviewController {
         Ok(PreviewController { a, b, c, gi, gx, gp })
     }
 
+    /// The error sum with which the controller, moved from `from` to state `x`, applies the same
+    /// jerk (bumpless transfer).
+    fn bumpless(&self, from: &PreviewState, x: &[f64; 3]) -> f64 {
+        let dx = Vector3::from(from.x) - Vector3::from(*x);
+        from.sum_e + self.gx.dot(&dx) / self.gi
+    }
+
     pub fn preview_len(&self) -> usize {
         self.gp.len()
     }
@@ -183,6 +208,8 @@ pub struct FilterSettings {
     pub r: f64,
     /// ZMP error assumed past the end of the window.
     pub tail: PreviewTail,
+    /// How consecutive windows share the correction.
+    pub continuation: Continuation,
     pub legs: LegConfig,
     pub ik: IkSettings,
     /// Warm start of the first IK and the upper-body posture kept throughout; `None` uses the
@@ -201,6 +228,7 @@ impl Default for FilterSettings {
             qe: 1.0,
             r: 1e-4,
             tail: PreviewTail::Zero,
+            continuation: Continuation::Resume,
             legs: LegConfig::hrp2(),
             ik: IkSettings::default(),
             initial_posture: None,
@@ -272,6 +300,8 @@ pub struct DynamicFilter {
     dz: [Vec<f64>; 2],
     dc: [Vec<PreviewState>; 2],
     last_dc: [Vec<PreviewState>; 2],
+    /// Corrected CoM state `(c~, c~', c~'')` per axis over the last call.
+    last_com: [Vec<[f64; 3]>; 2],
     /// Times and configurations of the last call (pass 0 and pass 1), for warm starts and for
     /// the backward difference at the first sample of a resumed window.
     last_t: Vec<f64>,
@@ -305,6 +335,7 @@ impl DynamicFilter {
             dz: [vec![0.0; n], vec![0.0; n]],
             dc: [vec![PreviewState::default(); n], vec![PreviewState::default(); n]],
             last_dc: [vec![PreviewState::default(); n], vec![PreviewState::default(); n]],
+            last_com: [vec![[0.0; 3]; n], vec![[0.0; 3]; n]],
             last_t: Vec::with_capacity(n),
             last_q: [vec![posture.clone(); n], vec![posture.clone(); n]],
             passes,
@@ -346,7 +377,15 @@ impl DynamicFilter {
             for ((dz, s), z) in self.dz[axis].iter_mut().zip(reference).zip(&self.passes[0].zmp) {
                 *dz = s.zmp[axis] - z[axis];
             }
-            let init = resume.map_or(PreviewState::default(), |i| self.last_dc[axis][i]);
+            let init = match (resume, self.settings.continuation) {
+                (Some(i), Continuation::Resume) => self.last_dc[axis][i],
+                (Some(i), Continuation::Reinitialised) => {
+                    let (c, s, last) = (self.last_com[axis][i], &reference[0], self.last_dc[axis][i]);
+                    let x = [c[0] - s.com[axis], c[1] - s.com_vel[axis], c[2] - s.com_acc[axis]];
+                    PreviewState { x, sum_e: self.preview.bumpless(&last, &x) }
+                }
+                (None, _) => PreviewState::default(),
+            };
             self.preview.track(&self.dz[axis][..n], init, self.settings.tail, &mut self.dc[axis][..n]);
         }
         self.pass(1, reference, None, resume, &mut out.ik_failures);
@@ -361,6 +400,9 @@ impl DynamicFilter {
         for axis in 0..2 {
             let (src, dst) = (&self.dc[axis], &mut self.last_dc[axis]);
             dst[..n].copy_from_slice(&src[..n]);
+            for ((c, s), d) in self.last_com[axis].iter_mut().zip(reference).zip(src) {
+                *c = [s.com[axis] + d.x[0], s.com_vel[axis] + d.x[1], s.com_acc[axis] + d.x[2]];
+            }
         }
         Ok(())
     }
@@ -391,6 +433,7 @@ impl DynamicFilter {
             self.dz[axis].resize(len, 0.0);
             self.dc[axis].resize(len, PreviewState::default());
             self.last_dc[axis].resize(len, PreviewState::default());
+            self.last_com[axis].resize(len, [0.0; 3]);
         }
     }
 
@@ -443,7 +486,10 @@ impl DynamicFilter {
             }
         }
         let pass = &mut self.passes[p];
-        let before = resume.filter(|&i| i > 0).map(|i| &self.last_q[p][i - 1]);
+        // Pass 1 continues the last corrected trajectory; pass 0 the last reference, unless the
+        // pattern generator was re-initialised (then it continues neither exactly).
+        let continues = p == 1 || self.settings.continuation == Continuation::Resume;
+        let before = resume.filter(|&i| i > 0 && continues).map(|i| &self.last_q[p][i - 1]);
         differentiate(&pass.q[..n], before, self.settings.period, &mut self.diffs, &mut pass.v, &mut pass.a);
         for k in 0..n {
             pass.zmp[k] = zmp_flat_ground(&self.model, &mut self.data, &pass.q[k], &pass.v[k], &pass.a[k]).zmp;

@@ -9,14 +9,20 @@
 //! - [`formulation`]: cost, constraints and their Gauss-Newton linearisation (eq. 5-22);
 //! - [`qp`]: the QP interface and its backends;
 //! - [`wpg`]: the real-time iteration, starting and stopping, fallbacks and the 5 ms output;
+//! - [`period`]: the 5 ms samples of one NMPC period (CoM, CoP, swing foot);
+//! - [`plan_reference`]: the plan sampled over the next step, the dynamic filter's input;
 //! - [`scenario`]: scenarios (commands, obstacles, pushes) run offline;
-//! - [`multibody`], [`filter`]: the multi-body model and the dynamic filter (Sec. IV).
+//! - [`multibody`], [`filter`]: the multi-body model and the dynamic filter (Sec. IV);
+//! - [`online_filter`]: the dynamic filter on every NMPC iteration (Fig. 3).
 
 pub mod filter;
 pub mod formulation;
 pub mod geometry;
 pub mod lipm;
+pub mod period;
+pub mod plan_reference;
 pub mod multibody;
+pub mod online_filter;
 pub mod qp;
 pub mod schedule;
 pub mod settings;

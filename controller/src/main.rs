@@ -49,7 +49,10 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
-        /// Also run the dynamic filter (Sec. IV) with the multi-body model of config/robots/hrp2.urdf.
+        /// Run the dynamic filter (Sec. IV) online with the multi-body model of config/robots/hrp2.urdf:
+        /// every NMPC iteration filters the plan over the next step and keeps the first 100 ms of the
+        /// corrected CoM; `[filter] reinitialise_nmpc` in the config restarts the NMPC from it. Adds
+        /// joints.csv, filter_zmp.csv, filter.png/.svg and a `filter` block in summary.json.
         #[arg(long)]
         filter: bool,
     },

@@ -1,8 +1,10 @@
 //! Scenarios: an initial stance, a timed sequence of velocity commands, obstacles and pushes,
 //! run offline through the walking pattern generator as fast as it goes.
 
+use crate::filter::{FilterOutput, ReferenceSample};
 use crate::formulation::Obstacle;
 use crate::geometry::{ConvexPolygon, Pose2, Side};
+use crate::online_filter::{OnlineFilter, OnlineFilterError};
 use crate::settings::{ConfigError, WpgSettings};
 use crate::wpg::{InitialState, IterationReport, LandedStep, OutputSample, SupportLabel, Wpg};
 use serde::{Deserialize, Serialize};
@@ -152,13 +154,61 @@ pub struct RunRecord {
 
 /// Runs a scenario; `on_iteration` sees the controller after every iteration (progress, recording).
 pub fn run(settings: &WpgSettings, scenario: &Scenario, on_iteration: impl FnMut(&Wpg, &IterationRecord)) -> Result<RunRecord, ConfigError> {
-    let initial = InitialState::standing(scenario.initial.x, scenario.initial.y, scenario.initial.yaw, settings.robot.feet_distance);
-    run_with(Wpg::new(settings.clone(), initial)?, scenario, on_iteration)
+    run_with(standing_wpg(settings, scenario)?, scenario, on_iteration)
 }
 
 /// Runs a scenario on a controller built by the caller (e.g. with another QP solver); the
 /// controller must stand at the scenario's initial stance.
-pub fn run_with(mut wpg: Wpg, scenario: &Scenario, mut on_iteration: impl FnMut(&Wpg, &IterationRecord)) -> Result<RunRecord, ConfigError> {
+pub fn run_with(wpg: Wpg, scenario: &Scenario, on_iteration: impl FnMut(&Wpg, &IterationRecord)) -> Result<RunRecord, ConfigError> {
+    run_loop(wpg, scenario, |_| Ok::<(), ConfigError>(()), on_iteration)
+}
+
+/// Runs a scenario with the dynamic filter online (`online_filter`): every NMPC iteration filters
+/// the plan's reference over one step and keeps the first period of the correction (and, with
+/// `filter.reinitialise_nmpc`, re-initialises the NMPC from it).
+pub fn run_filtered(
+    settings: &WpgSettings,
+    scenario: &Scenario,
+    online: &mut OnlineFilter,
+    on_iteration: impl FnMut(&Wpg, &IterationRecord),
+) -> Result<(RunRecord, FilteredRun), RunError> {
+    let mut filtered = FilteredRun::default();
+    let rec = run_loop(
+        standing_wpg(settings, scenario)?,
+        scenario,
+        |wpg| {
+            online.update(wpg)?;
+            filtered.record(online.reference(), online.output(), online.kept());
+            Ok::<(), RunError>(())
+        },
+        on_iteration,
+    )?;
+    filtered.error_before = zmp_error(&filtered.zmp_ref, &filtered.zmp_before);
+    filtered.error_after = zmp_error(&filtered.zmp_ref, &filtered.zmp_after);
+    Ok((rec, filtered))
+}
+
+/// A filtered run that could not go on.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum RunError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Filter(#[from] OnlineFilterError),
+}
+
+fn standing_wpg(settings: &WpgSettings, scenario: &Scenario) -> Result<Wpg, ConfigError> {
+    let initial = InitialState::standing(scenario.initial.x, scenario.initial.y, scenario.initial.yaw, settings.robot.feet_distance);
+    Wpg::new(settings.clone(), initial)
+}
+
+/// The scenario loop; `after_step` may adjust the controller after each iteration's output.
+fn run_loop<E: From<ConfigError>>(
+    mut wpg: Wpg,
+    scenario: &Scenario,
+    mut after_step: impl FnMut(&mut Wpg) -> Result<(), E>,
+    mut on_iteration: impl FnMut(&Wpg, &IterationRecord),
+) -> Result<RunRecord, E> {
     scenario.validate()?;
     let settings = wpg.settings.clone();
     let (left, right) = wpg.feet();
@@ -195,6 +245,7 @@ pub fn run_with(mut wpg: Wpg, scenario: &Scenario, mut on_iteration: impl FnMut(
             rec.steps.push(l);
         }
         rec.samples.extend_from_slice(wpg.output());
+        after_step(&mut wpg)?;
         let record = IterationRecord { report, command: wpg.command(), plan: wpg.planned_steps().collect() };
         on_iteration(&wpg, &record);
         rec.iterations.push(record);
@@ -332,7 +383,8 @@ impl Summary {
     }
 }
 
-/// A run passed through the dynamic filter of Sec. IV.
+/// A run with the dynamic filter of Sec. IV online: per 5 ms sample, the reference ZMP, the
+/// multi-body ZMP before and after correction, the corrected CoM and the whole-body trajectory.
 #[derive(Debug, Clone, Default)]
 pub struct FilteredRun {
     pub t: Vec<f64>,
@@ -363,53 +415,27 @@ fn zmp_error(a: &[[f64; 2]], b: &[[f64; 2]]) -> ZmpError {
     ZmpError { rms: (d.iter().map(|x| x * x).sum::<f64>() / n).sqrt(), max: d.iter().copied().fold(0.0, f64::max) }
 }
 
-/// Runs the dynamic filter over a recorded walk as the controller would online: every NMPC period
-/// it filters the reference of the next `window` samples (one step) and keeps the first `stride`
-/// corrected samples. Offline, the reference ahead is the one the walk went on to execute.
-pub fn filter_run(filter: &mut crate::filter::DynamicFilter, rec: &RunRecord, window: usize, stride: usize) -> Result<FilteredRun, crate::filter::FilterError> {
-    use crate::filter::ReferenceSample;
-    let reference: Vec<ReferenceSample> = rec
-        .samples
-        .iter()
-        .map(|o| ReferenceSample {
-            t: o.t,
-            com: o.com,
-            com_vel: [o.com_vel[0], o.com_vel[1], 0.0],
-            com_acc: [o.com_acc[0], o.com_acc[1], 0.0],
-            zmp: o.cop,
-            left_foot: o.left,
-            right_foot: o.right,
-        })
-        .collect();
-    let mut out = FilteredRun::default();
-    let mut window_out = crate::filter::FilterOutput::default();
-    filter.reset();
-    let mut k = 0;
-    while k + 3 <= reference.len() {
-        let w = &reference[k..(k + window).min(reference.len())];
-        filter.filter_into(w, &mut window_out)?;
-        let keep = stride.min(w.len());
-        for fail in window_out.ik_failures.iter().filter(|f| f.sample < keep) {
-            out.ik_failures += 1;
-            if out.first_ik_failure.is_none() {
-                out.first_ik_failure = Some(format!("t = {:.3} s, pass {}: {:?}", w[fail.sample].t, fail.pass, fail.status));
+impl FilteredRun {
+    /// Appends the first `kept` samples of one filtered window.
+    fn record(&mut self, reference: &[ReferenceSample], out: &FilterOutput, kept: usize) {
+        let kept = kept.min(reference.len());
+        for fail in out.ik_failures.iter().filter(|f| f.sample < kept) {
+            self.ik_failures += 1;
+            if self.first_ik_failure.is_none() {
+                self.first_ik_failure = Some(format!("t = {:.3} s, pass {}: {:?}", reference[fail.sample].t, fail.pass, fail.status));
             }
         }
-        for i in 0..keep {
-            out.t.push(w[i].t);
-            out.zmp_ref.push(w[i].zmp);
-            out.zmp_before.push(window_out.zmp_mb_before[i]);
-            out.zmp_after.push(window_out.zmp_mb_after[i]);
-            out.corrected_com.push(window_out.corrected_com[i]);
-            out.q.push(window_out.q[i].clone());
-            out.qdot.push(window_out.qdot[i].clone());
+        for (i, r) in reference.iter().enumerate().take(kept) {
+            self.t.push(r.t);
+            self.zmp_ref.push(r.zmp);
+            self.zmp_before.push(out.zmp_mb_before[i]);
+            self.zmp_after.push(out.zmp_mb_after[i]);
+            self.corrected_com.push(out.corrected_com[i]);
+            self.q.push(out.q[i].clone());
+            self.qdot.push(out.qdot[i].clone());
         }
-        if out.joint_names.is_empty() {
-            out.joint_names = window_out.joint_names.clone();
+        if self.joint_names.is_empty() {
+            self.joint_names = out.joint_names.clone();
         }
-        k += stride;
     }
-    out.error_before = zmp_error(&out.zmp_ref, &out.zmp_before);
-    out.error_after = zmp_error(&out.zmp_ref, &out.zmp_after);
-    Ok(out)
 }

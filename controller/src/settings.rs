@@ -253,6 +253,15 @@ impl Default for SolverSettings {
     }
 }
 
+/// The dynamic filter of Sec. IV when it runs online (`controller simulate --filter`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DynamicFilterSettings {
+    /// Re-initialise the NMPC's CoM state from the corrected state `c~` at every iteration (the
+    /// paper's Fig. 3); off, the NMPC keeps its own state and only the output is corrected.
+    pub reinitialise_nmpc: bool,
+}
+
 /// Everything the walking pattern generator needs.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -266,6 +275,7 @@ pub struct WpgSettings {
     pub limits: LimitSettings,
     pub swing: SwingSettings,
     pub solver: SolverSettings,
+    pub filter: DynamicFilterSettings,
 }
 
 impl WpgSettings {

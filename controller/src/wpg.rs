@@ -3,11 +3,11 @@
 
 use crate::formulation::{Formulation, IterationData, Layout, Obstacle};
 use crate::geometry::{Pose2, Side};
-use crate::lipm::{self, AxisState};
+use crate::lipm::AxisState;
+use crate::period::{side_index, PeriodStart};
 use crate::qp::{active_set::ActiveSetSolver, ClarabelSolver, QpProblem, QpSolution, QpSolver, QpStatus};
 use crate::schedule::{Schedule, Support};
 use crate::settings::{Backend, WpgSettings};
-use crate::swing::{swing_height, Quintic};
 use nalgebra::DVector;
 use std::time::Instant;
 use thiserror::Error;
@@ -27,6 +27,8 @@ pub enum InputError {
     TooManyObstacles { count: usize, max: usize },
     #[error("initial state is invalid: {0}")]
     BadInitialState(String),
+    #[error("CoM state component `{component}` is not finite ({value})")]
+    NonFiniteComState { component: &'static str, value: f64 },
 }
 
 /// Where the robot starts: both feet flat, the CoM at rest above `com` (default: between the feet).
@@ -211,13 +213,8 @@ pub struct Wpg {
     steps_since_stop_request: usize,
     counters: Counters,
     output: Vec<OutputSample>,
-}
-
-fn side_index(s: Side) -> usize {
-    match s {
-        Side::Left => 0,
-        Side::Right => 1,
-    }
+    /// The state the last period's output started from.
+    last_period: PeriodStart,
 }
 
 impl Wpg {
@@ -305,6 +302,7 @@ impl Wpg {
             steps_since_stop_request: 0,
             counters: Counters::default(),
             output: vec![OutputSample::default(); settings.timing.substeps()],
+            last_period: PeriodStart { t: 0.0, com: [[com[0], 0.0, 0.0], [com[1], 0.0, 0.0]], feet: [initial.left, initial.right], support: Side::Right, step_time: None, swing: [[0.0; 3]; 3] },
             settings,
         };
         wpg.set_support(Side::Right);
@@ -599,97 +597,22 @@ impl Wpg {
         }
     }
 
-    /// The foot that swings in this period (index into `feet`) and its target, if walking.
-    fn swing_window(&self) -> Option<(usize, Pose2)> {
-        if self.mode != Mode::Walking || self.double_support > 0 {
-            return None;
-        }
-        let target = self.layout.step(&self.u, 0);
-        Some((side_index(self.data.support_side.other()), target))
-    }
-
     fn emit_output(&mut self, forces: &[[f64; 2]]) {
         let tm = &self.settings.timing;
-        let (period, sps, sub) = (tm.sample_period, tm.samples_per_step, tm.substeps());
-        let dt = period / sub as f64;
-        let hg = self.formulation.preview.h_over_g;
-        let mass = self.settings.robot.mass;
-        let (jx, jy) = (self.u[self.layout.jerk_x(0)], self.u[self.layout.jerk_y(0)]);
-        let (cx0, cy0) = (self.com_x, self.com_y);
-        // Push: extra CoM acceleration integrated into position and velocity (not the jerk state).
-        let (mut px, mut py) = ([0.0f64; 2], [0.0f64; 2]);
-        let t_step = tm.step_period();
-        let ds_time = period;
-        let phase0 = if self.mode == Mode::Walking && self.double_support == 0 { (sps - self.remaining) as f64 * period } else { 0.0 };
-        let swing = self.swing_window();
-        let swing_polys = swing.map(|(_, target)| {
-            let tau0 = phase0.max(ds_time);
-            let left = (t_step - tau0).max(1e-9);
-            let st = &self.swing_state;
-            (
-                Quintic::new(st[0][0], st[0][1], st[0][2], target.x, left),
-                Quintic::new(st[1][0], st[1][1], st[1][2], target.y, left),
-                Quintic::new(st[2][0], st[2][1], st[2][2], target.yaw, left),
-                tau0,
-            )
-        });
-        for s in 0..sub {
-            let tau = (s + 1) as f64 * dt;
-            let f = forces.get(s).copied().unwrap_or([0.0; 2]);
-            for (pa, fa) in [(&mut px, f[0]), (&mut py, f[1])] {
-                let a = fa / mass;
-                pa[0] += pa[1] * dt + 0.5 * a * dt * dt;
-                pa[1] += a * dt;
-            }
-            let mut cx = lipm::integrate(cx0, jx, tau);
-            let mut cy = lipm::integrate(cy0, jy, tau);
-            cx[0] += px[0];
-            cx[1] += px[1];
-            cy[0] += py[0];
-            cy[1] += py[1];
-            let out = &mut self.output[s];
-            out.t = self.t + tau;
-            out.com = [cx[0], cy[0], self.settings.robot.com_height];
-            out.com_vel = [cx[1], cy[1]];
-            out.com_acc = [cx[2], cy[2]];
-            out.cop = [lipm::cop(cx, hg), lipm::cop(cy, hg)];
-            let phase = phase0 + tau;
-            let mut feet = [
-                [self.feet[0].x, self.feet[0].y, 0.0, self.feet[0].yaw],
-                [self.feet[1].x, self.feet[1].y, 0.0, self.feet[1].yaw],
-            ];
-            let mut single = false;
-            if let (Some((foot, _)), Some((qx, qy, qth, tau0))) = (swing, swing_polys.as_ref()) {
-                if phase > ds_time + 1e-12 {
-                    single = true;
-                    let sl = phase - tau0;
-                    let (x, y, th) = (qx.eval(sl), qy.eval(sl), qth.eval(sl));
-                    let z = swing_height(self.settings.swing.height, (phase - ds_time) / (t_step - ds_time));
-                    feet[foot] = [x[0], y[0], z, th[0]];
-                    if s == sub - 1 {
-                        self.swing_state = [x, y, th];
-                    }
-                }
-            }
-            out.left = feet[0];
-            out.right = feet[1];
-            out.support = Some(if single {
-                match self.data.support_side {
-                    Side::Left => SupportLabel::Left,
-                    Side::Right => SupportLabel::Right,
-                }
-            } else {
-                SupportLabel::Double
-            });
-        }
-        let last = self.output[sub - 1];
-        self.com_x = [last.com[0], last.com_vel[0], last.com_acc[0]];
-        self.com_y = [last.com[1], last.com_vel[1], last.com_acc[1]];
-        if swing.is_none() || phase0 + period <= ds_time + 1e-12 {
-            // The swing foot has not lifted yet: it starts from rest at its ground pose.
-            let other = self.feet[side_index(self.data.support_side.other())];
-            self.swing_state = [[other.x, 0.0, 0.0], [other.y, 0.0, 0.0], [other.yaw, 0.0, 0.0]];
-        }
+        let walking = self.mode == Mode::Walking && self.double_support == 0;
+        self.last_period = PeriodStart {
+            t: self.t,
+            com: [self.com_x, self.com_y],
+            feet: self.feet,
+            support: self.data.support_side,
+            step_time: walking.then(|| (tm.samples_per_step - self.remaining) as f64 * tm.sample_period),
+            swing: self.swing_state,
+        };
+        let jerk = [self.u[self.layout.jerk_x(0)], self.u[self.layout.jerk_y(0)]];
+        let target = self.layout.step(&self.u, 0);
+        let end = self.last_period.sample(&self.settings, self.formulation.preview.h_over_g, jerk, target, forces, &mut self.output);
+        [self.com_x, self.com_y] = end.com;
+        self.swing_state = end.swing;
     }
 
     /// Advances time and the schedule; handles touchdown and stopping.
@@ -769,5 +692,28 @@ impl Wpg {
             let c = b.to_world([-rel[0], rel[1]]);
             l.set_step(&mut self.u0, nf - 1, Pose2::new(c[0], c[1], 2.0 * b.yaw - a.yaw));
         }
+    }
+
+    /// The state the last period's output (`output`) started from: the start of the plan `U`.
+    pub fn last_period(&self) -> &PeriodStart {
+        &self.last_period
+    }
+
+    /// Re-initialises the CoM state `(c, c', c'')` on x and y, from which the next `step` plans
+    /// (the dynamic filter's corrected state, Fig. 3); the position is also the newest CoM of the
+    /// mean-velocity window. Refused, and the state kept, if a component is not finite.
+    pub fn set_com_state(&mut self, x: AxisState, y: AxisState) -> Result<(), InputError> {
+        const NAMES: [[&str; 3]; 2] = [["x", "vx", "ax"], ["y", "vy", "ay"]];
+        for (axis, state) in [x, y].iter().enumerate() {
+            if let Some(k) = state.iter().position(|v| !v.is_finite()) {
+                return Err(InputError::NonFiniteComState { component: NAMES[axis][k], value: state[k] });
+            }
+        }
+        self.com_x = x;
+        self.com_y = y;
+        if let Some(now) = self.data.past_com.last_mut() {
+            *now = [x[0], y[0]];
+        }
+        Ok(())
     }
 }

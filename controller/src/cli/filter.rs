@@ -1,18 +1,18 @@
-//! `controller simulate --filter`: the dynamic filter of Sec. IV over the run, its joint
+//! `controller simulate --filter`: the dynamic filter of Sec. IV online over the run, its joint
 //! trajectory, the multi-body ZMP before and after correction, and the paper's Fig. 6.
 
-use footfall::filter::{DynamicFilter, FilterSettings};
+use footfall::filter::FilterSettings;
 use footfall::multibody::hrp2;
-use footfall::scenario::{filter_run, FilteredRun, RunRecord};
+use footfall::online_filter::OnlineFilter;
+use footfall::scenario::FilteredRun;
+use footfall::settings::WpgSettings;
 use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// Filters the run with the shipped HRP-2 model: windows of one step every NMPC period.
-pub fn run_filter(rec: &RunRecord, samples_per_window: usize, stride: usize) -> Result<FilteredRun, String> {
-    let settings = FilterSettings { preview_samples: samples_per_window, horizon: samples_per_window, ..FilterSettings::default() };
-    let mut filter = DynamicFilter::new(hrp2::model(), settings).map_err(|e| format!("dynamic filter: {e}"))?;
-    filter_run(&mut filter, rec, samples_per_window, stride).map_err(|e| format!("dynamic filter: {e}"))
+/// The online filter with the shipped HRP-2 model.
+pub fn online_filter(settings: &WpgSettings) -> Result<OnlineFilter, String> {
+    OnlineFilter::new(hrp2::model(), settings, FilterSettings::default()).map_err(|e| e.to_string())
 }
 
 /// Writes `joints.csv` (q and qdot per 5 ms, named) and `filter_zmp.csv`.

@@ -1,6 +1,6 @@
 //! `controller simulate`: runs a scenario offline and writes its data and plots.
 
-use footfall::scenario::{run, RunRecord, Scenario, Summary};
+use footfall::scenario::{run, run_filtered, RunRecord, Scenario, Summary};
 use footfall::settings::WpgSettings;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt::Write as _;
@@ -62,8 +62,8 @@ pub fn write_iterations(rec: &RunRecord) -> String {
 }
 
 /// Runs `scenario` and writes `trajectory.csv`, `steps.csv`, `iterations.csv`, `summary.json`,
-/// `plot.png` and `plot.svg` into `out`; with `filter`, also the dynamic filter's `joints.csv`,
-/// `filter_zmp.csv` and `filter.png`/`.svg`.
+/// `plot.png` and `plot.svg` into `out`; with `filter`, the dynamic filter runs online on every
+/// NMPC iteration and the run also writes its `joints.csv`, `filter_zmp.csv` and `filter.png`/`.svg`.
 pub fn simulate(settings: &WpgSettings, scenario: &Scenario, out: &Path, progress: bool, filter: bool) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let total = (scenario.duration / settings.timing.sample_period).round() as u64;
@@ -74,7 +74,13 @@ pub fn simulate(settings: &WpgSettings, scenario: &Scenario, out: &Path, progres
             .progress_chars("=> "),
     );
     bar.set_message(scenario.name.clone());
-    let rec = run(settings, scenario, |_, _| bar.inc(1))?;
+    let (rec, filtered) = if filter {
+        let mut online = super::filter::online_filter(settings)?;
+        let (rec, f) = run_filtered(settings, scenario, &mut online, |_, _| bar.inc(1))?;
+        (rec, Some(f))
+    } else {
+        (run(settings, scenario, |_, _| bar.inc(1))?, None)
+    };
     bar.finish();
     for r in &rec.rejected {
         eprintln!("t = {:.2} s: input rejected: {}", r.t, r.what);
@@ -84,12 +90,11 @@ pub fn simulate(settings: &WpgSettings, scenario: &Scenario, out: &Path, progres
     std::fs::write(out.join("steps.csv"), write_steps(&rec))?;
     std::fs::write(out.join("iterations.csv"), write_iterations(&rec))?;
     let mut summary = serde_json::to_value(&summary)?;
-    if filter {
-        let sub = settings.timing.substeps();
-        let f = super::filter::run_filter(&rec, sub * settings.timing.samples_per_step, sub)?;
+    if let Some(f) = filtered {
         super::filter::write_files(out, &f)?;
         super::filter::write_plot(out, &f)?;
         summary["filter"] = serde_json::json!({
+            "reinitialise_nmpc": settings.filter.reinitialise_nmpc,
             "zmp_error_before": f.error_before,
             "zmp_error_after": f.error_after,
             "rms_ratio": f.error_after.rms / f.error_before.rms,
