@@ -1,9 +1,15 @@
 //! The dynamic filter online (Sec. IV, Fig. 3): after every NMPC iteration the plan's own
 //! reference over one step (`plan_reference`) goes through the dynamic filter, and the first NMPC
-//! period of the corrected CoM `c~ = c + dc` is the robot's reference. With
-//! `filter.reinitialise_nmpc` the pattern generator then plans its next iteration from `c~` at
-//! the end of that period, and the filter restarts each window's correction from zero
-//! ([`Continuation::Reinitialised`]) so that it is not applied twice.
+//! period of the corrected CoM `c~ = c + dc` is the robot's reference.
+//!
+//! With `filter.reinitialise_nmpc` the pattern generator plans its next iteration from the
+//! corrected CoM position, keeping its own velocity and its planned CoP (the acceleration follows
+//! from them), and the filter takes up the rest of the correction ([`Continuation::Reinitialised`]).
+//! Taking the whole corrected state instead makes the NMPC see its CoP displaced by the very
+//! multi-body error the filter compensated, and its velocity disturbed, and it plans the
+//! correction away: on the walks of `tests/online_filter.rs` the error was cut by 7 % only (and
+//! diverged with the correction restarted from zero); keeping its CoP also keeps the CoP inside
+//! its support polygon from the first sample of every period.
 
 use crate::filter::{Continuation, DynamicFilter, FilterError, FilterOutput, FilterSettings, ReferenceSample};
 use crate::multibody::Model;

@@ -257,8 +257,9 @@ impl Default for SolverSettings {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DynamicFilterSettings {
-    /// Re-initialise the NMPC's CoM state from the corrected state `c~` at every iteration (the
-    /// paper's Fig. 3); off, the NMPC keeps its own state and only the output is corrected.
+    /// Re-initialise the NMPC from the corrected CoM `c~` at every iteration (the paper's Fig. 3):
+    /// its CoM position becomes `c~`'s, its velocity and planned CoP stay (see `online_filter`).
+    /// Off, the NMPC keeps its own state and only its output is corrected.
     pub reinitialise_nmpc: bool,
 }
 

@@ -1,10 +1,9 @@
 //! The multi-body side on the walks of the shipped scenarios: whole-body IK reaches every
-//! reference (or says it cannot), and the dynamic filter halves the ZMP error (Fig. 6).
+//! reference (or says it cannot). The dynamic filter on them: `online_filter.rs`.
 
 mod common;
 
 use common::*;
-use footfall::filter::{DynamicFilter, FilterSettings};
 use footfall::multibody::{hrp2, IkSettings, IkStatus, IkTarget, LegConfig, WholeBodyIk};
 
 #[test]
@@ -38,16 +37,4 @@ fn ik_reaches_every_scenario_reference_or_reports_it_cannot() {
         }
         assert!(converged > rec.samples.len() / 2, "{name}: IK reached only {converged} samples");
     }
-}
-
-#[test]
-fn dynamic_filter_halves_the_zmp_error_of_experiment_a() {
-    let rec = shipped_run("experiment_a");
-    let mut filter = DynamicFilter::new(hrp2::model(), FilterSettings::default()).unwrap();
-    let f = footfall::scenario::filter_run(&mut filter, rec, 160, 20).unwrap();
-    assert_eq!(f.t.len(), rec.samples.len());
-    println!("experiment A: ZMP error RMS {:.2} -> {:.2} mm, max {:.2} -> {:.2} mm", f.error_before.rms * 1e3, f.error_after.rms * 1e3, f.error_before.max * 1e3, f.error_after.max * 1e3);
-    assert!(f.error_before.rms > 1e-3, "the template model should differ from the multi-body one");
-    assert!(f.error_after.rms < 0.5 * f.error_before.rms, "the filter did not halve the RMS error");
-    assert!(f.error_after.max < f.error_before.max);
 }
