@@ -6,7 +6,7 @@ mod common;
 use std::path::PathBuf;
 use std::process::Command;
 
-use footfall::filter::{DynamicFilter, FilterError, FilterSettings, PreviewController, PreviewState, PreviewTail, ReferenceSample};
+use footfall::filter::{Continuation, DynamicFilter, FilterError, FilterSettings, PreviewController, PreviewState, PreviewTail, ReferenceSample};
 use footfall::multibody::kinematics::{center_of_mass, forward_kinematics, frame_placement, Data};
 use footfall::multibody::walk::{straight_walk, WalkParams};
 use footfall::multibody::{hrp2, LegConfig, Model};
@@ -116,6 +116,35 @@ fn correction_resumes_across_windows() {
     filter.reset();
     let fresh = filter.filter(&walk[520..680]).unwrap();
     assert_eq!(fresh.corrected_com[0][0], walk[520].com[0]);
+}
+
+/// A pattern generator re-initialised from the corrected CoM position: its next reference is
+/// shifted by the correction there. `Reinitialised` continues the corrected CoM (position,
+/// velocity, acceleration) instead of applying the correction a second time as `Resume` does.
+#[test]
+fn reinitialised_correction_continues_the_corrected_com() {
+    let walk = straight_walk(&WalkParams::default()).unwrap();
+    let run = |continuation| {
+        let mut filter = DynamicFilter::new(hrp2::model(), FilterSettings { continuation, ..FilterSettings::default() }).unwrap();
+        let first = filter.filter(&walk[500..660]).unwrap();
+        let shift = [first.corrected_com[20][0] - walk[520].com[0], first.corrected_com[20][1] - walk[520].com[1]];
+        let moved: Vec<ReferenceSample> = walk[520..680]
+            .iter()
+            .map(|s| ReferenceSample { com: [s.com[0] + shift[0], s.com[1] + shift[1], s.com[2]], ..*s })
+            .collect();
+        let second = filter.filter(&moved).unwrap();
+        (first, second, shift)
+    };
+    let (first, second, shift) = run(Continuation::Reinitialised);
+    assert!(shift[0].abs().max(shift[1].abs()) > 1e-4, "no correction to carry ({shift:?})");
+    for axis in 0..2 {
+        assert!((second.corrected_com[0][axis] - first.corrected_com[20][axis]).abs() < 1e-12);
+        assert!((second.corrected_com_vel[0][axis] - first.corrected_com_vel[20][axis]).abs() < 1e-12);
+        assert!((second.corrected_com_acc[0][axis] - first.corrected_com_acc[20][axis]).abs() < 1e-12);
+    }
+    let (first, second, shift) = run(Continuation::Resume);
+    let twice = second.corrected_com[0][0] - first.corrected_com[20][0];
+    assert!((twice - shift[0]).abs() < 1e-12, "Resume applies the carried correction again");
 }
 
 /// The correction is a cart-table trajectory driven by a piecewise-constant jerk `u_k`:
