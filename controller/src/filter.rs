@@ -370,6 +370,7 @@ impl DynamicFilter {
         }
         self.reserve(n);
         out.ik_failures.clear();
+        out.ik_failures.reserve(2 * n);
         let warm = self.warm_start(reference[0].t);
         let resume = warm.filter(|&i| (self.last_t[i] - reference[0].t).abs() < 0.5 * self.settings.period);
         self.pass(0, reference, warm, resume, &mut out.ik_failures);

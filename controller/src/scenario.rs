@@ -4,6 +4,7 @@
 use crate::filter::{FilterOutput, ReferenceSample};
 use crate::formulation::Obstacle;
 use crate::geometry::{ConvexPolygon, Pose2, Side};
+use crate::multibody::Model;
 use crate::online_filter::{OnlineFilter, OnlineFilterError};
 use crate::settings::{ConfigError, WpgSettings};
 use crate::wpg::{InitialState, IterationReport, LandedStep, OutputSample, SupportLabel, Wpg};
@@ -178,7 +179,7 @@ pub fn run_filtered(
         scenario,
         |wpg| {
             online.update(wpg)?;
-            filtered.record(online.reference(), online.output(), online.kept());
+            filtered.record(online.reference(), online.output(), online.kept(), online.filter().model());
             Ok::<(), RunError>(())
         },
         on_iteration,
@@ -417,12 +418,13 @@ fn zmp_error(a: &[[f64; 2]], b: &[[f64; 2]]) -> ZmpError {
 
 impl FilteredRun {
     /// Appends the first `kept` samples of one filtered window.
-    fn record(&mut self, reference: &[ReferenceSample], out: &FilterOutput, kept: usize) {
+    fn record(&mut self, reference: &[ReferenceSample], out: &FilterOutput, kept: usize, model: &Model) {
         let kept = kept.min(reference.len());
         for fail in out.ik_failures.iter().filter(|f| f.sample < kept) {
             self.ik_failures += 1;
             if self.first_ik_failure.is_none() {
-                self.first_ik_failure = Some(format!("t = {:.3} s, pass {}: {:?}", reference[fail.sample].t, fail.pass, fail.status));
+                let joint = fail.status.joint_name(model).map(|j| format!(" at {j}")).unwrap_or_default();
+                self.first_ik_failure = Some(format!("t = {:.3} s, pass {}: {:?}{joint}", reference[fail.sample].t, fail.pass, fail.status));
             }
         }
         for (i, r) in reference.iter().enumerate().take(kept) {

@@ -133,7 +133,8 @@ fn out_of_range_hip_yaw_reports_joint_limit() {
     let target = IkTarget::new([0.0, 0.0, 0.8], [0.0, 0.1, 0.0, 1.5], [0.0, -0.1, 0.0, -1.5]);
     let status = ik.solve(&model, &target, &mut q);
     match &status {
-        IkStatus::JointLimit { joint, residual } => {
+        IkStatus::JointLimit { residual, .. } => {
+            let joint = status.joint_name(&model).unwrap();
             assert!(joint == "LLEG_JOINT0" || joint == "RLEG_JOINT0", "{joint}");
             assert!(*residual > 0.1);
         }

@@ -1,5 +1,6 @@
 //! The real-time loop does not allocate: after warm-up, NMPC iterations (with obstacles, starting,
-//! walking, stopping, and the recovery QP) make no heap allocation.
+//! walking, stopping, and the recovery QP) make no heap allocation, nor does the online dynamic
+//! filter's pass on each iteration's plan. The tests take turns: the counter is global.
 
 mod common;
 
@@ -7,6 +8,7 @@ use footfall::formulation::Obstacle;
 use footfall::wpg::{InitialState, Wpg};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 struct Counting;
 static COUNTING: AtomicBool = AtomicBool::new(false);
@@ -32,9 +34,11 @@ unsafe impl GlobalAlloc for Counting {
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 #[test]
 fn nmpc_iterations_do_not_allocate() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let s = common::settings();
     let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
     w.set_obstacles(&[Obstacle { x: 1.5, y: 0.0, radius: 0.23 }]).unwrap();
@@ -57,4 +61,36 @@ fn nmpc_iterations_do_not_allocate() {
     run(&mut w, [0.15, 0.0, 0.1], 60, true);
     let n = ALLOCATIONS.load(Ordering::SeqCst);
     assert_eq!(n, 0, "{n} heap allocations in 270 NMPC iterations");
+}
+
+#[test]
+fn online_filter_passes_do_not_allocate() {
+    use footfall::filter::FilterSettings;
+    use footfall::multibody::hrp2;
+    use footfall::online_filter::OnlineFilter;
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut s = common::settings();
+    for reinitialise in [false, true] {
+        s.filter.reinitialise_nmpc = reinitialise;
+        let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
+        let mut online = OnlineFilter::new(hrp2::model(), &s, FilterSettings::default()).unwrap();
+        w.set_command([0.2, 0.0, 0.0]).unwrap();
+        let forces = vec![[0.0; 2]; s.timing.substeps()];
+        for _ in 0..40 {
+            w.step(&forces);
+            online.update(&mut w).unwrap();
+        }
+        ALLOCATIONS.store(0, Ordering::SeqCst);
+        let mut passes = 0;
+        for _ in 0..40 {
+            w.step(&forces);
+            COUNTING.store(true, Ordering::SeqCst);
+            let r = online.update(&mut w);
+            COUNTING.store(false, Ordering::SeqCst);
+            r.unwrap();
+            passes += 1;
+        }
+        let n = ALLOCATIONS.load(Ordering::SeqCst);
+        assert_eq!(n, 0, "{n} heap allocations in {passes} online filter passes (reinitialise_nmpc = {reinitialise})");
+    }
 }

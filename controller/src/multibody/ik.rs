@@ -83,13 +83,22 @@ pub enum IkStatus {
     Converged { iterations: usize, residual: f64 },
     /// Iteration limit reached with no joint at a limit (target out of reach or singular).
     NotConverged { iterations: usize, residual: f64 },
-    /// Iteration limit reached while `joint` was held at one of its limits.
-    JointLimit { joint: String, residual: f64 },
+    /// Iteration limit reached while the joint of `model.bodies[body]` was held at one of its
+    /// limits (an index, so that a failure does not allocate in the real-time loop).
+    JointLimit { body: usize, residual: f64 },
 }
 
 impl IkStatus {
     pub fn is_converged(&self) -> bool {
         matches!(self, IkStatus::Converged { .. })
+    }
+
+    /// Name of the joint held at a limit, if any.
+    pub fn joint_name<'a>(&self, model: &'a Model) -> Option<&'a str> {
+        match self {
+            IkStatus::JointLimit { body, .. } => model.bodies.get(*body)?.joint.as_ref().map(|j| j.name.as_str()),
+            _ => None,
+        }
     }
 
     pub fn residual(&self) -> f64 {
@@ -222,10 +231,7 @@ impl WholeBodyIk {
             clamped = self.apply_step(model, q, &dx);
         }
         match clamped {
-            Some(b) => IkStatus::JointLimit {
-                joint: model.bodies[b].joint.as_ref().map(|j| j.name.clone()).unwrap_or_default(),
-                residual,
-            },
+            Some(body) => IkStatus::JointLimit { body, residual },
             None => IkStatus::NotConverged { iterations: self.settings.max_iterations, residual },
         }
     }
