@@ -27,7 +27,7 @@ pub fn sample_plan(wpg: &Wpg, out: &mut [OutputSample]) -> Result<(), PlanRefere
     let tm = &settings.timing;
     let sub = tm.substeps();
     let max = tm.horizon * sub;
-    if out.is_empty() || out.len() % sub != 0 || out.len() > max {
+    if out.is_empty() || !out.len().is_multiple_of(sub) || out.len() > max {
         return Err(PlanReferenceError::Length { samples: out.len(), substeps: sub, max });
     }
     let (layout, u) = (wpg.layout(), wpg.plan());

@@ -90,3 +90,30 @@ fn malformed_inputs_give_a_clear_error_and_no_panic() {
     assert_eq!(summary["non_finite_values"], 0);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn simulate_filter_writes_the_online_filter_files() {
+    let out = std::env::temp_dir().join(format!("footfall-cli-filter-{}", std::process::id()));
+    let repo = common::repo();
+    let o = Command::new(env!("CARGO_BIN_EXE_controller"))
+        .current_dir(&repo)
+        .args(["simulate", "config/scenarios/forward.toml", "--quiet", "--filter", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let joints = read(&out.join("joints.csv"));
+    let header = joints.lines().next().unwrap();
+    assert!(header.starts_with("t,base_x") && header.contains(",RLEG_JOINT0,") && header.contains(",RLEG_JOINT0_dot"), "{header}");
+    assert_eq!(joints.lines().count(), 1 + 12 * 200, "one row per 5 ms");
+    assert!(read(&out.join("filter_zmp.csv")).starts_with("t,zmp_ref_x,zmp_ref_y,zmp_mb_x,zmp_mb_y,zmp_mb_filtered_x"));
+    assert_eq!(&std::fs::read(out.join("filter.png")).unwrap()[1..4], b"PNG");
+    assert!(read(&out.join("filter.svg")).contains("<svg"));
+    let summary: serde_json::Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+    let f = &summary["filter"];
+    assert_eq!(f["reinitialise_nmpc"], false);
+    let (before, after) = (f["zmp_error_before"]["rms"].as_f64().unwrap(), f["zmp_error_after"]["rms"].as_f64().unwrap());
+    assert!(after < 0.5 * before, "{before} -> {after}");
+    assert!(f["zmp_error_after"]["max"].as_f64().unwrap() < f["zmp_error_before"]["max"].as_f64().unwrap());
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -109,7 +109,7 @@ fn reinitialised_walks_keep_their_invariants_and_the_error_is_cut() {
             assert!(all.copied().all(f64::is_finite), "{name}: non-finite output at t = {}", o.t);
         }
         for st in &rec.steps {
-            let poly = if st.side == Side::Right { reach.clone() } else { reach.mirrored() };
+            let poly = if st.side == Side::Right { reach } else { reach.mirrored() };
             let v = poly.signed_violation(st.from.to_local([st.pose.x, st.pose.y]));
             assert!(v <= 1e-6, "{name}: step at t = {:.2} lands {v:.2e} m outside the reachable polygon", st.t);
             assert!((st.pose.yaw - st.from.yaw).abs() <= s.reachability.theta_max + 1e-9, "{name}: step at t = {:.2} turns too much", st.t);
