@@ -141,7 +141,7 @@ fn out_of_range(path: &str) -> Option<&'static [&'static str]> {
 }
 
 /// Fields with no out-of-range value: any value of the right type is meaningful.
-const NO_RANGE: &[&str] = &["robot.name", "solver.max_consecutive_fallbacks", "solver.terminal_capture_point"];
+const NO_RANGE: &[&str] = &["robot.name", "solver.max_consecutive_fallbacks", "solver.terminal_capture_point", "filter.reinitialise_nmpc"];
 
 fn doc(section: &str, key: &str, value: &str) -> String {
     format!("[{section}]\n{key} = {value}\n")
