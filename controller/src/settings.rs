@@ -265,6 +265,16 @@ impl Default for SolverSettings {
     }
 }
 
+/// The dynamic filter of Sec. IV when it runs online (`controller simulate --filter`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DynamicFilterSettings {
+    /// Re-initialise the NMPC from the corrected CoM `c~` at every iteration (the paper's Fig. 3):
+    /// its CoM position becomes `c~`'s, its velocity and planned CoP stay (see `online_filter`).
+    /// Off, the NMPC keeps its own state and only its output is corrected.
+    pub reinitialise_nmpc: bool,
+}
+
 /// Everything the walking pattern generator needs.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -278,6 +288,7 @@ pub struct WpgSettings {
     pub limits: LimitSettings,
     pub swing: SwingSettings,
     pub solver: SolverSettings,
+    pub filter: DynamicFilterSettings,
 }
 
 impl WpgSettings {

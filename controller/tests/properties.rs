@@ -143,7 +143,7 @@ fn out_of_range(path: &str) -> Option<&'static [&'static str]> {
 }
 
 /// Fields with no out-of-range value: any value of the right type is meaningful.
-const NO_RANGE: &[&str] = &["robot.name", "solver.max_consecutive_fallbacks"];
+const NO_RANGE: &[&str] = &["robot.name", "solver.max_consecutive_fallbacks", "filter.reinitialise_nmpc"];
 
 fn doc(section: &str, key: &str, value: &str) -> String {
     format!("[{section}]\n{key} = {value}\n")
