@@ -55,6 +55,10 @@ enum Command {
         /// joints.csv, filter_zmp.csv, filter.png/.svg and a `filter` block in summary.json.
         #[arg(long)]
         filter: bool,
+        /// Leave out the wall-clock solve times (`solve_us` empty in iterations.csv, null in
+        /// summary.json): two runs then write byte-identical files.
+        #[arg(long)]
+        no_timing: bool,
     },
     /// Push-recovery sweep (paper Sec. V-B): largest survivable force per situation, direction and onset.
     PushSweep(cli::push_sweep::PushSweepArgs),
@@ -66,10 +70,10 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Simulate { scenario, out, config, backend, quiet, filter } => (|| {
+        Command::Simulate { scenario, out, config, backend, quiet, filter, no_timing } => (|| {
             let settings = cli::load_settings(&config, backend.map(Into::into))?;
             let scenario = cli::load_scenario(&scenario)?;
-            let summary = cli::simulate::simulate(&settings, &scenario, &out, !quiet, filter).map_err(|e| e.to_string())?;
+            let summary = cli::simulate::simulate(&settings, &scenario, &out, cli::simulate::SimulateOptions { progress: !quiet, filter, timing: !no_timing }).map_err(|e| e.to_string())?;
             println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
             println!("wrote {}", out.display());
             Ok::<(), String>(())

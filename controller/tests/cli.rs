@@ -15,6 +15,34 @@ fn simulate(scenario: &str, out: &Path, config: Option<&Path>) -> std::process::
     cmd.output().unwrap()
 }
 
+/// Two runs of a scenario with `--no-timing` write byte-identical files, plots included.
+#[test]
+fn without_timing_two_runs_write_identical_files() {
+    let dir = std::env::temp_dir().join(format!("footfall-cli-nt-{}", std::process::id()));
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    for out in [&a, &b] {
+        let o = Command::new(env!("CARGO_BIN_EXE_controller"))
+            .current_dir(common::repo())
+            .args(["simulate", "config/scenarios/experiment_a.toml", "--quiet", "--no-timing", "--out"])
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let summary: serde_json::Value = serde_json::from_str(&read(&a.join("summary.json"))).unwrap();
+    assert!(summary["solve_us_median"].is_null(), "no timing, yet solve_us_median = {}", summary["solve_us_median"]);
+    let solve_us = read(&a.join("iterations.csv")).lines().skip(1).map(|l| l.split(',').nth(5).unwrap_or("?").to_string()).find(|c| !c.is_empty());
+    assert_eq!(solve_us, None, "a solve_us value without timing");
+    let mut names: Vec<_> = std::fs::read_dir(&a).unwrap().map(|e| e.unwrap().file_name()).collect();
+    names.sort();
+    assert!(names.len() >= 6, "{names:?}");
+    for name in names {
+        let (x, y) = (std::fs::read(a.join(&name)).unwrap(), std::fs::read(b.join(&name)).unwrap());
+        assert!(x == y, "{} differs between two runs", name.to_string_lossy());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }

@@ -37,19 +37,20 @@ pub fn write_steps(rec: &RunRecord) -> String {
     s
 }
 
-pub fn write_iterations(rec: &RunRecord) -> String {
+/// `iterations.csv`; with `timing` false the wall-clock `solve_us` column is left empty.
+pub fn write_iterations(rec: &RunRecord, timing: bool) -> String {
     let mut s = String::from("t,mode,status,backend,qp_iterations,solve_us,fallback,safe_mode,remaining,cmd_vx,cmd_vy,cmd_wz\n");
     for it in &rec.iterations {
         let r = &it.report;
         let _ = writeln!(
             s,
-            "{:.3},{},{},{},{},{:.1},{},{},{},{},{},{}",
+            "{:.3},{},{},{},{},{},{},{},{},{},{},{}",
             r.t,
             r.mode.as_str(),
             r.qp_status.as_str(),
             r.backend,
             r.qp_iterations,
-            r.solve_us,
+            if timing { format!("{:.1}", r.solve_us) } else { String::new() },
             r.fallback.map(|f| f.describe()).unwrap_or_default(),
             r.safe_mode,
             r.remaining,
@@ -61,10 +62,22 @@ pub fn write_iterations(rec: &RunRecord) -> String {
     s
 }
 
+/// What `simulate` shows and writes besides the run itself.
+#[derive(Debug, Clone, Copy)]
+pub struct SimulateOptions {
+    /// A progress bar on the terminal.
+    pub progress: bool,
+    /// The dynamic filter online on every NMPC iteration (`joints.csv`, `filter_zmp.csv`, `filter.png`/`.svg`).
+    pub filter: bool,
+    /// Wall-clock solve times in `iterations.csv` and `summary.json`; without them two runs of a
+    /// scenario write byte-identical files.
+    pub timing: bool,
+}
+
 /// Runs `scenario` and writes `trajectory.csv`, `steps.csv`, `iterations.csv`, `summary.json`,
-/// `plot.png` and `plot.svg` into `out`; with `filter`, the dynamic filter runs online on every
-/// NMPC iteration and the run also writes its `joints.csv`, `filter_zmp.csv` and `filter.png`/`.svg`.
-pub fn simulate(settings: &WpgSettings, scenario: &Scenario, out: &Path, progress: bool, filter: bool) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
+/// `plot.png` and `plot.svg` into `out`, and what `options` asks for.
+pub fn simulate(settings: &WpgSettings, scenario: &Scenario, out: &Path, options: SimulateOptions) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
+    let SimulateOptions { progress, filter, timing } = options;
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let total = (scenario.duration / settings.timing.sample_period).round() as u64;
     let bar = if progress { ProgressBar::new(total) } else { ProgressBar::hidden() };
@@ -88,8 +101,13 @@ pub fn simulate(settings: &WpgSettings, scenario: &Scenario, out: &Path, progres
     let summary = Summary::of(settings, scenario, &rec);
     std::fs::write(out.join("trajectory.csv"), write_trajectory(&rec))?;
     std::fs::write(out.join("steps.csv"), write_steps(&rec))?;
-    std::fs::write(out.join("iterations.csv"), write_iterations(&rec))?;
+    std::fs::write(out.join("iterations.csv"), write_iterations(&rec, timing))?;
     let mut summary = serde_json::to_value(&summary)?;
+    if !timing {
+        for key in ["solve_us_median", "solve_us_p99", "solve_us_max"] {
+            summary[key] = serde_json::Value::Null;
+        }
+    }
     if let Some(f) = filtered {
         super::filter::write_files(out, &f)?;
         super::filter::write_plot(out, &f)?;
