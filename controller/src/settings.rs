@@ -167,14 +167,15 @@ pub struct GainSettings {
     /// the paper; 0 turns it off): the cost trades velocity against CoP centring and jerk, which
     /// leaves a steady-state deficit (10 % when side-stepping at 0.1 m/s with the paper's gains).
     /// The robot-frame error of the mean velocity over the window is integrated into a bias added
-    /// to the command, while walking and only when the error is small (anti-windup: blocked by an
-    /// obstacle or pushed, it does not integrate), bounded to 20 % of the command + 1 cm/s.
+    /// to the command, while walking and only when the error is within 12 % + 5 mm/s (anti-windup:
+    /// blocked by an obstacle or pushed, it does not integrate), bounded to 20 % of the command +
+    /// 1 cm/s.
     pub velocity_integral: f64,
 }
 
 impl Default for GainSettings {
     fn default() -> Self {
-        Self { alpha: 2.5, beta: 1e3, gamma: 1e-5, unseen_step_weight: 1.0, step_nominal_weight: 0.0, velocity_tracking: VelocityTracking::MeanOverStep, velocity_window_steps: 2, velocity_integral: 1.0 }
+        Self { alpha: 2.5, beta: 1e3, gamma: 1e-5, unseen_step_weight: 1.0, step_nominal_weight: 0.0, velocity_tracking: VelocityTracking::MeanOverStep, velocity_window_steps: 2, velocity_integral: 0.5 }
     }
 }
 

@@ -180,6 +180,10 @@ const SOFT_PENALTY: f64 = 1e7;
 /// of walking, but ten times cheaper than relaxing the dynamics, whose slack, once the plan can
 /// no longer capture the CoM, grows by `e^(omega T)` every iteration (a fall).
 const MARGIN_PENALTY: f64 = 1e6;
+/// Velocity errors (relative to the command, + 5 mm/s) beyond which the bias is not integrated:
+/// the steady deficit it corrects is about 10 %; larger errors are transients (a push, an
+/// obstacle in the way) that an integrator would turn into an oscillation.
+const INTEGRATION_BAND: f64 = 0.12;
 /// Yaw rate command (rad/s) above which the velocity bias is not integrated.
 const MAX_INTEGRATED_YAW_RATE: f64 = 0.05;
 /// Recovered after this many consecutive successful solves in safe mode.
@@ -554,7 +558,7 @@ impl Wpg {
         let heading = first[2] + (last[2] - first[2]) / 2.0;
         let measured = rotate_to_local(heading, [(last[0] - first[0]) / span, (last[1] - first[1]) / span]);
         let e = [vx - measured[0], vy - measured[1]];
-        if e[0].hypot(e[1]) > 0.3 * speed + 0.02 {
+        if e[0].hypot(e[1]) > INTEGRATION_BAND * speed + 0.005 {
             return;
         }
         let period = self.settings.timing.sample_period;
