@@ -167,9 +167,9 @@ pub struct GainSettings {
     /// the paper; 0 turns it off): the cost trades velocity against CoP centring and jerk, which
     /// leaves a steady-state deficit (10 % when side-stepping at 0.1 m/s with the paper's gains).
     /// The robot-frame error of the mean velocity over the window is integrated into a bias added
-    /// to the command, while walking and only when the error is within 12 % + 5 mm/s (anti-windup:
-    /// blocked by an obstacle or pushed, it does not integrate), bounded to 20 % of the command +
-    /// 1 cm/s.
+    /// to the command, while walking, fading out between 12 % + 5 mm/s of error and twice that
+    /// (anti-windup: blocked by an obstacle or pushed, it does not integrate), bounded to 20 % of
+    /// the command + 1 cm/s.
     pub velocity_integral: f64,
 }
 

@@ -180,7 +180,8 @@ const SOFT_PENALTY: f64 = 1e7;
 /// of walking, but ten times cheaper than relaxing the dynamics, whose slack, once the plan can
 /// no longer capture the CoM, grows by `e^(omega T)` every iteration (a fall).
 const MARGIN_PENALTY: f64 = 1e6;
-/// Velocity errors (relative to the command, + 5 mm/s) beyond which the bias is not integrated:
+/// Velocity errors (relative to the command, + 5 mm/s) beyond which the bias integrates less, and
+/// not at all beyond twice as much:
 /// the steady deficit it corrects is about 10 %; larger errors are transients (a push, an
 /// obstacle in the way) that an integrator would turn into an oscillation.
 const INTEGRATION_BAND: f64 = 0.12;
@@ -558,11 +559,12 @@ impl Wpg {
         let heading = first[2] + (last[2] - first[2]) / 2.0;
         let measured = rotate_to_local(heading, [(last[0] - first[0]) / span, (last[1] - first[1]) / span]);
         let e = [vx - measured[0], vy - measured[1]];
-        if e[0].hypot(e[1]) > INTEGRATION_BAND * speed + 0.005 {
-            return;
-        }
-        let period = self.settings.timing.sample_period;
-        let b = [self.velocity_bias[0] + ki * period * e[0], self.velocity_bias[1] + ki * period * e[1]];
+        // Full gain within the band, fading to none at twice the band (continuous, so that two
+        // runs that differ by rounding do not take different branches).
+        let band = INTEGRATION_BAND * speed + 0.005;
+        let weight = (2.0 - e[0].hypot(e[1]) / band).clamp(0.0, 1.0);
+        let gain = ki * weight * self.settings.timing.sample_period;
+        let b = [self.velocity_bias[0] + gain * e[0], self.velocity_bias[1] + gain * e[1]];
         let (norm, bound) = (b[0].hypot(b[1]), 0.2 * speed + 0.01);
         let scale = if norm > bound { bound / norm } else { 1.0 };
         self.velocity_bias = [b[0] * scale, b[1] * scale];
