@@ -124,6 +124,7 @@ fn velocity_is_tracked_over_the_steady_part_of_each_command() {
             // Turning on the spot, the CoM circles the spot a few cm off centre (its robot-frame
             // velocity is not zero): what must not move is the spot, the mid-point of the feet.
             let speed = if cmd_speed == 0.0 { feet_midpoint_drift(rec, t0, t1) } else { m[0].hypot(m[1]) };
+            println!("{name}: command {:?}: speed {speed:.4} ({:+.1} %), yaw rate {:.4}", c.velocity, if cmd_speed > 0.0 { 100.0 * (speed / cmd_speed - 1.0) } else { 0.0 }, m[2]);
             assert!((speed - cmd_speed).abs() <= 0.05 * cmd_speed + 5e-3, "{name}: command {k} {:?}: mean speed {speed:.4} vs {cmd_speed}", c.velocity);
             assert!((m[2] - wz).abs() <= 0.05 * wz.abs() + 5e-3, "{name}: command {k} {:?}: mean yaw rate {:.4} vs {wz}", c.velocity, m[2]);
             segments += 1;
