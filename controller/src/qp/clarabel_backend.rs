@@ -6,7 +6,7 @@
 //! is an in-place data update of a fixed pattern (structural zeros kept, `presolve` and
 //! `input_sparse_dropzeros` off, as Clarabel's updates require).
 
-use super::{data_is_valid, QpProblem, QpSolution, QpSolver, QpStatus};
+use super::{data_is_valid, QpProblem, QpSizes, QpSolution, QpSolver, QpStatus};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
@@ -63,6 +63,15 @@ impl ClarabelSolver {
             .build()
             .expect("valid Clarabel settings");
         Self { settings, solver: None, dims: (0, 0), present: vec![], sides: vec![], p_vals: vec![], a_vals: vec![], q: vec![], b: vec![] }
+    }
+
+    /// Sizes of the current pattern (`None` before the first solve).
+    pub fn sizes(&self) -> Option<QpSizes> {
+        self.solver.as_ref()?;
+        let n = self.dims.0;
+        let (p_nnz, a_nnz) = (self.p_vals.len(), self.a_vals.len());
+        let rows = self.sides.len();
+        Some(QpSizes { variables: n, equality_rows: 0, inequality_rows: rows, p_nnz, a_nnz, kkt_nnz: p_nnz + a_nnz + rows })
     }
 
     /// Adds the sides `qp` needs to the pattern; true if the pattern changed.

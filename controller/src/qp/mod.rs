@@ -11,10 +11,12 @@
 //! a factorisation of `H` across iterations.
 
 mod clarabel_backend;
+mod clarabel_sparse;
 pub mod active_set;
 pub mod kkt;
 
 pub use clarabel_backend::ClarabelSolver;
+pub use clarabel_sparse::ClarabelSparseSolver;
 
 use nalgebra::{DMatrix, DVector};
 
@@ -77,6 +79,21 @@ impl QpProblem {
         }
         worst
     }
+}
+
+/// Size of the problem an interior-point backend factors, for reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct QpSizes {
+    pub variables: usize,
+    /// Equality rows (the dynamics of the sparse form).
+    pub equality_rows: usize,
+    /// Finite sides of rows and bounds (one nonnegative cone row each).
+    pub inequality_rows: usize,
+    /// Stored entries of the upper triangle of `P` and of `A`.
+    pub p_nnz: usize,
+    pub a_nnz: usize,
+    /// Stored entries of the upper triangle of the KKT matrix `[P, A'; A, -W]`, diagonals included.
+    pub kkt_nnz: usize,
 }
 
 /// The outcome of a solve. Only `Solved` may be applied.

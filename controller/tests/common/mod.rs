@@ -3,6 +3,8 @@
 //! formulation's rows).
 #![allow(dead_code)]
 
+pub mod recorded;
+
 use footfall::scenario::{run, RunRecord, Scenario};
 use footfall::settings::WpgSettings;
 use footfall::wpg::{OutputSample, SupportLabel};
