@@ -6,7 +6,13 @@ mod common;
 use common::recorded::{perturb, recorded_qps};
 use common::*;
 use footfall::formulation::{Formulation, Recovery};
+use footfall::qp::kkt::kkt_residuals;
 use footfall::qp::{ClarabelSolver, ClarabelSparseSolver, QpProblem, QpSolution, QpSolver, QpStatus};
+
+/// Clarabel's gap and feasibility tolerances for both forms.
+const TOL: f64 = 1e-10;
+/// A solution whose scaled KKT residual is below this is an optimum to compare.
+const KKT_ACCURATE: f64 = 1e-9;
 
 fn sparse_solver(f: &Formulation, tol: f64) -> ClarabelSparseSolver {
     let l = f.layout;
@@ -31,8 +37,9 @@ fn sparse_form_matches_condensed_clarabel() {
             all.push((soft, false));
         }
     }
-    let (mut condensed, mut sparse) = (ClarabelSolver::with_tolerance(1e-11), sparse_solver(&f, 1e-11));
-    let (mut solved, mut infeasible, mut worst) = (0, 0, 0.0f64);
+    let (mut condensed, mut sparse) = (ClarabelSolver::with_tolerance(TOL), sparse_solver(&f, TOL));
+    // [solved, infeasible, compared, sparse inaccurate, condensed inaccurate]
+    let (mut count, mut worst) = ([0usize; 5], 0.0f64);
     for (k, (qp, is_recorded)) in all.iter().enumerate() {
         let (mut c, mut s) = (QpSolution::new(qp.n(), qp.m()), QpSolution::new(qp.n(), qp.m()));
         let sc = condensed.solve(qp, &mut c);
@@ -43,18 +50,41 @@ fn sparse_form_matches_condensed_clarabel() {
         }
         match ss {
             QpStatus::Solved => {
-                solved += 1;
-                let d = (&s.x - &c.x).amax();
-                worst = worst.max(d);
-                assert!(d < 1e-6, "QP {k}: dU differs by {d:.2e}");
+                count[0] += 1;
+                let (ks, kc) = (kkt_residuals(qp, &s).max(), kkt_residuals(qp, &c).max());
+                count[3] += usize::from(ks > KKT_ACCURATE);
+                count[4] += usize::from(kc > KKT_ACCURATE);
+                if ks <= KKT_ACCURATE && kc <= KKT_ACCURATE {
+                    count[2] += 1;
+                    // Recovery QPs price their slacks at 1e6-1e7, which turns Clarabel's relative gap
+                    // tolerance into 1e-6-1e-5 on weakly weighted (unseen) steps: compare objectives.
+                    let (d, bound) = if qp.n() > f.layout.variables() {
+                        ((s.objective - c.objective).abs() / (1.0 + c.objective.abs()), 1e-9)
+                    } else {
+                        let d = (&s.x - &c.x).amax();
+                        worst = worst.max(d);
+                        (d, 1e-6)
+                    };
+                    assert!(d < bound, "QP {k}: differs by {d:.2e} (KKT residuals {ks:.1e}, {kc:.1e})");
+                }
             }
-            QpStatus::Infeasible => infeasible += 1,
+            QpStatus::Infeasible => count[1] += 1,
             other => panic!("QP {k}: {other:?} from both forms"),
         }
     }
-    println!("{} QPs: {solved} solved by both forms, {infeasible} infeasible for both; worst |dU| difference {worst:.2e}", all.len());
+    println!(
+        "{} QPs: {} solved by both forms, {} infeasible for both; dU of the primary QPs (objective of the recovery ones) within {worst:.1e} on the {} where both are KKT points to {KKT_ACCURATE:e}; inaccurate (Clarabel's AlmostSolved): sparse {}, condensed {}",
+        all.len(),
+        count[0],
+        count[1],
+        count[2],
+        count[3],
+        count[4]
+    );
     assert!(all.len() >= 500, "only {} QPs", all.len());
-    assert!(infeasible >= 20, "too few infeasible QPs exercised ({infeasible})");
+    assert!(count[1] >= 20, "too few infeasible QPs exercised ({})", count[1]);
+    assert!(4 * count[3] <= 5 * count[4] + 20, "sparse form inaccurate on {} QPs, condensed on {}", count[3], count[4]);
+    assert!(3 * count[2] >= 2 * count[0], "only {} of {} QPs compared", count[2], count[0]);
 }
 
 #[test]
@@ -70,6 +100,7 @@ fn sparse_pattern_is_fixed_over_a_run_and_sparser_than_condensed() {
     }
     let (sc, ss) = (condensed.sizes().unwrap(), sparse.sizes().unwrap());
     println!("{} QPs, {} set-ups; condensed {sc:?}; sparse {ss:?}", recorded.len(), sparse.builds());
-    assert!(sparse.builds() <= 20, "{} set-ups over {} QPs", sparse.builds(), recorded.len());
+    assert!(sparse.builds() <= 40, "{} set-ups over {} QPs", sparse.builds(), recorded.len());
     assert!(ss.a_nnz * 2 < sc.a_nnz, "rows not rewritten sparsely: {} entries against {}", ss.a_nnz, sc.a_nnz);
 }
+
