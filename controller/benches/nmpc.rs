@@ -2,9 +2,11 @@
 //! experiments A and B, for each QP backend in the same run.
 //!
 //! `cargo bench -p controller --bench nmpc`. Criterion gives the median of batch means; the
-//! per-iteration median and p99 over whole runs are printed too.
+//! per-iteration median and p99 over whole runs are printed too, and the size of the problem each
+//! interior-point form factors (the condensed QP, and the sparse form with the states as variables).
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use footfall::qp::{ClarabelSolver, ClarabelSparseSolver, QpSolution, QpSolver};
 use footfall::scenario::{percentile, Scenario};
 use footfall::settings::{Backend, WpgSettings};
 use footfall::wpg::{InitialState, Wpg};
@@ -51,12 +53,34 @@ impl Walker {
     }
 }
 
+/// Sizes of both interior-point forms after the QPs of a whole run (their patterns only grow).
+fn print_sizes(settings: &WpgSettings, sc: &Scenario, f: &footfall::formulation::Formulation) {
+    let mut qps = Vec::new();
+    footfall::scenario::run(settings, sc, |w, _| qps.push(w.last_qp().clone())).unwrap();
+    let l = f.layout;
+    let mut condensed = ClarabelSolver::new();
+    let mut sparse = ClarabelSparseSolver::new(l.n, settings.timing.sample_period, [l.jerk_x(0), l.jerk_y(0)]);
+    for qp in &qps {
+        let mut out = QpSolution::new(qp.n(), qp.m());
+        condensed.solve(qp, &mut out);
+        sparse.solve(qp, &mut out);
+    }
+    for (name, s) in [("clarabel", condensed.sizes()), ("clarabel_sparse", sparse.sizes())] {
+        let s = s.unwrap();
+        println!(
+            "{name} ({}): {} variables, {} equality rows, {} inequality sides, nnz P {} A {}, KKT upper triangle {}",
+            sc.name, s.variables, s.equality_rows, s.inequality_rows, s.p_nnz, s.a_nnz, s.kkt_nnz
+        );
+    }
+}
+
 fn bench(c: &mut Criterion) {
     let base = WpgSettings::from_toml_str(&load("config/hrp2.toml")).unwrap();
     let scenarios = ["experiment_a", "experiment_b"].map(|n| Scenario::from_toml_str(&load(&format!("config/scenarios/{n}.toml"))).unwrap());
     let f = footfall::formulation::Formulation::new(&base);
     println!("QP: {} variables, {} rows (condensed: jerks, step positions and yaws)", f.layout.variables(), f.rows.total);
-    for backend in [Backend::ActiveSet, Backend::Clarabel] {
+    print_sizes(&base, &scenarios[0], &f);
+    for backend in [Backend::ActiveSet, Backend::Clarabel, Backend::ClarabelSparse] {
         let mut settings = base.clone();
         settings.solver.backend = backend;
         let name = format!("{backend:?}").to_lowercase();
@@ -77,7 +101,7 @@ fn bench(c: &mut Criterion) {
             times.iter().copied().fold(0.0, f64::max)
         );
         let mut group = c.benchmark_group(format!("nmpc_iteration/{name}"));
-        if backend == Backend::Clarabel {
+        if backend != Backend::ActiveSet {
             group.sample_size(10);
         }
         for sc in &scenarios {

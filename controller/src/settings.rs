@@ -228,6 +228,8 @@ impl Default for SwingSettings {
 pub enum Backend {
     Clarabel,
     ActiveSet,
+    /// Clarabel on the states-as-variables form (sparse KKT), see `qp::ClarabelSparseSolver`.
+    ClarabelSparse,
 }
 
 /// The real-time iteration and its fallbacks.

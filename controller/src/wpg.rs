@@ -4,7 +4,7 @@
 use crate::formulation::{Formulation, IterationData, Layout, Obstacle, Recovery};
 use crate::geometry::{rotate_to_local, Pose2, Side};
 use crate::lipm::{self, AxisState};
-use crate::qp::{active_set::ActiveSetSolver, ClarabelSolver, QpProblem, QpSolution, QpSolver, QpStatus};
+use crate::qp::{active_set::ActiveSetSolver, ClarabelSolver, ClarabelSparseSolver, QpProblem, QpSolution, QpSolver, QpStatus};
 use crate::schedule::{Schedule, Support};
 use crate::settings::{Backend, WpgSettings};
 use crate::swing::{swing_height, Quintic};
@@ -252,12 +252,15 @@ impl Wpg {
         let solution = QpSolution::new(qp.n(), qp.m());
         let soft_qp = formulation.new_recovery_qp();
         let soft_solution = QpSolution::new(soft_qp.n(), soft_qp.m());
+        let sparse = || Box::new(ClarabelSparseSolver::new(layout.n, settings.timing.sample_period, [layout.jerk_x(0), layout.jerk_y(0)]));
         let (primary, secondary): (Box<dyn QpSolver>, Option<Box<dyn QpSolver>>) = match settings.solver.backend {
             Backend::Clarabel => (Box::new(ClarabelSolver::new()), None),
+            Backend::ClarabelSparse => (sparse(), None),
             Backend::ActiveSet => (Box::new(ActiveSetSolver::default()), Some(Box::new(ClarabelSolver::new()))),
         };
         let soft_solver: Box<dyn QpSolver> = match settings.solver.backend {
             Backend::Clarabel => Box::new(ClarabelSolver::new()),
+            Backend::ClarabelSparse => sparse(),
             Backend::ActiveSet => Box::new(ActiveSetSolver::default()),
         };
         let n = settings.timing.horizon;
