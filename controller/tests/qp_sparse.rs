@@ -8,6 +8,8 @@ use common::*;
 use footfall::formulation::{Formulation, Recovery};
 use footfall::qp::kkt::kkt_residuals;
 use footfall::qp::{ClarabelSolver, ClarabelSparseSolver, QpProblem, QpSolution, QpSolver, QpStatus};
+use footfall::scenario::run_with;
+use footfall::wpg::{InitialState, Wpg};
 
 /// Clarabel's gap and feasibility tolerances for both forms.
 const TOL: f64 = 1e-10;
@@ -104,3 +106,26 @@ fn sparse_pattern_is_fixed_over_a_run_and_sparser_than_condensed() {
     assert!(ss.a_nnz * 2 < sc.a_nnz, "rows not rewritten sparsely: {} entries against {}", ss.a_nnz, sc.a_nnz);
 }
 
+
+#[test]
+fn experiments_walk_the_same_with_the_sparse_form() {
+    let s = settings();
+    let f = Formulation::new(&s);
+    for name in ["experiment_a", "experiment_b"] {
+        let sc = scenario(name);
+        let init = InitialState::standing(sc.initial.x, sc.initial.y, sc.initial.yaw, s.robot.feet_distance);
+        let wpg = Wpg::with_solver(s.clone(), init, || Box::new(sparse_solver(&f, 1e-11))).unwrap();
+        let sparse = run_with(wpg, &sc, |_, _| {}).unwrap();
+        assert!(sparse.iterations.iter().all(|i| i.report.backend == "clarabel_sparse"));
+        let active = shipped_run(name);
+        let mut worst: f64 = 0.0;
+        for (a, b) in active.samples.iter().zip(&sparse.samples) {
+            for (x, y) in a.com.iter().chain(&a.cop).chain(&a.left).chain(&a.right).zip(b.com.iter().chain(&b.cop).chain(&b.left).chain(&b.right)) {
+                worst = worst.max((x - y).abs());
+            }
+        }
+        println!("{name}: largest difference between the active-set and sparse Clarabel runs {worst:.2e} m");
+        assert_eq!(active.samples.len(), sparse.samples.len());
+        assert!(worst < 1e-6, "{name}: runs differ by {worst:.2e} m");
+    }
+}
