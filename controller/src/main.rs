@@ -19,6 +19,7 @@ struct Cli {
 #[derive(Clone, Copy, ValueEnum)]
 enum BackendArg {
     Clarabel,
+    ClarabelSparse,
     ActiveSet,
 }
 
@@ -26,6 +27,7 @@ impl From<BackendArg> for Backend {
     fn from(b: BackendArg) -> Self {
         match b {
             BackendArg::Clarabel => Backend::Clarabel,
+            BackendArg::ClarabelSparse => Backend::ClarabelSparse,
             BackendArg::ActiveSet => Backend::ActiveSet,
         }
     }
