@@ -65,7 +65,10 @@ fn sparse_form_matches_condensed_clarabel() {
                     } else {
                         let d = (&s.x - &c.x).amax();
                         worst = worst.max(d);
-                        (d, 1e-6)
+                        // Two points that are KKT to r are within about 2 r / lambda_min(H) of the
+                        // optimum: where the Hessian is weak (unseen steps) 1e-6 is too tight.
+                        let lambda_min = qp.h.clone().symmetric_eigenvalues().min();
+                        (d, 1e-6f64.max(10.0 * (ks + kc) / lambda_min))
                     };
                     assert!(d < bound, "QP {k}: differs by {d:.2e} (KKT residuals {ks:.1e}, {kc:.1e})");
                 }
