@@ -105,7 +105,7 @@ impl IterationData {
 
     /// Side of previewed step `j`.
     pub fn step_side(&self, j: usize) -> Side {
-        if j % 2 == 0 {
+        if j.is_multiple_of(2) {
             self.support_side.other()
         } else {
             self.support_side

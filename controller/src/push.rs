@@ -286,7 +286,7 @@ pub fn trial(settings: &WpgSettings, situation: Situation, force: [f64; 2], onse
             }
         }
         if let Some(st) = report.landed {
-            let poly = if st.side == Side::Right { reach.clone() } else { reach.mirrored() };
+            let poly = if st.side == Side::Right { reach } else { reach.mirrored() };
             let v = poly
                 .signed_violation(st.from.to_local([st.pose.x, st.pose.y]))
                 .max((st.pose.yaw - st.from.yaw).abs() - settings.reachability.theta_max);

@@ -334,7 +334,7 @@ impl Summary {
         s.max_reach_violation = f64::NEG_INFINITY;
         s.max_yaw_violation = f64::NEG_INFINITY;
         for st in &rec.steps {
-            let poly = if st.side == Side::Right { reach.clone() } else { reach.mirrored() };
+            let poly = if st.side == Side::Right { reach } else { reach.mirrored() };
             s.max_reach_violation = s.max_reach_violation.max(poly.signed_violation(st.from.to_local([st.pose.x, st.pose.y])));
             s.max_yaw_violation = s.max_yaw_violation.max((st.pose.yaw - st.from.yaw).abs() - settings.reachability.theta_max);
         }

@@ -352,7 +352,7 @@ impl WpgSettings {
         if t.samples_per_step < 2 {
             return Err(invalid("timing.samples_per_step", "must be at least 2"));
         }
-        if t.horizon < t.samples_per_step || t.horizon % t.samples_per_step != 0 {
+        if t.horizon < t.samples_per_step || !t.horizon.is_multiple_of(t.samples_per_step) {
             return Err(invalid("timing.horizon", "must be a positive multiple of timing.samples_per_step"));
         }
         if t.horizon > 64 || t.previewed_steps() > 8 {

@@ -23,7 +23,7 @@ fn random_case(f: &Formulation, rng: &mut Rng, k: usize) -> (IterationData, DVec
     let schedule = Schedule { horizon: n, samples_per_step: sps, previewed_steps: f.layout.nf, double_support, remaining, start };
     let yaw = rng.uniform(-3.0, 3.0);
     let support = Pose2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), yaw);
-    let side = if k % 2 == 0 { Side::Left } else { Side::Right };
+    let side = if k.is_multiple_of(2) { Side::Left } else { Side::Right };
     let o = support.to_world([rng.uniform(-0.1, 0.1), -side.sign() * 0.2]);
     let other = Pose2::new(o[0], o[1], yaw + rng.uniform(-0.1, 0.1));
     let data = IterationData {
@@ -37,7 +37,7 @@ fn random_case(f: &Formulation, rng: &mut Rng, k: usize) -> (IterationData, DVec
         command: [0.1, 0.0, 0.1],
         past_com: vec![[support.x, support.y]; s.velocity_window()],
         obstacles: (0..3).map(|_| Obstacle { x: support.x + rng.uniform(-2.0, 2.0), y: support.y + rng.uniform(-2.0, 2.0), radius: rng.uniform(0.05, 0.3) }).collect(),
-        pin_first_step: k % 7 == 0,
+        pin_first_step: k.is_multiple_of(7),
     };
     let l = f.layout;
     let mut u = DVector::zeros(l.variables());

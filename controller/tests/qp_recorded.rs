@@ -83,8 +83,8 @@ fn active_set_agrees_with_clarabel_on_recorded_and_perturbed_qps() {
 fn whole_runs_match_between_backends() {
     let s = settings();
     for name in ["forward", "experiment_a", "experiment_b", "turn_on_spot"] {
-        let sc = scenario(&name);
-        let active = shipped_run(&name);
+        let sc = scenario(name);
+        let active = shipped_run(name);
         let init = InitialState::standing(sc.initial.x, sc.initial.y, sc.initial.yaw, s.robot.feet_distance);
         let wpg = Wpg::with_solver(s.clone(), init, || Box::new(ClarabelSolver::with_tolerance(1e-11))).unwrap();
         let clarabel = run_with(wpg, &sc, |_, _| {}).unwrap();

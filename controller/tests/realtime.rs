@@ -43,7 +43,7 @@ fn nmpc_iterations_do_not_allocate() {
     let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
     w.set_obstacles(&[Obstacle { x: 1.5, y: 0.0, radius: 0.23 }]).unwrap();
     let forces = vec![[0.0; 2]; s.timing.substeps()];
-    let mut run = |w: &mut Wpg, cmd: [f64; 3], n: usize, counted: bool| {
+    let run = |w: &mut Wpg, cmd: [f64; 3], n: usize, counted: bool| {
         w.set_command(cmd).unwrap();
         COUNTING.store(counted, Ordering::SeqCst);
         for _ in 0..n {

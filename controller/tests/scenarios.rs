@@ -30,7 +30,7 @@ fn landed_steps_are_reachable_and_turn_at_most_theta_max() {
             let (sn, c) = st.from.yaw.sin_cos();
             let (dx, dy) = (st.pose.x - st.from.x, st.pose.y - st.from.y);
             let local = [c * dx + sn * dy, -sn * dx + c * dy];
-            let poly = if st.side == Side::Right { left_support.clone() } else { left_support.mirrored() };
+            let poly = if st.side == Side::Right { left_support } else { left_support.mirrored() };
             let v = poly.signed_violation(local);
             assert!(v <= 1e-6, "{name}: step at t = {:.2} lands {v:.2e} m outside the reachable polygon ({local:?})", st.t);
             let dyaw = (st.pose.yaw - st.from.yaw).abs();

@@ -104,7 +104,7 @@ fn soak(minutes: f64, seed: u64) -> Tally {
         if now >= next_command {
             // One command in ten is zero (the robot stops, then starts again).
             let lim = &s.limits;
-            let cmd = if rng.next_u64() % 10 == 0 {
+            let cmd = if rng.next_u64().is_multiple_of(10) {
                 [0.0; 3]
             } else {
                 [rng.uniform(-lim.vx_max, lim.vx_max), rng.uniform(-lim.vy_max, lim.vy_max), rng.uniform(-lim.wz_max, lim.wz_max)]
@@ -179,7 +179,7 @@ fn soak(minutes: f64, seed: u64) -> Tally {
         }
         if let Some(st) = report.landed {
             t.steps += 1;
-            let poly = if st.side == Side::Right { reach.clone() } else { reach.mirrored() };
+            let poly = if st.side == Side::Right { reach } else { reach.mirrored() };
             let v = poly.signed_violation(st.from.to_local([st.pose.x, st.pose.y]));
             t.worst_reach = t.worst_reach.max(v);
             assert!(v <= 1e-3, "step {st:?} lands {v:.2e} m outside the reachable polygon; last iterations:\n{}", history());
@@ -285,7 +285,7 @@ fn a_command_in_the_first_stopping_iteration_keeps_the_constraints() {
             assert!(v <= 1e-6, "CoP {v:.3e} m outside at t = {:.2}", o.t);
         }
         if let Some(st) = r.landed {
-            let poly = if st.side == Side::Right { reach.clone() } else { reach.mirrored() };
+            let poly = if st.side == Side::Right { reach } else { reach.mirrored() };
             let v = poly.signed_violation(st.from.to_local([st.pose.x, st.pose.y]));
             assert!(v <= 1e-3, "step at t = {:.2} lands {v:.3} m outside the reachable polygon after {soft} soft recoveries", st.t);
         }

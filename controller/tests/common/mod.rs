@@ -41,7 +41,7 @@ pub fn scenario_names() -> Vec<String> {
 /// The run of a shipped scenario with the shipped settings, computed once per test binary.
 pub fn shipped_run(name: &str) -> &'static RunRecord {
     static RUNS: OnceLock<Mutex<HashMap<String, &'static OnceLock<RunRecord>>>> = OnceLock::new();
-    let cell: &'static OnceLock<RunRecord> = *RUNS.get_or_init(Default::default).lock().unwrap().entry(name.to_string()).or_insert_with(|| Box::leak(Box::new(OnceLock::new())));
+    let cell: &'static OnceLock<RunRecord> = RUNS.get_or_init(Default::default).lock().unwrap().entry(name.to_string()).or_insert_with(|| Box::leak(Box::new(OnceLock::new())));
     cell.get_or_init(|| run(&settings(), &scenario(name), |_, _| {}).unwrap())
 }
 
