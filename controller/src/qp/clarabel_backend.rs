@@ -15,9 +15,35 @@ pub const INFINITE_BOUND: f64 = 1e6;
 
 /// One cone row: which constraint (`row < m` a general row, else the bound of `x[row - m]`) and side.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Side {
-    row: usize,
-    upper: bool,
+pub(super) struct Side {
+    pub(super) row: usize,
+    pub(super) upper: bool,
+}
+
+/// Marks in `present` the finite sides of `qp`'s rows (then of its variable bounds) and, if one
+/// is new, rebuilds `sides` from it; true if so. The pattern only grows.
+pub(super) fn grow_sides(qp: &QpProblem, present: &mut [(bool, bool)], sides: &mut Vec<Side>) -> bool {
+    let m = qp.m();
+    let mut changed = false;
+    for (r, p) in present.iter_mut().enumerate() {
+        let (lo, hi) = if r < m { (qp.lb[r], qp.ub[r]) } else { (qp.xlb[r - m], qp.xub[r - m]) };
+        changed |= finite(hi) && !p.0;
+        changed |= finite(lo) && !p.1;
+        p.0 |= finite(hi);
+        p.1 |= finite(lo);
+    }
+    if changed {
+        sides.clear();
+        for (row, p) in present.iter().enumerate() {
+            if p.0 {
+                sides.push(Side { row, upper: true });
+            }
+            if p.1 {
+                sides.push(Side { row, upper: false });
+            }
+        }
+    }
+    changed
 }
 
 pub struct ClarabelSolver {
@@ -83,31 +109,7 @@ impl ClarabelSolver {
             self.sides.clear();
             self.solver = None;
         }
-        let mut changed = false;
-        for r in 0..m + n {
-            let (lo, hi) = if r < m { (qp.lb[r], qp.ub[r]) } else { (qp.xlb[r - m], qp.xub[r - m]) };
-            let p = &mut self.present[r];
-            if finite(hi) && !p.0 {
-                p.0 = true;
-                changed = true;
-            }
-            if finite(lo) && !p.1 {
-                p.1 = true;
-                changed = true;
-            }
-        }
-        if changed {
-            self.sides.clear();
-            for (row, p) in self.present.iter().enumerate() {
-                if p.0 {
-                    self.sides.push(Side { row, upper: true });
-                }
-                if p.1 {
-                    self.sides.push(Side { row, upper: false });
-                }
-            }
-        }
-        changed
+        grow_sides(qp, &mut self.present, &mut self.sides)
     }
 
     /// Column-major values of the fixed patterns: `P` upper triangle dense; `A` dense over the
@@ -194,32 +196,40 @@ impl ClarabelSolver {
         s.solve();
         let sol = &s.solution;
         out.iterations = sol.iterations as usize;
-        let status = match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpStatus::Infeasible,
-            SolverStatus::MaxIterations | SolverStatus::MaxTime => QpStatus::IterationLimit,
-            _ => QpStatus::NumericalFailure,
-        };
-        if sol.x.len() != n || sol.x.iter().any(|v| !v.is_finite()) {
-            return if status == QpStatus::Solved { QpStatus::NumericalFailure } else { status };
-        }
-        out.x.copy_from_slice(&sol.x);
-        out.y.fill(0.0);
-        out.z.fill(0.0);
-        for (k, side) in self.sides.iter().enumerate() {
-            let v = if side.upper { sol.z[k] } else { -sol.z[k] };
-            if side.row < m {
-                out.y[side.row] += v;
-            } else {
-                out.z[side.row - m] += v;
-            }
-        }
-        out.objective = qp.objective(&out.x);
-        if status == QpStatus::Solved && qp.max_violation(&out.x) > 1e-6 {
-            return QpStatus::NumericalFailure;
-        }
-        status
+        unpack(qp, &self.sides, sol.status, &sol.x, &sol.z, out)
     }
+}
+
+/// Clarabel's answer in `out`: the status, `x` (its first `qp.n()` entries) and the multipliers
+/// of `sides` from `z` (the cone's last `sides.len()` entries), a `Solved` one checked against `qp`.
+pub(super) fn unpack(qp: &QpProblem, sides: &[Side], status: SolverStatus, x: &[f64], z: &[f64], out: &mut QpSolution) -> QpStatus {
+    let (n, m) = (qp.n(), qp.m());
+    let status = match status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpStatus::Infeasible,
+        SolverStatus::MaxIterations | SolverStatus::MaxTime => QpStatus::IterationLimit,
+        _ => QpStatus::NumericalFailure,
+    };
+    if x.len() < n || x[..n].iter().any(|v| !v.is_finite()) || z.len() < sides.len() {
+        return if status == QpStatus::Solved { QpStatus::NumericalFailure } else { status };
+    }
+    out.x.copy_from_slice(&x[..n]);
+    out.y.fill(0.0);
+    out.z.fill(0.0);
+    let z = &z[z.len() - sides.len()..];
+    for (side, &zk) in sides.iter().zip(z) {
+        let v = if side.upper { zk } else { -zk };
+        if side.row < m {
+            out.y[side.row] += v;
+        } else {
+            out.z[side.row - m] += v;
+        }
+    }
+    out.objective = qp.objective(&out.x);
+    if status == QpStatus::Solved && qp.max_violation(&out.x) > 1e-6 {
+        return QpStatus::NumericalFailure;
+    }
+    status
 }
 
 impl QpSolver for ClarabelSolver {

@@ -14,22 +14,15 @@
 //! Patterns only grow (sides as in [`super::ClarabelSolver`], nonzeros of the rewritten rows and of
 //! `H`), so after the first iterations each solve is an in-place update of a fixed pattern.
 
-use super::clarabel_backend::INFINITE_BOUND;
+use super::clarabel_backend::{grow_sides, unpack, Side, INFINITE_BOUND};
 use super::{data_is_valid, QpProblem, QpSolution, QpSolver, QpSizes, QpStatus};
 use crate::lipm::{integrate, AxisState};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
 /// A rewritten row must reproduce every jerk coefficient to this fraction of its largest.
 const FIT_TOLERANCE: f64 = 1e-10;
-
-/// One cone row: which constraint (`row < m` a general row, else the bound of `x[row - m]`) and side.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Side {
-    row: usize,
-    upper: bool,
-}
 
 pub struct ClarabelSparseSolver {
     settings: DefaultSettings<f64>,
@@ -215,30 +208,7 @@ impl ClarabelSparseSolver {
                 }
             }
         }
-        let mut sides_changed = false;
-        for r in 0..m + nu {
-            let (lo, hi) = if r < m { (qp.lb[r], qp.ub[r]) } else { (qp.xlb[r - m], qp.xub[r - m]) };
-            let p = &mut self.present[r];
-            if finite(hi) && !p.0 {
-                p.0 = true;
-                sides_changed = true;
-            }
-            if finite(lo) && !p.1 {
-                p.1 = true;
-                sides_changed = true;
-            }
-        }
-        if sides_changed {
-            self.sides.clear();
-            for (row, p) in self.present.iter().enumerate() {
-                if p.0 {
-                    self.sides.push(Side { row, upper: true });
-                }
-                if p.1 {
-                    self.sides.push(Side { row, upper: false });
-                }
-            }
-        }
+        let sides_changed = grow_sides(qp, &mut self.present, &mut self.sides);
         changed || sides_changed
     }
 
@@ -348,7 +318,6 @@ impl ClarabelSparseSolver {
     }
 
     fn solve_inner(&mut self, qp: &QpProblem, out: &mut QpSolution) -> QpStatus {
-        let (n, m) = (qp.n(), qp.m());
         if self.grow_pattern(qp) {
             self.solver = self.build(qp);
         } else {
@@ -359,38 +328,13 @@ impl ClarabelSparseSolver {
                 self.solver = self.build(qp);
             }
         }
-        let ne = self.dynamics_rows();
         let Some(s) = self.solver.as_mut() else {
             return QpStatus::NumericalFailure;
         };
         s.solve();
         let sol = &s.solution;
         out.iterations = sol.iterations as usize;
-        let status = match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpStatus::Infeasible,
-            SolverStatus::MaxIterations | SolverStatus::MaxTime => QpStatus::IterationLimit,
-            _ => QpStatus::NumericalFailure,
-        };
-        if sol.x.len() < n || sol.x[..n].iter().any(|v| !v.is_finite()) {
-            return if status == QpStatus::Solved { QpStatus::NumericalFailure } else { status };
-        }
-        out.x.copy_from_slice(&sol.x[..n]);
-        out.y.fill(0.0);
-        out.z.fill(0.0);
-        for (k, side) in self.sides.iter().enumerate() {
-            let v = if side.upper { sol.z[ne + k] } else { -sol.z[ne + k] };
-            if side.row < m {
-                out.y[side.row] += v;
-            } else {
-                out.z[side.row - m] += v;
-            }
-        }
-        out.objective = qp.objective(&out.x);
-        if status == QpStatus::Solved && qp.max_violation(&out.x) > 1e-6 {
-            return QpStatus::NumericalFailure;
-        }
-        status
+        unpack(qp, &self.sides, sol.status, &sol.x, &sol.z, out)
     }
 }
 
