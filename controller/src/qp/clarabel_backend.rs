@@ -20,6 +20,20 @@ pub(super) struct Side {
     pub(super) upper: bool,
 }
 
+impl Side {
+    /// Its right-hand side in `a' x <= b` form: `ub`, or `-lb` for a lower side (1, a placeholder,
+    /// if that side is infinite in this QP).
+    pub(super) fn rhs(&self, qp: &QpProblem) -> f64 {
+        let m = qp.m();
+        let (lo, hi) = if self.row < m { (qp.lb[self.row], qp.ub[self.row]) } else { (qp.xlb[self.row - m], qp.xub[self.row - m]) };
+        match (self.upper, finite(hi), finite(lo)) {
+            (true, true, _) => hi,
+            (false, _, true) => -lo,
+            _ => 1.0,
+        }
+    }
+}
+
 /// Marks in `present` the finite sides of `qp`'s rows (then of its variable bounds) and, if one
 /// is new, rebuilds `sides` from it; true if so. The pattern only grows.
 pub(super) fn grow_sides(qp: &QpProblem, present: &mut [(bool, bool)], sides: &mut Vec<Side>) -> bool {
@@ -138,14 +152,7 @@ impl ClarabelSolver {
         self.q.clear();
         self.q.extend(qp.g.iter());
         self.b.clear();
-        for s in &self.sides {
-            let (lo, hi) = if s.row < m { (qp.lb[s.row], qp.ub[s.row]) } else { (qp.xlb[s.row - m], qp.xub[s.row - m]) };
-            self.b.push(match (s.upper, finite(hi), finite(lo)) {
-                (true, true, _) => hi,
-                (false, _, true) => -lo,
-                _ => 1.0,
-            });
-        }
+        self.b.extend(self.sides.iter().map(|s| s.rhs(qp)));
     }
 
     fn build(&mut self, n: usize, m: usize) -> Option<DefaultSolver<f64>> {

@@ -280,14 +280,7 @@ impl ClarabelSparseSolver {
         self.q.resize(nz, 0.0);
         self.b.clear();
         self.b.resize(ne, 0.0);
-        for s in &self.sides {
-            let (lo, hi) = if s.row < m { (qp.lb[s.row], qp.ub[s.row]) } else { (qp.xlb[s.row - m], qp.xub[s.row - m]) };
-            self.b.push(match (s.upper, finite(hi), finite(lo)) {
-                (true, true, _) => hi,
-                (false, _, true) => -lo,
-                _ => 1.0,
-            });
-        }
+        self.b.extend(self.sides.iter().map(|s| s.rhs(qp)));
         for j in 0..nu {
             for i in 0..=j {
                 if self.p_mask[(i, j)] {
