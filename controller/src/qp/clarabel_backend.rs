@@ -34,6 +34,22 @@ impl Side {
     }
 }
 
+/// Runs `inner` when `qp` is valid, `out` has its sizes and `ok` holds, and records the status in
+/// `out`; a panic inside Clarabel becomes `NumericalFailure` with `true` (rebuild the solver).
+pub(super) fn guarded_solve(qp: &QpProblem, out: &mut QpSolution, ok: bool, inner: impl FnOnce(&mut QpSolution) -> QpStatus) -> (QpStatus, bool) {
+    let sizes = out.x.len() == qp.n() && out.y.len() == qp.m() && out.z.len() == qp.n();
+    let (status, panicked) = if !ok || !sizes || !data_is_valid(qp) {
+        (QpStatus::NumericalFailure, false)
+    } else {
+        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| inner(&mut *out))) {
+            Ok(s) => (s, false),
+            Err(_) => (QpStatus::NumericalFailure, true),
+        }
+    };
+    out.status = status;
+    (status, panicked)
+}
+
 /// Marks in `present` the finite sides of `qp`'s rows (then of its variable bounds) and, if one
 /// is new, rebuilds `sides` from it; true if so. The pattern only grows.
 pub(super) fn grow_sides(qp: &QpProblem, present: &mut [(bool, bool)], sides: &mut Vec<Side>) -> bool {
@@ -245,18 +261,10 @@ impl QpSolver for ClarabelSolver {
     }
 
     fn solve(&mut self, qp: &QpProblem, out: &mut QpSolution) -> QpStatus {
-        let status = if !data_is_valid(qp) || out.x.len() != qp.n() || out.y.len() != qp.m() || out.z.len() != qp.n() {
-            QpStatus::NumericalFailure
-        } else {
-            match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.solve_inner(qp, out))) {
-                Ok(s) => s,
-                Err(_) => {
-                    self.solver = None;
-                    QpStatus::NumericalFailure
-                }
-            }
-        };
-        out.status = status;
+        let (status, panicked) = guarded_solve(qp, out, true, |out| self.solve_inner(qp, out));
+        if panicked {
+            self.solver = None;
+        }
         status
     }
 

@@ -14,8 +14,8 @@
 //! Patterns only grow (sides as in [`super::ClarabelSolver`], nonzeros of the rewritten rows and of
 //! `H`), so after the first iterations each solve is an in-place update of a fixed pattern.
 
-use super::clarabel_backend::{grow_sides, unpack, Side, INFINITE_BOUND};
-use super::{data_is_valid, QpProblem, QpSolution, QpSolver, QpSizes, QpStatus};
+use super::clarabel_backend::{grow_sides, guarded_solve, unpack, Side, INFINITE_BOUND};
+use super::{QpProblem, QpSolution, QpSolver, QpSizes, QpStatus};
 use crate::lipm::{integrate, AxisState};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
@@ -338,18 +338,10 @@ impl QpSolver for ClarabelSparseSolver {
 
     fn solve(&mut self, qp: &QpProblem, out: &mut QpSolution) -> QpStatus {
         let jerks_fit = self.jerk_start.iter().all(|&j0| j0 + self.horizon <= qp.n());
-        let status = if !jerks_fit || !data_is_valid(qp) || out.x.len() != qp.n() || out.y.len() != qp.m() || out.z.len() != qp.n() {
-            QpStatus::NumericalFailure
-        } else {
-            match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.solve_inner(qp, out))) {
-                Ok(s) => s,
-                Err(_) => {
-                    self.solver = None;
-                    QpStatus::NumericalFailure
-                }
-            }
-        };
-        out.status = status;
+        let (status, panicked) = guarded_solve(qp, out, jerks_fit, |out| self.solve_inner(qp, out));
+        if panicked {
+            self.solver = None;
+        }
         status
     }
 
