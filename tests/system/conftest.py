@@ -18,21 +18,26 @@ sys.path.insert(0, str(REPO / "scripts"))
 
 from footfall_client import Client, Controller, controller_binary  # noqa: E402
 
-_ports = itertools.count(17600 + (os.getpid() % 10) * 10)
+def port_range(first: int, last: int):
+    """A function that returns the next free TCP port in first..last on 127.0.0.1."""
+    ports = itertools.count(first)
+
+    def free_port() -> int:
+        for port in ports:
+            if port > last:
+                break
+            with socket.socket() as s:
+                try:
+                    s.bind(("127.0.0.1", port))
+                except OSError:
+                    continue
+                return port
+        raise RuntimeError(f"no free port left in {first}-{last}")
+
+    return free_port
 
 
-def free_port() -> int:
-    """A free TCP port in 17600-17699 on 127.0.0.1."""
-    for port in _ports:
-        if port > 17699:
-            break
-        with socket.socket() as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no free port left in 17600-17699")
+free_port = port_range(17600 + (os.getpid() % 10) * 10, 17699)
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -8,14 +8,13 @@ the controller, the recorder and the replayer connect to it.
 
 from __future__ import annotations
 
-import itertools
 import json
 import os
-import socket
 import time
 
 import pytest
 
+from conftest import port_range
 from footfall_client import Client, header
 from mm_procs import Procs, ensure_binaries, read_mcap, wait_until
 
@@ -35,20 +34,7 @@ MAP_B = {
     "polygons": [{"points": [[3.5, -0.6], [3.9, -0.6], [3.9, -0.2], [3.5, -0.2]]}],
 }
 
-_ports = itertools.count(17700 + (os.getpid() % 10) * 10)
-
-
-def free_port() -> int:
-    for port in _ports:
-        if port > 17799:
-            break
-        with socket.socket() as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no free port left in 17700-17799")
+free_port = port_range(17700 + (os.getpid() % 10) * 10, 17799)
 
 
 def zenoh_args(endpoint: str) -> list[str]:
