@@ -124,9 +124,6 @@ pub enum Recovery {
     RelaxAll,
 }
 
-/// Trust region of the recovery QP on each step yaw (rad).
-const RECOVERY_YAW_TRUST: f64 = 0.05;
-
 /// Rows for one point in the hull of both feet's CoP boxes (at most 8 edges).
 const TRANSFER_EDGES: usize = 8;
 /// Rows for the terminal capture point (a CoP box or the double-support quadrilateral).
@@ -681,14 +678,16 @@ impl Formulation {
             soft.xlb[v] = 0.0;
             soft.xub[v] = f64::INFINITY;
         }
-        // Trust region on the yaws (widened by what the yaw rows need at `U0`): with slacks priced
-        // far above the cost, the linearised rotation is otherwise exploited at full 2 theta_max.
+        // Trust region on the yaws, `theta_max` (the most one step may turn), widened by what the
+        // yaw rows need at `U0`: with slacks priced far above the cost, the linearised rotation is
+        // otherwise exploited at full 2 theta_max. Measured over 1-hour soaks (README), tighter
+        // and wider are both worse, wider much more so.
         let yaw_violation = |j: usize| {
             let r = self.rows.yaw + j;
             if j < self.layout.nf { qp.lb[r].max(-qp.ub[r]).max(0.0) } else { 0.0 }
         };
         for j in 0..self.layout.nf {
-            let radius = RECOVERY_YAW_TRUST + yaw_violation(j) + yaw_violation(j + 1);
+            let radius = self.settings.reachability.theta_max + yaw_violation(j) + yaw_violation(j + 1);
             let v = self.layout.step_yaw(j);
             soft.xlb[v] = soft.xlb[v].max(-radius);
             soft.xub[v] = soft.xub[v].min(radius);

@@ -82,7 +82,12 @@ fn random_obstacles(rng: &mut Rng, w: &Wpg) -> Vec<Obstacle> {
 /// Iterations kept for the failure messages.
 const HISTORY: usize = 60;
 
+/// The resident set size is the process's: soaks run one at a time so that one does not see
+/// another's memory.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn soak(minutes: f64, seed: u64) -> Tally {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let s = common::settings();
     let mut rng = Rng(seed);
     let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
@@ -235,6 +240,18 @@ fn obstacles_appearing_within_reach_of_a_fast_walk() {
     let t = soak(18.0, 2);
     eprintln!("soak 18 min, seed 2: {t:?}");
     assert!(t.soft_recoveries > 0, "the dead end of seed 2 was not reached");
+    assert_eq!(t.hard_fallbacks, 0);
+}
+
+/// Found by 60-minute soaks (seed 12, t = 233 s): walking backward and turning into two obstacles
+/// whose keep-out circles overlap around the feet, every iteration a recovery; with the recovery's
+/// yaw trust region at 0.05 rad the next steps could not turn enough to catch the CoM, which ran
+/// away. Fixed in formulation.rs: the trust region is `theta_max`.
+#[test]
+fn a_recovery_between_two_obstacles_turns_the_steps_enough_to_catch_the_com() {
+    let t = soak(4.5, 12);
+    eprintln!("soak 4.5 min, seed 12: {t:?}");
+    assert!(t.soft_recoveries > 0, "no recovery in seed 12");
     assert_eq!(t.hard_fallbacks, 0);
 }
 
