@@ -176,10 +176,12 @@ pub struct Counters {
 /// Penalty of the slack of the recovery QP (quadratic and linear), far above any multiplier of
 /// the hard problem so that the slack is zero whenever the hard rows are feasible.
 const SOFT_PENALTY: f64 = 1e7;
-/// Penalty of the recovery QP's slack on obstacle security margins: still above the multipliers
-/// of walking, but ten times cheaper than relaxing the dynamics, whose slack, once the plan can
-/// no longer capture the CoM, grows by `e^(omega T)` every iteration (a fall).
-const MARGIN_PENALTY: f64 = 1e6;
+/// Penalty of the recovery QP's slack on obstacle security margins, a thousand times cheaper than
+/// relaxing the dynamics, whose slack, once the plan can no longer capture the CoM, grows by
+/// `e^(omega T)` every iteration (a fall); the contact rows still keep the sole off the obstacle.
+/// Priced at 1e6, the recovery kept the margin to within 1-3 cm and let the CoM go: 22 falls in
+/// 560 one-hour soaks (seeds 1-560), against 4 at 1e4 (README).
+const MARGIN_PENALTY: f64 = 1e4;
 /// Velocity errors (relative to the command, + 5 mm/s) beyond which the bias integrates less, and
 /// not at all beyond twice as much:
 /// the steady deficit it corrects is about 10 %; larger errors are transients (a push, an

@@ -246,7 +246,8 @@ fn obstacles_appearing_within_reach_of_a_fast_walk() {
 /// Found by 60-minute soaks (seed 12, t = 233 s): walking backward and turning into two obstacles
 /// whose keep-out circles overlap around the feet, every iteration a recovery; with the recovery's
 /// yaw trust region at 0.05 rad the next steps could not turn enough to catch the CoM, which ran
-/// away. Fixed in formulation.rs: the trust region is `theta_max`.
+/// away. Fixed in formulation.rs (the trust region is `theta_max`) and wpg.rs (the recovery gives
+/// up security margin before balance).
 #[test]
 fn a_recovery_between_two_obstacles_turns_the_steps_enough_to_catch_the_com() {
     let t = soak(4.5, 12);
