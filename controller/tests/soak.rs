@@ -237,9 +237,14 @@ fn soak(minutes: f64, seed: u64) -> Tally {
 /// the recovery keeps the reachable polygon hard and relaxes obstacle margins before dynamics.
 #[test]
 fn obstacles_appearing_within_reach_of_a_fast_walk() {
-    let t = soak(18.0, 2);
-    eprintln!("soak 18 min, seed 2: {t:?}");
-    assert!(t.soft_recoveries > 0, "the dead end of seed 2 was not reached");
+    regression(18.0, 2);
+}
+
+/// A soak that once failed: it passes, reaches a recovery, and needs no hard fallback.
+fn regression(minutes: f64, seed: u64) {
+    let t = soak(minutes, seed);
+    eprintln!("soak {minutes} min, seed {seed}: {t:?}");
+    assert!(t.soft_recoveries > 0, "seed {seed} reached no recovery");
     assert_eq!(t.hard_fallbacks, 0);
 }
 
@@ -250,10 +255,7 @@ fn obstacles_appearing_within_reach_of_a_fast_walk() {
 /// up security margin before balance).
 #[test]
 fn a_recovery_between_two_obstacles_turns_the_steps_enough_to_catch_the_com() {
-    let t = soak(4.5, 12);
-    eprintln!("soak 4.5 min, seed 12: {t:?}");
-    assert!(t.soft_recoveries > 0, "no recovery in seed 12");
-    assert_eq!(t.hard_fallbacks, 0);
+    regression(4.5, 12);
 }
 
 #[test]
