@@ -176,12 +176,12 @@ pub struct Counters {
 /// Penalty of the slack of the recovery QP (quadratic and linear), far above any multiplier of
 /// the hard problem so that the slack is zero whenever the hard rows are feasible.
 const SOFT_PENALTY: f64 = 1e7;
-/// Penalty of the recovery QP's slack on obstacle security margins, a thousand times cheaper than
-/// relaxing the dynamics, whose slack, once the plan can no longer capture the CoM, grows by
+/// Penalty of the recovery QP's slack on obstacle security margins, ten thousand times cheaper
+/// than relaxing the dynamics, whose slack, once the plan can no longer catch the CoM, grows by
 /// `e^(omega T)` every iteration (a fall); the contact rows still keep the sole off the obstacle.
-/// Priced at 1e6, the recovery kept the margin to within 1-3 cm and let the CoM go: 22 falls in
-/// 560 one-hour soaks (seeds 1-560), against 4 at 1e4 (README).
-const MARGIN_PENALTY: f64 = 1e4;
+/// One-hour soaks, seeds 1-560: 22 falls at 1e6 (the recovery kept the margin to 1-3 cm and let
+/// the CoM go), 4 at 1e4, none at 1e3 (none at 1e2 either, seeds 1-200).
+const MARGIN_PENALTY: f64 = 1e3;
 /// Velocity errors (relative to the command, + 5 mm/s) beyond which the bias integrates less, and
 /// not at all beyond twice as much:
 /// the steady deficit it corrects is about 10 %; larger errors are transients (a push, an

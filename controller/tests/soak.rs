@@ -258,6 +258,14 @@ fn a_recovery_between_two_obstacles_turns_the_steps_enough_to_catch_the_com() {
     regression(4.5, 12);
 }
 
+/// Found by 60-minute soaks with the margin priced 1e4 (seed 444, t = 35.7 s): a support foot at
+/// the contact limit of one obstacle, the margin used up, and the recovery let the dynamics slack
+/// grow rather than use more margin for the next steps. Fixed in wpg.rs: the margin costs 1e3.
+#[test]
+fn a_recovery_at_the_contact_limit_gives_up_margin_before_balance() {
+    regression(1.0, 444);
+}
+
 #[test]
 fn soak_random_commands_and_obstacles() {
     let minutes = env_or("FOOTFALL_SOAK_MINUTES", 5.0);
