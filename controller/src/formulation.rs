@@ -680,8 +680,8 @@ impl Formulation {
         }
         // Trust region on the yaws, `theta_max` (the most one step may turn), widened by what the
         // yaw rows need at `U0`: with slacks priced far above the cost, the linearised rotation is
-        // otherwise exploited at full 2 theta_max. In 1-hour soaks, 0.05 rad to theta_max fell
-        // about as often (17 of 400 seeds each); wider fell far more often (0.2 rad: 36 of 160).
+        // otherwise exploited at full 2 theta_max. In 1-hour soaks (margin priced 1e6), 0.05 rad to
+        // theta_max fell about as often (17 of 400 seeds each); wider far more (0.2 rad: 36 of 160).
         let yaw_violation = |j: usize| {
             let r = self.rows.yaw + j;
             if j < self.layout.nf { qp.lb[r].max(-qp.ub[r]).max(0.0) } else { 0.0 }

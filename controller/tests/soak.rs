@@ -249,12 +249,11 @@ fn regression(minutes: f64, seed: u64) {
 }
 
 /// Found by 60-minute soaks (seed 12, t = 233 s): walking backward and turning into two obstacles
-/// whose keep-out circles overlap around the feet, every iteration a recovery; with the recovery's
-/// yaw trust region at 0.05 rad the next steps could not turn enough to catch the CoM, which ran
-/// away. Fixed in formulation.rs (the trust region is `theta_max`) and wpg.rs (the recovery gives
-/// up security margin before balance).
+/// whose keep-out circles overlap around the feet, every iteration a recovery, and the CoM ran
+/// away. Passes since the recovery's yaw trust region is `theta_max` instead of 0.05 rad
+/// (formulation.rs) and it gives up security margin before balance (wpg.rs).
 #[test]
-fn a_recovery_between_two_obstacles_turns_the_steps_enough_to_catch_the_com() {
+fn a_recovery_between_two_obstacles_catches_the_com() {
     regression(4.5, 12);
 }
 
