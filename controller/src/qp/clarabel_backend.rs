@@ -99,6 +99,23 @@ fn finite(v: f64) -> bool {
     v.is_finite() && v.abs() < INFINITE_BOUND
 }
 
+/// The settings both Clarabel backends use: no output, no presolve, the sparsity pattern kept
+/// (zeros included, so that it never changes), at most 400 iterations, gap and feasibility
+/// tolerances `tol`.
+pub(super) fn settings(tol: f64) -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .max_iter(400)
+        .tol_gap_abs(tol)
+        .tol_gap_rel(tol)
+        .tol_feas(tol)
+        .tol_ktratio(tol.min(1e-6))
+        .build()
+        .expect("valid Clarabel settings")
+}
+
 impl ClarabelSolver {
     /// Clarabel's default tolerances (duality gap 1e-8).
     pub fn new() -> Self {
@@ -107,17 +124,7 @@ impl ClarabelSolver {
 
     /// Gap and feasibility tolerances `tol` (e.g. 1e-12 for a reference solution in tests).
     pub fn with_tolerance(tol: f64) -> Self {
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .presolve_enable(false)
-            .input_sparse_dropzeros(false)
-            .max_iter(400)
-            .tol_gap_abs(tol)
-            .tol_gap_rel(tol)
-            .tol_feas(tol)
-            .tol_ktratio(tol.min(1e-6))
-            .build()
-            .expect("valid Clarabel settings");
+        let settings = settings(tol);
         Self { settings, solver: None, dims: (0, 0), present: vec![], sides: vec![], p_vals: vec![], a_vals: vec![], q: vec![], b: vec![] }
     }
 

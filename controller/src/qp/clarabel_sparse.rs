@@ -14,11 +14,11 @@
 //! Patterns only grow (sides as in [`super::ClarabelSolver`], nonzeros of the rewritten rows and of
 //! `H`), so after the first iterations each solve is an in-place update of a fixed pattern.
 
-use super::clarabel_backend::{grow_sides, guarded_solve, unpack, Side, INFINITE_BOUND};
+use super::clarabel_backend::{grow_sides, guarded_solve, settings, unpack, Side, INFINITE_BOUND};
 use super::{QpProblem, QpSolution, QpSolver, QpSizes, QpStatus};
 use crate::lipm::{integrate, AxisState};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT};
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
 /// A rewritten row must reproduce every jerk coefficient to this fraction of its largest.
@@ -65,17 +65,7 @@ impl ClarabelSparseSolver {
 
     /// As [`ClarabelSparseSolver::new`], with gap and feasibility tolerances `tol`.
     pub fn with_tolerance(horizon: usize, period: f64, jerk_start: [usize; 2], tol: f64) -> Self {
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .presolve_enable(false)
-            .input_sparse_dropzeros(false)
-            .max_iter(400)
-            .tol_gap_abs(tol)
-            .tol_gap_rel(tol)
-            .tol_feas(tol)
-            .tol_ktratio(tol.min(1e-6))
-            .build()
-            .expect("valid Clarabel settings");
+        let settings = settings(tol);
         let a_dyn = [0, 1, 2].map(|c| {
             let mut e = [0.0; 3];
             e[c] = 1.0;
