@@ -11,8 +11,8 @@ use std::time::{Duration, Instant};
 use criterion::{criterion_group, criterion_main, Criterion};
 use footfall::filter::{DynamicFilter, FilterOutput, FilterSettings};
 use footfall::multibody::hrp2;
-use footfall::multibody::walk::{straight_walk, WalkParams};
-use footfall::online_filter::OnlineFilter;
+use footfall::filter::walk::{straight_walk, WalkParams};
+use footfall::filter::online::OnlineFilter;
 use footfall::settings::WpgSettings;
 use footfall::wpg::{InitialState, Wpg};
 

@@ -7,7 +7,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use footfall::qp::{ClarabelSolver, ClarabelSparseSolver, QpSolution, QpSolver};
-use footfall::scenario::{percentile, Scenario};
+use footfall::experiments::{percentile, Scenario};
 use footfall::settings::{Backend, WpgSettings};
 use footfall::wpg::{InitialState, Wpg};
 use std::time::Instant;
@@ -54,9 +54,9 @@ impl Walker {
 }
 
 /// Sizes of both interior-point forms after the QPs of a whole run (their patterns only grow).
-fn print_sizes(settings: &WpgSettings, sc: &Scenario, f: &footfall::formulation::Formulation) {
+fn print_sizes(settings: &WpgSettings, sc: &Scenario, f: &footfall::nmpc::Problem) {
     let mut qps = Vec::new();
-    footfall::scenario::run(settings, sc, |w, _| qps.push(w.last_qp().clone())).unwrap();
+    footfall::experiments::run(settings, sc, |w, _| qps.push(w.last_qp().clone())).unwrap();
     let l = f.layout;
     let mut condensed = ClarabelSolver::new();
     let mut sparse = ClarabelSparseSolver::new(l.n, settings.timing.sample_period, [l.jerk_x(0), l.jerk_y(0)]);
@@ -77,7 +77,7 @@ fn print_sizes(settings: &WpgSettings, sc: &Scenario, f: &footfall::formulation:
 fn bench(c: &mut Criterion) {
     let base = WpgSettings::from_toml_str(&load("config/hrp2.toml")).unwrap();
     let scenarios = ["experiment_a", "experiment_b"].map(|n| Scenario::from_toml_str(&load(&format!("config/scenarios/{n}.toml"))).unwrap());
-    let f = footfall::formulation::Formulation::new(&base);
+    let f = footfall::nmpc::Problem::new(&base);
     println!("QP: {} variables, {} rows (condensed: jerks, step positions and yaws)", f.layout.variables(), f.rows.total);
     print_sizes(&base, &scenarios[0], &f);
     for backend in [Backend::ActiveSet, Backend::Clarabel, Backend::ClarabelSparse] {

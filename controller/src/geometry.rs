@@ -1,6 +1,7 @@
 //! Planar geometry: foot poses, the rotation of eq. 11, convex polygons as half-planes.
 
 use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
 
 /// A foot on the ground: ankle position and yaw in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -47,6 +48,24 @@ pub fn rotate_to_world(theta: f64, n: [f64; 2]) -> [f64; 2] {
 pub fn rotate_to_local_derivative(theta: f64, d: [f64; 2]) -> [f64; 2] {
     let (s, c) = theta.sin_cos();
     [-s * d[0] + c * d[1], -c * d[0] - s * d[1]]
+}
+
+/// `a` wrapped into `(-pi, pi]`.
+pub fn wrap_angle(a: f64) -> f64 {
+    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if w <= -PI {
+        w + 2.0 * PI
+    } else {
+        w
+    }
+}
+
+/// The mean of two angles along the shorter arc between them (exactly `a + (b - a) / 2` when
+/// they are less than half a turn apart, as the unwrapped yaws of two feet always are).
+pub fn mean_angle(a: f64, b: f64) -> f64 {
+    let d = b - a;
+    let d = if d.abs() <= PI { d } else { wrap_angle(d) };
+    a + d / 2.0
 }
 
 /// Which foot.

@@ -2,31 +2,25 @@
 //! Generator Based on Nonlinear Model Predictive Control" (RA-L 2017), as a plain library.
 //!
 //! The library does no I/O and reads no clock for its decisions (it only times its QP solves):
-//! the scenario runner and the controller node in `main.rs` are thin shells around it.
+//! the scenario runner and the controller node in `main.rs` are thin shells around it. Where
+//! each equation and concern lives: `docs/README.md`.
 //!
-//! - [`lipm`]: the template model and its preview matrices (eq. 1-3);
-//! - [`schedule`]: the support schedule over the preview (eq. 4);
-//! - [`formulation`]: cost, constraints and their Gauss-Newton linearisation (eq. 5-22);
+//! - [`nmpc`]: the template model, schedule, decision vector, cost, constraints, recovery QP;
 //! - [`qp`]: the QP interface and its backends;
-//! - [`wpg`]: the real-time iteration, starting and stopping, fallbacks and the 5 ms output;
-//! - [`period`]: the 5 ms samples of one NMPC period (CoM, CoP, swing foot);
-//! - [`plan_reference`]: the plan sampled over the next step, the dynamic filter's input;
-//! - [`scenario`]: scenarios (commands, obstacles, pushes) run offline;
-//! - [`multibody`], [`filter`]: the multi-body model and the dynamic filter (Sec. IV);
-//! - [`online_filter`]: the dynamic filter on every NMPC iteration (Fig. 3).
+//! - [`wpg`]: the real-time iteration on the gait state, fallbacks and the 5 ms output;
+//! - [`filter`]: the plan reference and the dynamic filter (Sec. IV), online;
+//! - [`multibody`]: the multi-body model from URDF, kinematics, IK, RNEA;
+//! - [`experiments`]: scenarios run offline and the push sweep;
+//! - [`input`], [`obstacles`], [`geometry`], [`settings`]: input checks, obstacle geometry,
+//!   poses and polygons, the validated configuration.
 
+pub mod experiments;
 pub mod filter;
-pub mod formulation;
 pub mod geometry;
-pub mod lipm;
-pub mod period;
-pub mod plan_reference;
+pub mod input;
 pub mod multibody;
-pub mod online_filter;
+pub mod nmpc;
+pub mod obstacles;
 pub mod qp;
-pub mod schedule;
 pub mod settings;
-pub mod swing;
 pub mod wpg;
-pub mod scenario;
-pub mod push;

@@ -3,7 +3,7 @@
 
 mod common;
 
-use footfall::formulation::Obstacle;
+use footfall::obstacles::Obstacle;
 use footfall::settings::{ConfigError, WpgSettings};
 use footfall::wpg::{FallbackReason, InitialState, InputError, Wpg};
 
@@ -56,7 +56,7 @@ fn an_obstacle_on_the_support_foot_is_refused_and_the_old_set_kept() {
     for o in bad {
         assert!(matches!(w.set_obstacles(&[o]), Err(InputError::BadObstacle { .. })));
     }
-    let many = vec![Obstacle { x: 9.0, y: 9.0, radius: 0.1 }; w.settings.obstacles.max_obstacles + 1];
+    let many = vec![Obstacle { x: 9.0, y: 9.0, radius: 0.1 }; w.settings().obstacles.max_obstacles + 1];
     assert!(matches!(w.set_obstacles(&many), Err(InputError::TooManyObstacles { .. })));
     assert_eq!(w.obstacles(), &good);
     assert_eq!(w.counters().rejected_obstacles, 5);
@@ -74,11 +74,11 @@ fn an_obstacle_that_appears_over_the_next_footstep_is_avoided_without_panic() {
     let (dx, dy) = (step0.x - support.x, step0.y - support.y);
     let d = dx.hypot(dy);
     let ob = Obstacle { x: support.x + 0.55 * dx / d, y: support.y + 0.55 * dy / d, radius: 0.1 };
-    let keep_out = ob.radius + w.settings.obstacles.security_margin;
+    let keep_out = ob.radius + w.settings().obstacles.security_margin;
     assert!((step0.x - ob.x).hypot(step0.y - ob.y) < keep_out, "the planned step must start inside the keep-out circle");
     w.set_obstacles(&[ob]).unwrap();
     // The step is already under way: the recovery may use the security margin, never the obstacle.
-    let on_obstacle = ob.radius + 0.5 * w.settings.robot.foot_length.hypot(w.settings.robot.foot_width);
+    let on_obstacle = ob.radius + 0.5 * w.settings().robot.foot_length.hypot(w.settings().robot.foot_width);
     let (mut landed, mut recovered_at) = (0, None);
     for k in 0..40 {
         let r = w.step(&[]);

@@ -8,7 +8,7 @@ use std::process::Command;
 
 use footfall::filter::{Continuation, DynamicFilter, FilterError, FilterSettings, PreviewController, PreviewState, PreviewTail, ReferenceSample};
 use footfall::multibody::kinematics::{center_of_mass, forward_kinematics, frame_placement, Data};
-use footfall::multibody::walk::{straight_walk, WalkParams};
+use footfall::filter::walk::{straight_walk, WalkParams};
 use footfall::multibody::{hrp2, LegConfig, Model};
 
 /// The test walk: four steps, starting 2 s in (the generator's preview sees the first ZMP transfer

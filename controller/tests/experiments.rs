@@ -5,7 +5,7 @@ mod common;
 use common::*;
 
 /// Mean translation speed (world frame) over windows of one gait cycle.
-fn window_speeds(rec: &footfall::scenario::RunRecord, from: f64, to: f64) -> Vec<(f64, f64, f64)> {
+fn window_speeds(rec: &footfall::experiments::RunRecord, from: f64, to: f64) -> Vec<(f64, f64, f64)> {
     let mut out = Vec::new();
     let mut t = from;
     while t + 1.6 <= to {

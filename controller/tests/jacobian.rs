@@ -4,13 +4,14 @@
 mod common;
 
 use common::Rng;
-use footfall::formulation::{Formulation, IterationData, Obstacle};
+use footfall::nmpc::{Formulation, IterationData};
+use footfall::obstacles::Obstacle;
 use footfall::geometry::{Pose2, Side};
-use footfall::schedule::{Schedule, Support};
+use footfall::nmpc::schedule::{Schedule, Support};
 use nalgebra::DVector;
 
 fn random_case(f: &Formulation, rng: &mut Rng, k: usize) -> (IterationData, DVector<f64>) {
-    let s = &f.settings;
+    let s = &f.problem().settings;
     let n = s.timing.horizon;
     let sps = s.timing.samples_per_step;
     let double_support = [0, 0, 0, 2, n][k % 5];
@@ -20,7 +21,7 @@ fn random_case(f: &Formulation, rng: &mut Rng, k: usize) -> (IterationData, DVec
         1 => Support::Previous,
         _ => Support::Double,
     };
-    let schedule = Schedule { horizon: n, samples_per_step: sps, previewed_steps: f.layout.nf, double_support, remaining, start };
+    let schedule = Schedule { horizon: n, samples_per_step: sps, previewed_steps: f.problem().layout.nf, double_support, remaining, start };
     let yaw = rng.uniform(-3.0, 3.0);
     let support = Pose2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), yaw);
     let side = if k.is_multiple_of(2) { Side::Left } else { Side::Right };
@@ -39,7 +40,7 @@ fn random_case(f: &Formulation, rng: &mut Rng, k: usize) -> (IterationData, DVec
         obstacles: (0..3).map(|_| Obstacle { x: support.x + rng.uniform(-2.0, 2.0), y: support.y + rng.uniform(-2.0, 2.0), radius: rng.uniform(0.05, 0.3) }).collect(),
         pin_first_step: k.is_multiple_of(7),
     };
-    let l = f.layout;
+    let l = f.problem().layout;
     let mut u = DVector::zeros(l.variables());
     for i in 0..l.variables() {
         u[i] = rng.uniform(-2.0, 2.0);
@@ -73,7 +74,7 @@ fn analytic_jacobian_matches_finite_differences() {
                 let err = (fd - jac[(r, c)]).abs() / (1.0 + fd.abs());
                 assert!(err < 1e-6, "case {k}, row {r}, column {c}: analytic {} vs finite difference {fd}", jac[(r, c)]);
                 worst = worst.max(err);
-                if c >= 2 * f.layout.n + 2 * f.layout.nf && jac[(r, c)].abs() > 1e-9 {
+                if c >= 2 * f.problem().layout.n + 2 * f.problem().layout.nf && jac[(r, c)].abs() > 1e-9 {
                     checked_nonlinear += 1;
                 }
             }
@@ -95,9 +96,9 @@ fn cop_rows_depend_on_the_state_through_the_yaw() {
     let (_, _, _, j1) = f.constraints(&data, &u);
     data.com_x[1] += 0.3;
     let (_, _, _, j2) = f.constraints(&data, &u);
-    let yaw0 = f.layout.step_yaw(0);
-    let row = f.rows.cop + 4 * (3 * 5 + 2);
+    let yaw0 = f.problem().layout.step_yaw(0);
+    let row = f.problem().rows.cop + 4 * (3 * 5 + 2);
     assert!((j1[(row, yaw0)] - j2[(row, yaw0)]).abs() > 1e-6, "yaw derivative ignores the state");
-    let rows_differ = (0..4).any(|e| (j1[(row + e, yaw0)] - j1[(f.rows.cop + 4 * (3 * 9 + 2) + e, yaw0)]).abs() > 1e-9);
+    let rows_differ = (0..4).any(|e| (j1[(row + e, yaw0)] - j1[(f.problem().rows.cop + 4 * (3 * 9 + 2) + e, yaw0)]).abs() > 1e-9);
     assert!(rows_differ, "every CoP row has the same yaw derivative");
 }

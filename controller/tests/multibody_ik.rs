@@ -11,7 +11,7 @@ use std::process::Command;
 use footfall::filter::ReferenceSample;
 use footfall::multibody::ik::IkError;
 use footfall::multibody::kinematics::{center_of_mass, forward_kinematics, frame_placement, Data};
-use footfall::multibody::walk::{straight_walk, WalkParams};
+use footfall::filter::walk::{straight_walk, WalkParams};
 use footfall::multibody::{hrp2, IkSettings, IkStatus, IkTarget, LegConfig, Model, WholeBodyIk};
 use nalgebra::DVector;
 

@@ -9,9 +9,9 @@ use common::*;
 use footfall::filter::FilterSettings;
 use footfall::geometry::{ConvexPolygon, Side};
 use footfall::multibody::hrp2;
-use footfall::online_filter::OnlineFilter;
-use footfall::plan_reference::{sample_plan, PlanReferenceError};
-use footfall::scenario::{run_filtered, FilteredRun, RunRecord, Scenario};
+use footfall::filter::online::OnlineFilter;
+use footfall::filter::plan_reference::{sample_plan, PlanReferenceError};
+use footfall::experiments::{run_filtered, FilteredRun, RunRecord, Scenario};
 use footfall::settings::{ConfigError, WpgSettings};
 use footfall::wpg::{InitialState, InputError, OutputSample, Wpg};
 

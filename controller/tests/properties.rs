@@ -3,7 +3,7 @@
 
 mod common;
 
-use footfall::formulation::Obstacle;
+use footfall::obstacles::Obstacle;
 use footfall::settings::{ConfigError, WpgSettings};
 use footfall::wpg::{InitialState, InputError, Wpg};
 use proptest::prelude::*;
@@ -230,7 +230,7 @@ proptest! {
     #[test]
     fn parsing_arbitrary_text_never_panics(text in "(\\[[a-z_]{0,16}\\]\n)?([a-z_]{1,24} = ([-0-9.e]{1,12}|\"[a-z]{0,6}\"|true|nan|\\[[-0-9., \\[\\]]{0,30}\\])\n){0,6}") {
         let _ = WpgSettings::from_toml_str(&text);
-        let _ = footfall::scenario::Scenario::from_toml_str(&text);
+        let _ = footfall::experiments::Scenario::from_toml_str(&text);
     }
 }
 

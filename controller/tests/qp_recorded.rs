@@ -8,7 +8,7 @@ use common::*;
 use footfall::qp::active_set::ActiveSetSolver;
 use footfall::qp::kkt::{agreement, kkt_residuals};
 use footfall::qp::{ClarabelSolver, QpProblem, QpSolution, QpSolver, QpStatus};
-use footfall::scenario::run_with;
+use footfall::experiments::run_with;
 use footfall::wpg::{InitialState, Wpg};
 
 #[test]

@@ -5,10 +5,10 @@ mod common;
 
 use common::recorded::{perturb, recorded_qps};
 use common::*;
-use footfall::formulation::{Formulation, Recovery};
+use footfall::nmpc::{Problem, Recovery};
 use footfall::qp::kkt::kkt_residuals;
 use footfall::qp::{ClarabelSolver, ClarabelSparseSolver, QpProblem, QpSolution, QpSolver, QpStatus};
-use footfall::scenario::run_with;
+use footfall::experiments::run_with;
 use footfall::wpg::{InitialState, Wpg};
 
 /// Clarabel's gap and feasibility tolerances for both forms.
@@ -16,14 +16,14 @@ const TOL: f64 = 1e-10;
 /// A solution whose scaled KKT residual is below this is an optimum to compare.
 const KKT_ACCURATE: f64 = 1e-9;
 
-fn sparse_solver(f: &Formulation, tol: f64) -> ClarabelSparseSolver {
+fn sparse_solver(f: &Problem, tol: f64) -> ClarabelSparseSolver {
     let l = f.layout;
     ClarabelSparseSolver::with_tolerance(l.n, f.settings.timing.sample_period, [l.jerk_x(0), l.jerk_y(0)], tol)
 }
 
 #[test]
 fn sparse_form_matches_condensed_clarabel() {
-    let f = Formulation::new(&settings());
+    let f = Problem::new(&settings());
     let recorded = recorded_qps();
     let stride = (recorded.len() / 300).max(1);
     let picked: Vec<&QpProblem> = recorded.iter().step_by(stride).collect();
@@ -94,7 +94,7 @@ fn sparse_form_matches_condensed_clarabel() {
 
 #[test]
 fn sparse_pattern_is_fixed_over_a_run_and_sparser_than_condensed() {
-    let f = Formulation::new(&settings());
+    let f = Problem::new(&settings());
     let recorded = recorded_qps();
     let (mut condensed, mut sparse) = (ClarabelSolver::new(), sparse_solver(&f, 1e-8));
     let qp = &recorded[recorded.len() / 2];
@@ -113,7 +113,7 @@ fn sparse_pattern_is_fixed_over_a_run_and_sparser_than_condensed() {
 #[test]
 fn experiments_walk_the_same_with_the_sparse_form() {
     let s = settings();
-    let f = Formulation::new(&s);
+    let f = Problem::new(&s);
     for name in ["experiment_a", "experiment_b"] {
         let sc = scenario(name);
         let init = InitialState::standing(sc.initial.x, sc.initial.y, sc.initial.yaw, s.robot.feet_distance);

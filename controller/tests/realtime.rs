@@ -4,7 +4,7 @@
 
 mod common;
 
-use footfall::formulation::Obstacle;
+use footfall::obstacles::Obstacle;
 use footfall::wpg::{InitialState, Wpg};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -67,7 +67,7 @@ fn nmpc_iterations_do_not_allocate() {
 fn online_filter_passes_do_not_allocate() {
     use footfall::filter::FilterSettings;
     use footfall::multibody::hrp2;
-    use footfall::online_filter::OnlineFilter;
+    use footfall::filter::online::OnlineFilter;
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = common::settings();
     for reinitialise in [false, true] {

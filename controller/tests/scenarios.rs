@@ -6,7 +6,7 @@ mod common;
 
 use common::*;
 use footfall::geometry::{ConvexPolygon, Side};
-use footfall::scenario::RunRecord;
+use footfall::experiments::RunRecord;
 
 #[test]
 fn cop_stays_in_the_support_region_at_every_sample() {

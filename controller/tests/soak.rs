@@ -19,7 +19,7 @@ mod common;
 
 use common::Rng;
 
-use footfall::formulation::Obstacle;
+use footfall::obstacles::Obstacle;
 use footfall::geometry::{ConvexPolygon, Pose2, Side};
 use footfall::qp::QpStatus;
 use footfall::wpg::{FallbackReason, InitialState, Wpg};
@@ -58,7 +58,7 @@ struct Tally {
 /// A random obstacle set: up to 3 circles 0.05 to 1.0 m beyond their keep-out radius from the
 /// support foot, none within its keep-out radius (+ 5 cm) of a foot or the next two planned steps.
 fn random_obstacles(rng: &mut Rng, w: &Wpg) -> Vec<Obstacle> {
-    let margin = w.settings.obstacles.security_margin;
+    let margin = w.settings().obstacles.security_margin;
     let (_, support) = w.support();
     let (l, r) = w.feet();
     let mut keep_clear: Vec<[f64; 2]> = vec![[l.x, l.y], [r.x, r.y]];

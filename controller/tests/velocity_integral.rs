@@ -5,7 +5,7 @@
 mod common;
 
 use common::*;
-use footfall::scenario::run;
+use footfall::experiments::run;
 
 /// Mean robot-frame lateral speed over whole gait cycles of the first command of `sideways`.
 fn sideways_speed(velocity_integral: f64) -> f64 {

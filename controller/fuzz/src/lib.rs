@@ -2,7 +2,7 @@
 //! for configurations that parse, that the walking pattern generator they describe can be built
 //! and stepped without panicking.
 
-use footfall::scenario::Scenario;
+use footfall::experiments::Scenario;
 use footfall::settings::WpgSettings;
 use footfall::wpg::{InitialState, Wpg};
 use footfall_link::{decode_any, Topic};

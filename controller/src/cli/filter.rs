@@ -3,8 +3,8 @@
 
 use footfall::filter::FilterSettings;
 use footfall::multibody::hrp2;
-use footfall::online_filter::OnlineFilter;
-use footfall::scenario::FilteredRun;
+use footfall::filter::online::OnlineFilter;
+use footfall::experiments::FilteredRun;
 use footfall::settings::WpgSettings;
 use plotters::prelude::*;
 use std::fmt::Write as _;

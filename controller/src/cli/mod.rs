@@ -5,7 +5,7 @@ pub mod plot;
 pub mod push_sweep;
 pub mod simulate;
 
-use footfall::scenario::Scenario;
+use footfall::experiments::Scenario;
 use footfall::settings::{Backend, WpgSettings};
 use std::path::Path;
 

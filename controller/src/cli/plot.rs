@@ -1,8 +1,8 @@
 //! Plots of a run: a top view like the paper's Fig. 8 and the CoP against its support region.
 
-use footfall::formulation::Obstacle;
+use footfall::obstacles::Obstacle;
 use footfall::geometry::Pose2;
-use footfall::scenario::{support_region, RunRecord};
+use footfall::experiments::{support_region, RunRecord};
 use footfall::settings::WpgSettings;
 use plotters::coord::Shift;
 use plotters::prelude::*;

@@ -1,6 +1,6 @@
 //! `controller push-sweep`: the push-recovery table of the paper's Sec. V-B.
 
-use footfall::push::{cell, dcm_offset, sweep_onset, Cell, Direction, OnsetResult, Situation, SweepConfig};
+use footfall::experiments::push::{cell, dcm_offset, sweep_onset, Cell, Direction, OnsetResult, Situation, SweepConfig};
 use footfall::settings::WpgSettings;
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::prelude::*;

@@ -1,6 +1,6 @@
 //! `controller simulate`: runs a scenario offline and writes its data and plots.
 
-use footfall::scenario::{run, run_filtered, RunRecord, Scenario, Summary};
+use footfall::experiments::{run, run_filtered, RunRecord, Scenario, Summary};
 use footfall::settings::WpgSettings;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt::Write as _;

@@ -1,4 +1,4 @@
-//! Multi-body model from URDF: kinematics, RNEA, multi-body ZMP, whole-body IK (issue 4).
+//! Multi-body model from URDF: kinematics, RNEA, multi-body ZMP, whole-body IK.
 //!
 //! - [`Model::from_urdf_str`]: kinematic tree on a free-flyer base (Pinocchio's conventions,
 //!   `q = [p, quat xyzw, joints]`, `v` with the base twist in the base frame); [`hrp2`] has the
@@ -6,7 +6,6 @@
 //! - [`kinematics`]: forward kinematics, CoM, frame and CoM Jacobians (world-aligned).
 //! - [`dynamics`]: floating-base RNEA and the multi-body ZMP on flat ground.
 //! - [`ik`]: walking IK (CoM, flat feet, waist yaw) for any model with two 6-DoF legs.
-//! - [`walk`]: a standalone straight-walk reference for tests.
 //!
 //! All of it is checked against Pinocchio in `controller/tests/multibody_oracle.rs`.
 
@@ -16,7 +15,6 @@ pub mod ik;
 pub mod kinematics;
 pub mod model;
 pub mod spatial;
-pub mod walk;
 
 pub use dynamics::{rnea, zmp_flat_ground, MultibodyZmp};
 pub use ik::{IkSettings, IkStatus, IkTarget, LegConfig, WholeBodyIk};

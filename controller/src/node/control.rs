@@ -2,12 +2,13 @@
 //! waypoints, goal, or none), refresh the NMPC's obstacle set, step the walking pattern generator.
 //! No Zenoh: inputs come from [`Inputs`]' slots, time is the generator's simulated time.
 
-use footfall::formulation::Obstacle;
+use footfall::geometry::mean_angle;
+use footfall::obstacles::Obstacle;
 use footfall::wpg::{IterationReport, Wpg};
 use footfall_link::{Goal, ObstacleMap, VelocityCommand, Waypoints};
 
 use super::inputs::{nmpc_obstacles, Inputs, RateLimitedLog};
-use super::pursuit::{wrap, Follower, Gains, Limits, Pose};
+use super::pursuit::{Follower, Gains, Limits, Pose};
 
 /// Where the command of an iteration came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -102,7 +103,7 @@ fn pose(p: &footfall_link::Pose2) -> Pose {
 
 impl Controller {
     pub fn new(wpg: Wpg, settings: ControlSettings) -> Self {
-        let l = &wpg.settings.limits;
+        let l = &wpg.settings().limits;
         let limits = Limits { vx: l.vx_max, vy: l.vy_max, wz: l.wz_max };
         Self {
             wpg,
@@ -132,7 +133,7 @@ impl Controller {
     pub fn robot(&self) -> Pose {
         let (cx, cy) = self.wpg.com_state();
         let (l, r) = self.wpg.feet();
-        Pose::new(cx[0], cy[0], l.yaw + wrap(r.yaw - l.yaw) / 2.0)
+        Pose::new(cx[0], cy[0], mean_angle(l.yaw, r.yaw))
     }
 
     /// The goal being pursued, if any.
@@ -175,7 +176,7 @@ impl Controller {
     fn refresh_obstacles(&mut self, map_changed: bool) {
         let Some(map) = &self.map.value else { return };
         let r = self.robot();
-        let wanted = nmpc_obstacles(map, [r.x, r.y], self.settings.obstacle_reach, self.wpg.settings.obstacles.max_obstacles);
+        let wanted = nmpc_obstacles(map, [r.x, r.y], self.settings.obstacle_reach, self.wpg.settings().obstacles.max_obstacles);
         if wanted.as_slice() == self.wpg.obstacles() {
             return;
         }
@@ -228,7 +229,7 @@ mod tests {
     use footfall_link::Topic;
 
     fn controller(timeout: f64) -> (Controller, Inputs) {
-        let s = WpgSettings::from_toml_str(include_str!("../../../config/hrp2.toml")).unwrap();
+        let s = WpgSettings::from_toml_str(&std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/hrp2.toml")).unwrap()).unwrap();
         let wpg = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
         let c = Controller::new(wpg, ControlSettings { command_timeout: timeout, obstacle_reach: 3.0, gains: Gains::default() });
         let lim = c.limits();

@@ -2,8 +2,10 @@
 //! each topic in a briefly locked [`Slot`]; the control loop takes what changed once per NMPC
 //! iteration. A rejected payload is counted and logged on stderr (rate-limited) and changes nothing.
 
-use footfall::formulation::Obstacle;
-use footfall_link::{decode, Circle, Goal, Message, ObstacleMap, Polygon, Topic, VelocityCommand, Waypoints};
+use footfall::input::check_command;
+use footfall::obstacles::{self, circumscribed, Obstacle, MAX_RADIUS};
+use footfall::settings::LimitSettings;
+use footfall_link::{decode, Goal, Message, ObstacleMap, Topic, VelocityCommand, Waypoints};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{SyncSender, TrySendError};
 use std::sync::Mutex;
@@ -17,8 +19,6 @@ pub const MAX_PAYLOAD: usize = 1 << 20;
 pub const MAX_COORD: f64 = 1e3;
 /// Most waypoints, circles or polygons (and vertices per polygon) in one message.
 pub const MAX_ITEMS: usize = 4096;
-/// Largest obstacle radius the NMPC accepts (m).
-pub const MAX_RADIUS: f64 = 100.0;
 
 /// The newest value of one topic and how many values were stored so far.
 pub struct Slot<T> {
@@ -221,12 +221,8 @@ fn count(field: &str, n: usize) -> Result<(), String> {
 /// clamped).
 pub fn check_velocity(m: &VelocityCommand, lim: &Limits) -> Result<(), String> {
     frame_is(&m.header, "base")?;
-    for (name, v, max) in [("vx", m.vx, lim.vx), ("vy", m.vy, lim.vy), ("wz", m.wz, lim.wz)] {
-        if v.abs() > max {
-            return Err(format!("{name} = {v} exceeds the limit {max}"));
-        }
-    }
-    Ok(())
+    let limits = LimitSettings { vx_max: lim.vx, vy_max: lim.vy, wz_max: lim.wz };
+    check_command([m.vx, m.vy, m.wz], &limits).map_err(|e| e.to_string())
 }
 
 /// A goal in frame `world` within [`MAX_COORD`].
@@ -271,7 +267,7 @@ pub fn check_map(m: &ObstacleMap) -> Result<(), String> {
             coord(&format!("polygons[{i}].points[{j}][0]"), q[0])?;
             coord(&format!("polygons[{i}].points[{j}][1]"), q[1])?;
         }
-        let c = circumscribed(p);
+        let c = circumscribed(&p.points);
         if c.radius > MAX_RADIUS {
             return Err(format!("polygons[{i}] spans a circle of radius {:.1} m, more than {MAX_RADIUS} m", c.radius));
         }
@@ -279,86 +275,10 @@ pub fn check_map(m: &ObstacleMap) -> Result<(), String> {
     Ok(())
 }
 
-/// A circle containing the polygon: centred on the bounding box or on the vertex mean, whichever
-/// is smaller (exact for rectangles and regular polygons).
-pub fn circumscribed(p: &Polygon) -> Circle {
-    let radius_about = |c: [f64; 2]| p.points.iter().map(|q| (q[0] - c[0]).hypot(q[1] - c[1])).fold(0.0, f64::max);
-    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-    let mut mean = [0.0; 2];
-    for q in &p.points {
-        for k in 0..2 {
-            lo[k] = lo[k].min(q[k]);
-            hi[k] = hi[k].max(q[k]);
-            mean[k] += q[k] / p.points.len() as f64;
-        }
-    }
-    let boxed = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
-    let (rb, rm) = (radius_about(boxed), radius_about(mean));
-    let (c, r) = if rb <= rm { (boxed, rb) } else { (mean, rm) };
-    Circle { x: c[0], y: c[1], radius: r }
-}
-
-/// The part of a convex polygon with `lo <= p[axis] <= hi` (Sutherland-Hodgman on two lines).
-fn slab(points: &[[f64; 2]], axis: usize, lo: f64, hi: f64) -> Vec<[f64; 2]> {
-    let clip = |pts: Vec<[f64; 2]>, inside: &dyn Fn([f64; 2]) -> f64| {
-        let mut out = Vec::with_capacity(pts.len() + 2);
-        for i in 0..pts.len() {
-            let (a, b) = (pts[i], pts[(i + 1) % pts.len()]);
-            let (da, db) = (inside(a), inside(b));
-            if da >= 0.0 {
-                out.push(a);
-            }
-            if (da >= 0.0) != (db >= 0.0) {
-                let t = da / (da - db);
-                out.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
-            }
-        }
-        out
-    };
-    let lower = clip(points.to_vec(), &|p| p[axis] - lo);
-    clip(lower, &|p| hi - p[axis])
-}
-
-/// Circles covering a convex polygon: the circumscribed circles of slices across its longer
-/// bounding-box side, each slice about as long as the shorter side (one circle for a compact
-/// polygon, a chain for a wall).
-pub fn cover(p: &Polygon) -> Vec<Circle> {
-    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-    for q in &p.points {
-        for k in 0..2 {
-            lo[k] = lo[k].min(q[k]);
-            hi[k] = hi[k].max(q[k]);
-        }
-    }
-    let size = [hi[0] - lo[0], hi[1] - lo[1]];
-    let axis = if size[0] >= size[1] { 0 } else { 1 };
-    let (long, short) = (size[axis], size[1 - axis]);
-    let n = if short > 0.0 { (long / short).ceil().clamp(1.0, 64.0) as usize } else { 1 };
-    if n == 1 {
-        return vec![circumscribed(p)];
-    }
-    let w = long / n as f64;
-    (0..n)
-        .filter_map(|i| {
-            let piece = slab(&p.points, axis, lo[axis] + i as f64 * w, lo[axis] + (i + 1) as f64 * w);
-            (piece.len() >= 3).then(|| circumscribed(&Polygon { points: piece }))
-        })
-        .collect()
-}
-
-/// The NMPC's obstacle set: the map's circles and the circles covering its polygons ([`cover`])
-/// whose edge is within `reach` of `robot`, nearest edge first, at most `max`.
+/// The NMPC's obstacle set from a map ([`obstacles::nearest`]).
 pub fn nmpc_obstacles(map: &ObstacleMap, robot: [f64; 2], reach: f64, max: usize) -> Vec<Obstacle> {
-    let mut all: Vec<(f64, Obstacle)> = map
-        .circles
-        .iter()
-        .copied()
-        .chain(map.polygons.iter().flat_map(cover))
-        .map(|c| ((c.x - robot[0]).hypot(c.y - robot[1]) - c.radius, Obstacle { x: c.x, y: c.y, radius: c.radius }))
-        .filter(|(d, _)| *d <= reach)
-        .collect();
-    all.sort_by(|a, b| a.0.total_cmp(&b.0));
-    all.into_iter().take(max).map(|(_, o)| o).collect()
+    let circles = map.circles.iter().map(|c| Obstacle { x: c.x, y: c.y, radius: c.radius });
+    obstacles::nearest(circles, map.polygons.iter().map(|p| p.points.as_slice()), robot, reach, max)
 }
 
 #[cfg(test)]
@@ -366,51 +286,8 @@ mod tests {
     use super::*;
     use footfall_link::Header;
 
-    fn map(circles: Vec<Circle>, polygons: Vec<Polygon>) -> ObstacleMap {
+    fn map(circles: Vec<footfall_link::Circle>, polygons: Vec<footfall_link::Polygon>) -> ObstacleMap {
         ObstacleMap { header: Header::new(0.0, "world", 0), circles, polygons }
-    }
-
-    #[test]
-    fn obstacles_nearest_first_within_reach() {
-        let m = map(
-            vec![Circle { x: 2.0, y: 0.0, radius: 0.2 }, Circle { x: 1.0, y: 0.0, radius: 0.3 }, Circle { x: 10.0, y: 0.0, radius: 0.3 }],
-            vec![Polygon { points: vec![[0.0, 2.0], [1.0, 2.0], [1.0, 3.0], [0.0, 3.0]] }],
-        );
-        let o = nmpc_obstacles(&m, [0.0, 0.0], 3.0, 8);
-        assert_eq!(o.len(), 3);
-        assert_eq!((o[0].x, o[1].x), (1.0, 2.0));
-        assert!((o[2].x - 0.5).abs() < 1e-12 && (o[2].y - 2.5).abs() < 1e-12, "{o:?}");
-        assert!((o[2].radius - 0.5f64.hypot(0.5)).abs() < 1e-12);
-        assert_eq!(nmpc_obstacles(&m, [0.0, 0.0], 3.0, 1).len(), 1);
-    }
-
-    #[test]
-    fn walls_are_covered_by_a_chain_of_small_circles() {
-        let wall = Polygon { points: vec![[1.8, 0.55], [2.2, 0.55], [2.2, 3.5], [1.8, 3.5]] };
-        let circles = cover(&wall);
-        assert_eq!(circles.len(), 8);
-        assert!(circles.iter().all(|c| c.radius < 0.3), "{circles:?}");
-        // Every point of the wall is in some circle.
-        for i in 0..=20 {
-            for j in 0..=60 {
-                let (x, y) = (1.8 + 0.4 * i as f64 / 20.0, 0.55 + 2.95 * j as f64 / 60.0);
-                assert!(circles.iter().any(|c| (x - c.x).hypot(y - c.y) <= c.radius + 1e-9), "({x}, {y}) uncovered");
-            }
-        }
-        // The gap next to the wall stays open: the circles bulge less than 10 cm past its end.
-        assert!(circles.iter().all(|c| c.y - c.radius > 0.45));
-        let square = Polygon { points: vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]] };
-        assert_eq!(cover(&square).len(), 1);
-    }
-
-    #[test]
-    fn circumscribed_circle_contains_the_polygon() {
-        let p = Polygon { points: vec![[0.0, 0.0], [4.0, 0.0], [0.0, 1.0]] };
-        let c = circumscribed(&p);
-        for q in &p.points {
-            assert!((q[0] - c.x).hypot(q[1] - c.y) <= c.radius + 1e-12);
-        }
-        assert!(c.radius <= 4.0f64.hypot(1.0) / 2.0 + 1e-12);
     }
 
     #[test]
@@ -423,8 +300,8 @@ mod tests {
         let goal = |x: f64| Goal { header: Header::new(0.0, "world", 0), x, y: 0.0, yaw: 0.0 };
         assert!(check_goal(&goal(4.0)).is_ok());
         assert!(check_goal(&goal(1e9)).unwrap_err().contains("beyond"));
-        assert!(check_map(&map(vec![Circle { x: 0.0, y: 0.0, radius: 1e6 }], vec![])).is_err());
-        assert!(check_map(&map(vec![], vec![Polygon { points: vec![[0.0, 0.0], [500.0, 0.0], [0.0, 500.0]] }])).is_err());
+        assert!(check_map(&map(vec![footfall_link::Circle { x: 0.0, y: 0.0, radius: 1e6 }], vec![])).is_err());
+        assert!(check_map(&map(vec![], vec![footfall_link::Polygon { points: vec![[0.0, 0.0], [500.0, 0.0], [0.0, 500.0]] }])).is_err());
     }
 
     #[test]

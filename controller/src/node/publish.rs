@@ -156,7 +156,7 @@ pub fn status(report: &IterationReport) -> String {
 /// the iteration just solved (a later one is the unseen nominal guess of the shifted plan, not
 /// yet constrained by the QP, e.g. by obstacles).
 pub fn footsteps(wpg: &Wpg, report: &IterationReport, seq: u64) -> FootstepPlan {
-    let tm = &wpg.settings.timing;
+    let tm = &wpg.settings().timing;
     let horizon_end = report.t + tm.horizon as f64 * tm.sample_period - 1e-6;
     let (s, pose) = wpg.support();
     FootstepPlan {

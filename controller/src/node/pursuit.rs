@@ -6,7 +6,6 @@
 //! yaw, slowing down in proportion to the remaining error, and stops when both errors are within
 //! tolerance. [`Follower`] walks a waypoint list with it.
 
-use std::f64::consts::PI;
 
 /// A planar pose in the world frame: m, m, rad.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -68,14 +67,7 @@ impl Default for Gains {
 }
 
 /// Angle wrapped to `(-pi, pi]`.
-pub fn wrap(a: f64) -> f64 {
-    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if w <= -PI {
-        w + 2.0 * PI
-    } else {
-        w
-    }
-}
+pub use footfall::geometry::wrap_angle as wrap;
 
 /// `[vx, vy, wz]` scaled into the limits: the planar part into the ellipse `(vx/vx_max)^2 +
 /// (vy/vy_max)^2 <= 1` (direction kept), the yaw rate clamped. Non-finite input gives zero.
@@ -187,6 +179,7 @@ impl Follower {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::PI;
 
     const LIM: Limits = Limits { vx: 0.4, vy: 0.25, wz: 0.4 };
 

@@ -16,7 +16,7 @@
 
 use super::clarabel_backend::{grow_sides, guarded_solve, settings, unpack, Side, INFINITE_BOUND};
 use super::{QpProblem, QpSolution, QpSolver, QpSizes, QpStatus};
-use crate::lipm::{integrate, AxisState};
+use crate::nmpc::lipm::{integrate, AxisState};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT};
 use nalgebra::{DMatrix, Matrix3, Vector3};

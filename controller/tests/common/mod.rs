@@ -5,7 +5,7 @@
 
 pub mod recorded;
 
-use footfall::scenario::{run, RunRecord, Scenario};
+use footfall::experiments::{run, RunRecord, Scenario};
 use footfall::settings::WpgSettings;
 use footfall::wpg::{OutputSample, SupportLabel};
 use std::path::PathBuf;

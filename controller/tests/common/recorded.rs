@@ -2,7 +2,7 @@
 
 use super::{scenario, scenario_names, settings, Rng};
 use footfall::qp::QpProblem;
-use footfall::scenario::run;
+use footfall::experiments::run;
 
 /// Every primary QP of every shipped scenario, in order.
 pub fn recorded_qps() -> Vec<QpProblem> {

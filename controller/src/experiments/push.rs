@@ -8,8 +8,8 @@
 //! velocity over the `recovery_window` ending `recovery_delay` after the onset is within
 //! `max(velocity_rel_tol |v|, velocity_abs_tol)` of the command.
 
-use crate::geometry::{ConvexPolygon, Side};
-use crate::scenario::support_region;
+use crate::geometry::{mean_angle, ConvexPolygon, Side};
+use crate::experiments::support_region;
 use crate::settings::WpgSettings;
 use crate::wpg::{InitialState, OutputSample, Wpg};
 
@@ -210,7 +210,7 @@ impl Trial {
 
 /// Robot-frame velocity of a sample (heading: the mean of the feet's yaws).
 fn robot_frame_velocity(o: &OutputSample) -> [f64; 2] {
-    let heading = o.left[3] + (o.right[3] - o.left[3]) / 2.0;
+    let heading = mean_angle(o.left[3], o.right[3]);
     let (sn, c) = heading.sin_cos();
     [c * o.com_vel[0] + sn * o.com_vel[1], -sn * o.com_vel[0] + c * o.com_vel[1]]
 }
@@ -430,7 +430,7 @@ mod tests {
     use super::*;
 
     fn settings() -> WpgSettings {
-        WpgSettings::from_toml_str(include_str!("../../config/hrp2.toml")).unwrap()
+        WpgSettings::from_toml_str(&std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/hrp2.toml")).unwrap()).unwrap()
     }
 
     #[test]

@@ -2,7 +2,9 @@
 //! without the NMPC: fixed footsteps, ZMP in the support foot (linear transfer in double
 //! support), CoM from Kajita's preview controller, swing feet by 5th-order polynomials.
 
-use crate::filter::{FilterError, PreviewController, PreviewState, PreviewTail, ReferenceSample};
+use super::dynamic::ReferenceSample;
+use super::error::FilterError;
+use super::preview::{PreviewController, PreviewState, PreviewTail};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WalkParams {
@@ -29,13 +31,13 @@ impl Default for WalkParams {
     fn default() -> Self {
         WalkParams {
             period: 0.005,
-            com_height: super::hrp2::COM_HEIGHT,
-            gravity: super::model::GRAVITY,
+            com_height: crate::multibody::hrp2::COM_HEIGHT,
+            gravity: crate::multibody::model::GRAVITY,
             steps: 4,
             step_length: 0.16,
             step_duration: 0.8,
             double_support: 0.1,
-            feet_distance: super::hrp2::FEET_DISTANCE,
+            feet_distance: crate::multibody::hrp2::FEET_DISTANCE,
             swing_height: 0.05,
             stand_before: 2.0,
             stand_after: 1.5,

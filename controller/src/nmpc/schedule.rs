@@ -1,6 +1,6 @@
 //! The support schedule over the preview (eq. 4): which foot carries the CoP at each sample.
 //!
-//! Convention (DESIGN.md 7.8): sample `i` is at `t = (i + 1) T`. The first `double_support`
+//! Convention (`docs/formulation.md`, "Support schedule"): sample `i` is at `t = (i + 1) T`. The first `double_support`
 //! samples are in double support (starting, stopping, standing), the next `remaining` samples on
 //! the current support foot; previewed step `j` then covers `samples_per_step` samples. The
 //! selection vector `v` of eq. 4 is the set of `Current` samples, column `j` of `V` the `Step(j)` ones.

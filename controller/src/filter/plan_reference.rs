@@ -5,9 +5,9 @@
 //! pattern generator's own output (less any push); the rest is the prediction the dynamic filter
 //! previews over one step.
 
-use crate::filter::ReferenceSample;
-use crate::period::side_index;
-use crate::wpg::{OutputSample, Wpg};
+use super::dynamic::ReferenceSample;
+use crate::wpg::output::sample_period;
+use crate::wpg::{Mode, OutputSample, Wpg};
 use thiserror::Error;
 
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -23,7 +23,7 @@ pub enum PlanReferenceError {
 /// double-support samples, then the current support until step 0 lands on its planned pose, then
 /// step 0 with the other foot swinging to step 1, and so on.
 pub fn sample_plan(wpg: &Wpg, out: &mut [OutputSample]) -> Result<(), PlanReferenceError> {
-    let settings = &wpg.settings;
+    let settings = wpg.settings();
     let tm = &settings.timing;
     let sub = tm.substeps();
     let max = tm.horizon * sub;
@@ -31,39 +31,29 @@ pub fn sample_plan(wpg: &Wpg, out: &mut [OutputSample]) -> Result<(), PlanRefere
         return Err(PlanReferenceError::Length { samples: out.len(), substeps: sub, max });
     }
     let (layout, u) = (wpg.layout(), wpg.plan());
-    let hg = wpg.formulation().preview.h_over_g;
-    let schedule = &wpg.last_data().schedule;
-    let (mut double, mut remaining) = (schedule.double_support, schedule.remaining);
+    let hg = wpg.formulation().problem().preview.h_over_g;
+    let mut gait = *wpg.plan_start();
+    let mut step_time = gait.step_time(tm);
     let mut landed = 0;
-    let mut start = *wpg.last_period();
     for (i, period) in out.chunks_exact_mut(sub).enumerate() {
         let jerk = [u[layout.jerk_x(i)], u[layout.jerk_y(i)]];
         let target = layout.step(u, landed.min(layout.nf - 1));
-        let end = start.sample(settings, hg, jerk, target, &[], period);
-        start.t += tm.sample_period;
-        start.com = end.com;
-        start.swing = end.swing;
-        // The schedule advances as in `Wpg::step`: starting, then steps of `samples_per_step`.
-        if double >= tm.horizon {
+        let end = sample_period(&gait, step_time, settings, hg, jerk, target, &[], period);
+        gait.t += tm.sample_period;
+        gait.com = end.com;
+        gait.swing = end.swing;
+        // The schedule advances as in the pattern generator: starting, then steps.
+        if matches!(gait.mode, Mode::Standing | Mode::Stopping) {
             continue;
         }
-        if double > 0 {
-            double -= 1;
-        } else {
-            remaining -= 1;
-            if remaining == 0 {
-                let side = start.support.other();
-                start.feet[side_index(side)] = target;
-                start.support = side;
-                remaining = tm.samples_per_step;
-                landed += 1;
-            }
+        if gait.tick() {
+            gait.land(target, tm);
+            landed += 1;
         }
         // Past the last previewed step the plan keeps both feet down.
-        let walking = double == 0 && landed < layout.nf;
-        start.step_time = walking.then(|| (tm.samples_per_step - remaining) as f64 * tm.sample_period);
+        step_time = if landed < layout.nf { gait.step_time(tm) } else { None };
     }
-    match out.iter().find(|o| !o.com.iter().chain(&o.com_vel).chain(&o.com_acc).chain(&o.cop).chain(&o.left).chain(&o.right).all(|v| v.is_finite())) {
+    match out.iter().find(|o| !o.is_finite()) {
         Some(o) => Err(PlanReferenceError::NonFinite { t: o.t }),
         None => Ok(()),
     }

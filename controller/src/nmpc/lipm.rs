@@ -37,7 +37,7 @@ pub struct LinearMap {
 }
 
 impl LinearMap {
-    fn zeros(rows: usize, n: usize) -> Self {
+    pub(crate) fn zeros(rows: usize, n: usize) -> Self {
         Self { state: DMatrix::zeros(rows, 3), jerk: DMatrix::zeros(rows, n) }
     }
 
@@ -148,6 +148,26 @@ impl Preview {
             cop_points.jerk[(3 * n, j)] = position.jerk[(n - 1, j)] + omega_inv * velocity.jerk[(n - 1, j)];
         }
         Self { n, period, h_over_g: hg, position, velocity, cop, cop_points }
+    }
+
+    /// The mean CoM velocity over the `window` samples before each sample, `(c_i - c_(i-W)) /
+    /// (W T)`: the state and jerk parts; for `i < W` the past position `c_(i-W)` is not a function
+    /// of the plan (it enters the cost's gradient).
+    pub fn mean_velocity(&self, window: usize) -> LinearMap {
+        let n = self.n;
+        let tw = window as f64 * self.period;
+        let mut map = LinearMap::zeros(n, n);
+        for i in 0..n {
+            for j in 0..n {
+                let earlier = if i >= window { self.position.jerk[(i - window, j)] } else { 0.0 };
+                map.jerk[(i, j)] = (self.position.jerk[(i, j)] - earlier) / tw;
+            }
+            for c in 0..3 {
+                let earlier = if i >= window { self.position.state[(i - window, c)] } else { 0.0 };
+                map.state[(i, c)] = (self.position.state[(i, c)] - earlier) / tw;
+            }
+        }
+        map
     }
 }
 

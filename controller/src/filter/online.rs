@@ -11,9 +11,9 @@
 //! diverged with the correction restarted from zero); keeping its CoP also keeps the CoP inside
 //! its support polygon from the first sample of every period.
 
-use crate::filter::{Continuation, DynamicFilter, FilterError, FilterOutput, FilterSettings, ReferenceSample};
+use super::dynamic::{Continuation, DynamicFilter, FilterError, FilterOutput, FilterSettings, ReferenceSample};
 use crate::multibody::Model;
-use crate::plan_reference::{sample_plan, PlanReferenceError};
+use super::plan_reference::{sample_plan, PlanReferenceError};
 use crate::settings::WpgSettings;
 use crate::wpg::{InputError, OutputSample, Wpg};
 use thiserror::Error;
@@ -82,7 +82,7 @@ impl OnlineFilter {
             // the acceleration that keeps the NMPC's CoP where it planned it.
             let k = self.kept - 1;
             let (c, z) = (self.output.corrected_com[k], self.reference[k].zmp);
-            let hg = wpg.formulation().preview.h_over_g;
+            let hg = wpg.formulation().problem().preview.h_over_g;
             let (x, y) = wpg.com_state();
             wpg.set_com_state([c[0], x[1], (c[0] - z[0]) / hg], [c[1], y[1], (c[1] - z[1]) / hg])?;
         }

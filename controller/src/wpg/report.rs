@@ -1,0 +1,60 @@
+//! What an iteration reports: its outcome, why it fell back, and the counters over the run.
+
+use super::gait::{LandedStep, Mode};
+use crate::qp::QpStatus;
+
+/// Why an iteration did not apply a fresh QP solution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FallbackReason {
+    /// The QP did not solve (its status says why): the shifted previous plan is applied.
+    QpFailed(QpStatus),
+    /// The QP "solved" but its solution was not finite.
+    NonFiniteSolution,
+    /// The QP did not solve; the recovery QP with softened rows (`docs/recovery.md`) did, with this
+    /// largest relaxation (micrometres), and was applied. With `reach_relaxed` false it relaxed
+    /// only the future and the obstacles' security margins (never the reachable polygon, never
+    /// onto an obstacle); true is the last resort that relaxed every row but the executed period.
+    SoftRecovery { slack_um: u32, reach_relaxed: bool },
+}
+
+impl FallbackReason {
+    pub fn describe(&self) -> String {
+        match self {
+            FallbackReason::QpFailed(s) => format!("qp_{}", s.as_str()),
+            FallbackReason::NonFiniteSolution => "non_finite_solution".into(),
+            FallbackReason::SoftRecovery { reach_relaxed: false, .. } => "soft_recovery".into(),
+            FallbackReason::SoftRecovery { reach_relaxed: true, .. } => "soft_recovery_reach_relaxed".into(),
+        }
+    }
+}
+
+/// What one NMPC iteration did.
+#[derive(Debug, Clone)]
+pub struct IterationReport {
+    pub t: f64,
+    pub mode: Mode,
+    pub backend: &'static str,
+    pub qp_status: QpStatus,
+    pub qp_iterations: usize,
+    pub solve_us: f64,
+    pub fallback: Option<FallbackReason>,
+    /// The reference velocity was forced to zero after repeated failures.
+    pub safe_mode: bool,
+    /// Samples left on the current support before the next touchdown.
+    pub remaining: usize,
+    pub landed: Option<LandedStep>,
+}
+
+/// Counters over the whole run.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct Counters {
+    pub iterations: u64,
+    pub fallbacks: u64,
+    pub qp_failures: u64,
+    pub primary_failures: u64,
+    pub safe_mode_iterations: u64,
+    pub soft_recoveries: u64,
+    pub rejected_commands: u64,
+    pub rejected_obstacles: u64,
+}
