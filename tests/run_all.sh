@@ -29,9 +29,15 @@ if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import zenoh, ompl.base, 
 fi
 export FOOTFALL_PYTHON="$root/.venv/bin/python"
 
-# Run both suites whatever the first gives, and fail if either failed (pytest's 5, "no tests
+# Run every suite whatever the first gives, and fail if any failed (pytest's 5, "no tests
 # collected", is a failure too).
 set +e
+step "Formatting (cargo fmt --all --check)"
+cargo fmt --all --check
+fmt=$?
+step "Lints (cargo clippy --workspace --all-targets -- -D warnings)"
+cargo clippy --release --workspace --all-targets -q -- -D warnings
+clippy=$?
 step "Rust tests (cargo test --release --workspace --no-fail-fast)"
 cargo test --release --workspace --no-fail-fast
 rust=$?
@@ -47,5 +53,5 @@ for suite in planner/tests tests/bridge tests/system; do
   .venv/bin/python -m pytest -q "$suite" || python=1
 done
 set -e
-echo "rust tests: exit $rust; python tests: exit $python"
-[ "$rust" = 0 ] && [ "$python" = 0 ]
+echo "fmt: exit $fmt; clippy: exit $clippy; rust tests: exit $rust; python tests: exit $python"
+[ "$fmt" = 0 ] && [ "$clippy" = 0 ] && [ "$rust" = 0 ] && [ "$python" = 0 ]

@@ -1,5 +1,5 @@
 //! Parameters of the walking pattern generator: one documented struct per concern, HRP-2 defaults
-//! (DESIGN.md section 3), loaded from TOML and validated with errors that name the offending key.
+//! (`docs/formulation.md`, section 7), loaded from TOML and validated with errors that name the offending key.
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -137,7 +137,7 @@ impl TimingSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum VelocityTracking {
-    /// The mean CoM velocity over one step, `(c_i - c_{i-8}) / T_step` (DESIGN.md 7.2), default.
+    /// The mean CoM velocity over one step, `(c_i - c_{i-8}) / T_step` (`docs/departures.md`, section 4), default.
     MeanOverStep,
     /// The paper's instantaneous CoM velocity at every sample (J1 of eq. 5).
     Instantaneous,
@@ -153,14 +153,14 @@ pub struct GainSettings {
     pub beta: f64,
     /// Jerk weight `gamma`.
     pub gamma: f64,
-    /// Weight of the pull of a step not yet in the window to its nominal place (DESIGN.md 7.3).
+    /// Weight of the pull of a step not yet in the window to its nominal place (`docs/departures.md`, section 7).
     pub unseen_step_weight: f64,
     /// Weight of a pull of every previewed step to its nominal place (0 = the paper's cost). A
     /// small pull keeps the gait centred: with velocity tracking alone, the lateral offset of the
-    /// first step persists (DESIGN.md 7.11).
+    /// first step persists (`docs/departures.md`, section 13).
     pub step_nominal_weight: f64,
     pub velocity_tracking: VelocityTracking,
-    /// Steps the mean velocity is taken over (`mean_over_step`): 1 is DESIGN.md 7.2; 2 spans a
+    /// Steps the mean velocity is taken over (`mean_over_step`): 1 is the mean over one step; 2 spans a
     /// whole left-right gait cycle, so that the lateral sway cancels when walking sideways.
     pub velocity_window_steps: usize,
     /// Integral gain (1/s) of the offset-free correction of the linear velocity command (not in
@@ -238,7 +238,7 @@ pub enum Backend {
 #[serde(default, deny_unknown_fields)]
 pub struct SolverSettings {
     pub backend: Backend,
-    /// Step 0 is pinned when this many samples or fewer remain before its touchdown (DESIGN.md 7.9).
+    /// Step 0 is pinned when this many samples or fewer remain before its touchdown (`docs/departures.md`, section 9).
     pub pin_samples: usize,
     /// Proximal weight `rho/2 dtheta^2` on each step yaw's Gauss-Newton step (Levenberg-Marquardt
     /// damping; it vanishes at a fixed point, so it does not change the solution). The CoP and

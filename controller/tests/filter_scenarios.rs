@@ -1,5 +1,5 @@
 //! The multi-body side on the walks of the shipped scenarios: whole-body IK reaches every
-//! reference (or says it cannot). The dynamic filter on them: `online_filter.rs`.
+//! reference (or says it cannot). The dynamic filter on them: `tests/online_filter.rs`.
 
 mod common;
 

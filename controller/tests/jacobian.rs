@@ -87,7 +87,7 @@ fn analytic_jacobian_matches_finite_differences() {
 #[test]
 fn cop_rows_depend_on_the_state_through_the_yaw() {
     // The derivative of a previewed step's CoP row with respect to its yaw includes the part of the
-    // CoP that comes from the current state (DESIGN.md section 2): changing only the state changes it.
+    // CoP that comes from the current state (`docs/formulation.md`, section 6): changing only the state changes it.
     let mut f = Formulation::new(&common::settings());
     let mut rng = Rng(7);
     let (mut data, u) = random_case(&f, &mut rng, 1);

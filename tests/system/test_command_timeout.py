@@ -9,7 +9,7 @@ import time
 from footfall_client import header
 
 TIMEOUT = 1.0
-# Stopping takes at most six 0.8 s steps (wpg.rs STOP_MAX_STEPS) and the CoM coming to rest.
+# Stopping takes at most six 0.8 s steps (controller/src/wpg/mod.rs STOP_MAX_STEPS) and the CoM coming to rest.
 STOP_MARGIN = 6.0
 
 

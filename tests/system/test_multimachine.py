@@ -29,7 +29,7 @@ from mm_procs import PYTHON, REPO, Procs, ensure_binaries, read_mcap, wait_until
 OVERALL = 240.0  # s, the whole test
 PUBLISH_PERIOD = 0.25  # s, the planner republishes its waypoints
 COMMAND_TIMEOUT = 0.75  # s, > the publish period
-STOP_STEPS_MAX = 6 * 0.8  # s: the generator stops in at most 6 steps of 0.8 s (wpg.rs STOP_MAX_STEPS)
+STOP_STEPS_MAX = 6 * 0.8  # s: the generator stops in at most 6 steps of 0.8 s (controller/src/wpg/mod.rs STOP_MAX_STEPS)
 # s after the command timeout until the feet are at rest: the step under way, then at most 6 more
 # (on the planner's curved path the side-by-side test rarely ends it earlier: measured 4.5 s),
 # plus real-time slack on a loaded 2-core machine.

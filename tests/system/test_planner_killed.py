@@ -11,7 +11,7 @@ import time
 from conftest import REPO, free_port
 
 TIMEOUT = 1.0
-STOP_MARGIN = 6.0  # at most six 0.8 s steps (wpg.rs STOP_MAX_STEPS) and the CoM coming to rest
+STOP_MARGIN = 6.0  # at most six 0.8 s steps (controller/src/wpg/mod.rs STOP_MAX_STEPS) and the CoM coming to rest
 
 
 def speed(state: dict) -> float:

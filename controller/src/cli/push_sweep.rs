@@ -165,10 +165,10 @@ fn table_md(cells: &[Cell], cfg: &SweepConfig, settings: &WpgSettings, trials: u
         s,
         "\n## Reading the table\n\n\
          - Just above the limit, the QP of the first iteration that sees the pushed state is infeasible and the soft recovery \
-         (DESIGN.md 7.6) takes over; with more than {} fallbacks the walk counts as lost. Allowed any number of fallbacks (last \
+         (docs/recovery.md) takes over; with more than {} fallbacks the walk counts as lost. Allowed any number of fallbacks (last \
          column), the walk mostly ends with the CoP out of its support polygon (`cop`): the recovery keeps every step in its \
          reachable polygon, and no reachable step captures that state (the hard QP was right).\n\
-         - Worst onsets: a push in the iteration before the next step is pinned (`solver.pin_samples`, DESIGN.md 7.9) can only be \
+         - Worst onsets: a push in the iteration before the next step is pinned (`solver.pin_samples`, docs/departures.md, section 9) can only be \
          caught by the step after next, about 1 s later. There the guaranteed force is what the ankles alone absorb: its \
          capture-point offset F T / (m omega) (column 6) is of the order of the CoP box half size ({:.1} x {:.1} mm).\n\
          - Ceiling of the sweep: the NMPC replans every {:.0} ms and the push lasts as long, so during the push the CoM moves \

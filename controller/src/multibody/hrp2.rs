@@ -16,9 +16,9 @@ pub enum NominalPostureError {
 }
 
 /// URDF text of the shipped model, embedded at build time.
-pub const URDF: &str = include_str!("../../../config/robots/hrp2.urdf");
+pub const URDF: &str = include_str!("../../robots/hrp2.urdf");
 
-/// CoM height of the nominal walking posture (DESIGN.md section 3), m.
+/// CoM height of the nominal walking posture (`docs/formulation.md`, section 7), m.
 pub const COM_HEIGHT: f64 = 0.814;
 
 /// Lateral distance between the feet centres in the nominal posture, m.

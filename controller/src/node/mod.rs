@@ -72,7 +72,8 @@ fn positive(name: &str, v: f64) -> Result<f64, String> {
     }
 }
 
-/// Raises `stop` on SIGINT or SIGTERM.
+/// Raises `stop` on SIGINT or SIGTERM ([`footfall_link::signal::shutdown_signal`] on a thread of
+/// its own; returns once the handlers are installed).
 fn watch_signals(stop: Arc<AtomicBool>) -> Result<(), String> {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -83,21 +84,15 @@ fn watch_signals(stop: Arc<AtomicBool>) -> Result<(), String> {
         .name("signals".into())
         .spawn(move || {
             rt.block_on(async move {
-                use tokio::signal::unix::{signal, SignalKind};
-                let handlers = signal(SignalKind::interrupt()).and_then(|i| Ok((i, signal(SignalKind::terminate())?)));
-                let (mut int, mut term) = match handlers {
-                    Ok(h) => {
+                match footfall_link::signal::shutdown_signal() {
+                    Ok(signal) => {
                         let _ = ready_tx.send(Ok(()));
-                        h
+                        signal.await;
                     }
                     Err(e) => {
                         let _ = ready_tx.send(Err(e.to_string()));
                         return;
                     }
-                };
-                tokio::select! {
-                    _ = int.recv() => {}
-                    _ = term.recv() => {}
                 }
                 stop.store(true, Ordering::Relaxed);
             })

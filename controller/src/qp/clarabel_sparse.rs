@@ -1,6 +1,6 @@
 //! [`QpSolver`] backed by Clarabel on the states-as-variables form of the condensed QP.
 //!
-//! The condensed QP (formulation.rs) eliminates the CoM states, so every CoP row is dense in the
+//! The condensed QP (`nmpc/formulation.rs`) eliminates the CoM states, so every CoP row is dense in the
 //! jerks and Clarabel's sparse LDL factors a dense matrix. Here the state changes are variables
 //! again, `z = [dU, ds_x(0..N), ds_y(0..N)]` with `ds_i = (dc, dc', dc'')` after `i + 1` periods, and
 //! the LIPM dynamics (eq. 1-2) are equality rows `ds_i = A ds_{i-1} + B dX_i`, `ds_{-1} = 0` (the
@@ -9,7 +9,7 @@
 //! A condensed row whose jerk part on one axis is `a . dX`, `a_k` its last nonzero entry, becomes
 //! `g . ds_{k-1} + a_k dX_k` when that is exact (checked on every entry, else the jerk entries are
 //! kept): this holds for each CoP Bézier point and the capture point, which are linear in the state
-//! at the start of their period and its jerk (lipm.rs). The cost is left on `dU`.
+//! at the start of their period and its jerk (`nmpc/lipm.rs`). The cost is left on `dU`.
 //!
 //! Patterns only grow (sides as in [`super::ClarabelSolver`], nonzeros of the rewritten rows and of
 //! `H`), so after the first iterations each solve is an in-place update of a fixed pattern.
