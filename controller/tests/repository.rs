@@ -3,8 +3,8 @@
 //! - no file refers to the design notes outside the repository;
 //! - every path that the README and `docs/` cite exists;
 //! - no two modules of `controller/src` import each other, directly or through others (a
-//!   reference to a module with children counts as a reference to each of them; a module and its
-//!   own ancestors are not counted, that is Rust's module tree).
+//!   reference to a module with children counts as a reference to each of them; references
+//!   between a module and its own ancestors are not counted, that is Rust's module tree).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -78,16 +78,18 @@ fn is_ancestor(a: &str, b: &str) -> bool {
     b.starts_with(a) && b[a.len()..].starts_with("::")
 }
 
-/// Code without comments (line comments only: the crate uses no block comments).
+/// Code without comments (line comments only: the crate uses no block comments) and without its
+/// unit tests (whose `super` is the file itself).
 fn code(text: &str) -> String {
+    let text = text.split("#[cfg(test)]").next().unwrap_or("");
     text.lines().map(|l| l.split("//").next().unwrap_or("")).collect::<Vec<_>>().join("\n")
 }
 
 /// Modules named by `crate::a::b` and `super::a` paths in `text` of module `me`.
-fn references(me: &str, is_dir: bool, text: &str, modules: &BTreeSet<String>) -> BTreeSet<String> {
+fn references(me: &str, text: &str, modules: &BTreeSet<String>) -> BTreeSet<String> {
     let mut out = BTreeSet::new();
-    let parent = if is_dir { me.to_string() } else { me.rsplit_once("::").map(|(p, _)| p.to_string()).unwrap_or_default() };
-    let supers = if is_dir { me.rsplit_once("::").map(|(p, _)| p.to_string()).unwrap_or_default() } else { parent.rsplit_once("::").map(|(p, _)| p.to_string()).unwrap_or_default() };
+    // `super` is the parent module, whether `me` is a `mod.rs` or a plain file.
+    let supers = me.rsplit_once("::").map(|(p, _)| p.to_string()).unwrap_or_default();
     let text = code(text);
     let ident = |c: char| c.is_alphanumeric() || c == '_' || c == ':' || c == '{' || c == '}' || c == ',' || c == ' ' || c == '\n' || c == '*';
     for (prefix, base) in [("crate::", String::new()), ("super::", supers.clone())] {
@@ -116,7 +118,6 @@ fn references(me: &str, is_dir: bool, text: &str, modules: &BTreeSet<String>) ->
             }
         }
     }
-    let _ = parent;
     out
 }
 
@@ -142,14 +143,17 @@ fn modules_depend_one_way() {
         if m == "lib" || m == "main" || m.starts_with("cli") || m.starts_with("node") {
             continue;
         }
-        modules.insert(m, (rel.file_name().unwrap() == "mod.rs", std::fs::read_to_string(f).unwrap()));
+        modules.insert(m, std::fs::read_to_string(f).unwrap());
     }
     let names: BTreeSet<String> = modules.keys().cloned().collect();
     assert!(names.contains("nmpc::cost") && names.contains("wpg::gait"), "{names:?}");
     let mut edges: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
-    for (m, (is_dir, text)) in &modules {
+    for (m, text) in &modules {
         let mut to = BTreeSet::new();
-        for r in references(m, *is_dir, text, &names) {
+        for r in references(m, text, &names) {
+            if is_ancestor(&r, m) {
+                continue;
+            }
             // A module with children stands for each of them.
             for n in names.iter().filter(|n| *n == &r || is_ancestor(&r, n)) {
                 if n != m && !is_ancestor(n, m) && !is_ancestor(m, n) {
