@@ -215,11 +215,20 @@ impl Default for LimitSettings {
 #[serde(default, deny_unknown_fields)]
 pub struct SwingSettings {
     pub height: f64,
+    /// Largest speed (m/s) and acceleration (m/s^2) of the swing foot on each horizontal axis,
+    /// which bound how far a late landing adjustment may move the step (with step timing
+    /// adaptation on). The nominal swing (0.4 m in 0.7 s from rest) peaks at 1.07 m/s and
+    /// 4.7 m/s^2; a 0.4 s swing over the same distance at 1.9 m/s and 14 m/s^2.
+    pub max_speed: f64,
+    pub max_acceleration: f64,
+    /// With step timing adaptation, the swing foot's landing stays a decision until this long
+    /// before touchdown (s); the NMPC's last decision comes one sample before touchdown.
+    pub landing_freeze: f64,
 }
 
 impl Default for SwingSettings {
     fn default() -> Self {
-        Self { height: 0.05 }
+        Self { height: 0.05, max_speed: 2.0, max_acceleration: 20.0, landing_freeze: 0.05 }
     }
 }
 
@@ -278,6 +287,47 @@ pub struct DynamicFilterSettings {
     pub reinitialise_nmpc: bool,
 }
 
+/// Fall detection (`docs/recovery.md`, "Falls").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FallSettings {
+    /// The walk is lost when the CoM is farther than this from the nearer foot (m).
+    pub com_bound: f64,
+    /// Also when no reachable step can capture the DCM any more (a necessary condition of
+    /// N-step capturability, evaluated while one foot swings).
+    pub capture_test: bool,
+}
+
+impl Default for FallSettings {
+    fn default() -> Self {
+        Self { com_bound: 0.4, capture_test: true }
+    }
+}
+
+/// Step timing as a decision (`docs/formulation.md`, "Step timing"): the touchdown of the swing
+/// foot may come earlier or later than nominal, in whole NMPC samples, within these bounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StepTimingSettings {
+    /// Adapt the current step's duration online (off: the paper's fixed timing).
+    pub adapt: bool,
+    /// Shortest and longest step (double support sample included), in NMPC samples.
+    pub min_step_samples: usize,
+    pub max_step_samples: usize,
+    /// Most samples one iteration may bring the touchdown forward (candidates: this many earlier,
+    /// nominal, one later).
+    pub max_advance: usize,
+    /// Cost of a step duration off its nominal, per s^2: the timing changes only when it lowers
+    /// the NMPC's cost by more than this, or restores feasibility.
+    pub deviation_weight: f64,
+}
+
+impl Default for StepTimingSettings {
+    fn default() -> Self {
+        Self { adapt: true, min_step_samples: 5, max_step_samples: 10, max_advance: 2, deviation_weight: 100.0 }
+    }
+}
+
 /// Everything the walking pattern generator needs.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -292,6 +342,8 @@ pub struct WpgSettings {
     pub swing: SwingSettings,
     pub solver: SolverSettings,
     pub filter: DynamicFilterSettings,
+    pub fall: FallSettings,
+    pub step_timing: StepTimingSettings,
 }
 
 impl WpgSettings {
@@ -389,12 +441,34 @@ impl WpgSettings {
         if !(h.is_finite() && (0.0..0.5).contains(&h)) {
             return Err(invalid("swing.height", "must be in [0, 0.5) m"));
         }
+        positive("swing.max_speed", self.swing.max_speed)?;
+        positive("swing.max_acceleration", self.swing.max_acceleration)?;
+        if !(self.swing.landing_freeze.is_finite() && (0.0..1.0).contains(&self.swing.landing_freeze)) {
+            return Err(invalid("swing.landing_freeze", "must be in [0, 1) s"));
+        }
         let y = self.solver.yaw_damping;
         if !(y.is_finite() && y >= 0.0) {
             return Err(invalid("solver.yaw_damping", format!("must be finite and >= 0, got {y}")));
         }
         if self.solver.pin_samples >= t.samples_per_step {
             return Err(invalid("solver.pin_samples", "must be smaller than timing.samples_per_step"));
+        }
+        let f = &self.fall;
+        if !(f.com_bound.is_finite() && f.com_bound > 0.0 && f.com_bound <= 10.0) {
+            return Err(invalid("fall.com_bound", "must be in (0, 10] m"));
+        }
+        let st = &self.step_timing;
+        if st.min_step_samples < 2 || st.min_step_samples > t.samples_per_step {
+            return Err(invalid("step_timing.min_step_samples", "must be in 2..=timing.samples_per_step"));
+        }
+        if st.max_step_samples < t.samples_per_step || st.max_step_samples > 4 * t.samples_per_step {
+            return Err(invalid("step_timing.max_step_samples", "must be in timing.samples_per_step..=4 timing.samples_per_step"));
+        }
+        if st.max_advance > 4 {
+            return Err(invalid("step_timing.max_advance", "at most 4"));
+        }
+        if !(st.deviation_weight.is_finite() && st.deviation_weight >= 0.0) {
+            return Err(invalid("step_timing.deviation_weight", "must be finite and >= 0"));
         }
         Ok(())
     }

@@ -1,5 +1,5 @@
-//! Every shipped scenario, with and without `--filter`, run by `controller simulate --no-timing`,
-//! writes exactly the files whose digests are checked in (`tests/golden/digests.txt`): a
+//! Every shipped scenario, with and without `--filter`, run by `controller simulate --no-timing`
+//! with the paper's fixed step timing, writes exactly the files whose digests are checked in (`tests/golden/digests.txt`): a
 //! restructuring that changes a bit of any output, plots included, fails here.
 //!
 //! After a deliberate change of behaviour, `FOOTFALL_BLESS=1 cargo test --release -p controller
@@ -16,11 +16,23 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
+/// The shipped configuration with the paper's fixed step timing (`step_timing.adapt = false`),
+/// the behaviour the digests hold.
+fn fixed_timing_config(out: &Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(common::repo().join("config/hrp2.toml")).unwrap();
+    let mut value: toml::Value = toml::from_str(&text).unwrap();
+    value["step_timing"]["adapt"] = toml::Value::Boolean(false);
+    let path = out.with_extension("toml");
+    std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+    std::fs::write(&path, toml::to_string(&value).unwrap()).unwrap();
+    path
+}
+
 /// Runs one scenario into `out` and returns `file -> digest`.
 fn digests(scenario: &str, filter: bool, out: &Path) -> BTreeMap<String, String> {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_controller"));
     cmd.current_dir(common::repo()).arg("simulate").arg(format!("config/scenarios/{scenario}.toml"));
-    cmd.args(["--quiet", "--no-timing", "--out"]).arg(out);
+    cmd.args(["--quiet", "--no-timing", "--config"]).arg(fixed_timing_config(out)).arg("--out").arg(out);
     if filter {
         cmd.arg("--filter");
     }

@@ -11,7 +11,7 @@
 use crate::geometry::{mean_angle, ConvexPolygon, Side};
 use crate::experiments::support_region;
 use crate::settings::WpgSettings;
-use crate::wpg::{InitialState, OutputSample, Wpg};
+use crate::wpg::{FallReason, InitialState, OutputSample, Wpg};
 
 /// What the robot does when it is pushed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -166,6 +166,8 @@ pub enum Failure {
     Fallbacks { count: usize, first: String },
     /// The mean velocity over the recovery window missed the command by `error` m/s.
     Velocity { error: f64, measured: [f64; 2] },
+    /// The generator detected a fall (`wpg::fall`).
+    Fell { t: f64, reason: FallReason },
 }
 
 impl Failure {
@@ -178,6 +180,7 @@ impl Failure {
             Failure::Reach { .. } => "reach",
             Failure::Fallbacks { .. } => "fallbacks",
             Failure::Velocity { .. } => "velocity",
+            Failure::Fell { .. } => "fell",
         }
     }
 
@@ -189,6 +192,7 @@ impl Failure {
             Failure::Reach { t, violation } => format!("step {:.1} mm outside its reachable region {:.3} s after the onset", violation * 1e3, t - onset),
             Failure::Fallbacks { count, first } => format!("{count} fallbacks, the first {first}"),
             Failure::Velocity { error, measured } => format!("velocity {:.3} m/s off the command (mean [{:.3}, {:.3}])", error, measured[0], measured[1]),
+            Failure::Fell { t, reason } => format!("fell {:.3} s after the onset: {}", t - onset, reason.describe()),
         }
     }
 }
@@ -213,10 +217,6 @@ fn robot_frame_velocity(o: &OutputSample) -> [f64; 2] {
     let heading = mean_angle(o.left[3], o.right[3]);
     let (sn, c) = heading.sin_cos();
     [c * o.com_vel[0] + sn * o.com_vel[1], -sn * o.com_vel[0] + c * o.com_vel[1]]
-}
-
-fn finite(o: &OutputSample) -> bool {
-    o.com.iter().chain(&o.com_vel).chain(&o.com_acc).chain(&o.cop).chain(&o.left).chain(&o.right).all(|v| v.is_finite())
 }
 
 /// Walks in `situation`, pushes with `force` (N, world frame) from `onset` for `cfg.duration`, and
@@ -269,7 +269,7 @@ pub fn trial(settings: &WpgSettings, situation: Situation, force: [f64; 2], onse
             }
         }
         for o in wpg.output() {
-            if !finite(o) {
+            if !o.is_finite() {
                 out.failure = Some(Failure::NonFinite { t: o.t });
                 return out;
             }
@@ -284,6 +284,10 @@ pub fn trial(settings: &WpgSettings, situation: Situation, force: [f64; 2], onse
                 vsum[1] += v[1];
                 vcount += 1;
             }
+        }
+        if let Some(f) = wpg.fall() {
+            out.failure = Some(Failure::Fell { t: f.t, reason: f.reason });
+            return out;
         }
         if let Some(st) = report.landed {
             let poly = if st.side == Side::Right { reach } else { reach.mirrored() };

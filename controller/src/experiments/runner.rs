@@ -7,7 +7,7 @@ use crate::obstacles::Obstacle;
 use crate::geometry::{Pose2, Side};
 use crate::filter::online::{OnlineFilter, OnlineFilterError};
 use crate::settings::{ConfigError, WpgSettings};
-use crate::wpg::{InitialState, IterationReport, LandedStep, OutputSample, Wpg};
+use crate::wpg::{Counters, Fall, InitialState, IterationReport, LandedStep, OutputSample, Wpg};
 
 /// One NMPC iteration as recorded by the runner.
 #[derive(Debug, Clone)]
@@ -35,6 +35,10 @@ pub struct RunRecord {
     /// Obstacles in force at the end of the run.
     pub obstacles: Vec<Obstacle>,
     pub initial: Option<(Pose2, Pose2)>,
+    /// When and why the walk was lost, if it was.
+    pub fall: Option<Fall>,
+    /// The generator's counters at the end of the run.
+    pub counters: Counters,
 }
 
 /// Runs a scenario; `on_iteration` sees the controller after every iteration (progress, recording).
@@ -136,5 +140,7 @@ fn run_loop<E: From<ConfigError>>(
         rec.iterations.push(record);
     }
     rec.obstacles = wpg.obstacles().to_vec();
+    rec.fall = wpg.fall().copied();
+    rec.counters = wpg.counters().clone();
     Ok(rec)
 }

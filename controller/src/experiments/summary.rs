@@ -34,6 +34,11 @@ pub struct Summary {
     pub solve_us_max: f64,
     pub rejected_inputs: usize,
     pub non_finite_values: usize,
+    /// When the walk was lost (s), and why; null while it went on.
+    pub fell_at: Option<f64>,
+    pub fall_reason: Option<String>,
+    /// Iterations whose step timing the NMPC changed (step timing adaptation).
+    pub timing_changes: u64,
 }
 
 /// Percentile by nearest rank of an unsorted slice.
@@ -66,7 +71,14 @@ pub fn support_region(settings: &WpgSettings, s: &OutputSample) -> ConvexPolygon
 
 impl Summary {
     pub fn of(settings: &WpgSettings, scenario: &Scenario, rec: &RunRecord) -> Self {
-        let mut s = Summary { scenario: scenario.name.clone(), duration: scenario.duration, ..Default::default() };
+        let mut s = Summary {
+            scenario: scenario.name.clone(),
+            duration: scenario.duration,
+            fell_at: rec.fall.map(|f| f.t),
+            fall_reason: rec.fall.map(|f| f.reason.describe()),
+            timing_changes: rec.counters.timing_changes,
+            ..Default::default()
+        };
         let mut prev: Option<[f64; 3]> = None;
         for o in &rec.samples {
             if let Some(p) = prev {

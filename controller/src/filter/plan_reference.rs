@@ -43,7 +43,7 @@ pub fn sample_plan(wpg: &Wpg, out: &mut [OutputSample]) -> Result<(), PlanRefere
         gait.com = end.com;
         gait.swing = end.swing;
         // The schedule advances as in the pattern generator: starting, then steps.
-        if matches!(gait.mode, Mode::Standing | Mode::Stopping) {
+        if matches!(gait.mode, Mode::Standing | Mode::Stopping | Mode::Fallen) {
             continue;
         }
         if gait.tick() {

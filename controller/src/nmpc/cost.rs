@@ -231,4 +231,45 @@ impl CostTerms {
             self.gradient[l.step_yaw(j)] -= pb.settings.gains.alpha * nj * theta_ref;
         }
     }
+
+    /// The cost `J(U)` itself (with its constant terms, without the yaw damping, which is zero at
+    /// a solution): comparable between iterations with different schedules.
+    pub fn value(&mut self, pb: &Problem, data: &IterationData, u: &DVector<f64>) -> f64 {
+        let (l, s) = (pb.layout, &pb.settings);
+        let (n, g) = (l.n, &s.gains);
+        let instantaneous = data.tracks_instantaneous_velocity();
+        let mean = g.velocity_tracking == VelocityTracking::MeanOverStep && !instantaneous;
+        let map = Self::velocity_map(pb, instantaneous);
+        let window = s.velocity_window();
+        let tw = window as f64 * s.timing.sample_period;
+        let mut j = 0.0;
+        for axis in 0..2 {
+            let (c, (jo, fo)) = (if axis == 0 { &data.com_x } else { &data.com_y }, l.axis(axis));
+            let jerk = u.rows(jo, n);
+            for i in 0..n {
+                let mut v = map.eval(i, c, jerk.as_slice());
+                if mean && i < window {
+                    v -= data.past_com[i][axis] / tw;
+                }
+                let dv = v - data.velocity_ref[i][axis];
+                let support = match data.schedule.sample(i) {
+                    Support::Step(k) => u[fo + k],
+                    other => data.fixed_reference(other).map_or(0.0, |f| f[axis]),
+                };
+                let dz = pb.preview.cop.eval(i, c, jerk.as_slice()) - support;
+                j += 0.5 * (g.alpha * dv * dv + g.beta * dz * dz + g.gamma * jerk[i] * jerk[i]);
+            }
+        }
+        let ts_w = data.command[2] * s.timing.step_period();
+        for k in 0..l.nf {
+            let nom = pb.nominal_step(data, u, k);
+            let w = Self::pull_weight(pb, data, k);
+            let (dx, dy) = (u[l.step_x(k)] - nom.x, u[l.step_y(k)] - nom.y);
+            let nk = data.schedule.samples_in_step(k).max(1) as f64;
+            let wz_step = if data.schedule.all_double() { 0.0 } else { ts_w };
+            let dth = u[l.step_yaw(k)] - (data.support.yaw + (k + 1) as f64 * wz_step);
+            j += 0.5 * (w * (dx * dx + dy * dy) + g.alpha * nk * dth * dth);
+        }
+        j
+    }
 }

@@ -73,6 +73,11 @@ impl Formulation {
         (c.values.clone(), c.lower.clone(), c.upper.clone(), jac)
     }
 
+    /// The cost `J(u)` with its constant terms (comparable between schedules).
+    pub fn cost_value(&mut self, data: &IterationData, u: &DVector<f64>) -> f64 {
+        self.cost.value(&self.problem, data, u)
+    }
+
     /// Largest violation of the nonlinear constraints at `u` (0 when feasible).
     pub fn max_violation(&mut self, data: &IterationData, u: &DVector<f64>) -> f64 {
         constraints::evaluate(&mut self.constraints, &self.problem, data, u, None);

@@ -104,6 +104,8 @@ pub enum QpStatus {
     Infeasible,
     IterationLimit,
     NumericalFailure,
+    /// No QP was solved: the walk is lost (`wpg::fall`) and the generator no longer plans.
+    Skipped,
 }
 
 impl QpStatus {
@@ -113,6 +115,7 @@ impl QpStatus {
             QpStatus::Infeasible => "infeasible",
             QpStatus::IterationLimit => "iteration_limit",
             QpStatus::NumericalFailure => "numerical_failure",
+            QpStatus::Skipped => "skipped",
         }
     }
 }

@@ -18,6 +18,8 @@ pub enum Mode {
     Walking,
     /// Every sample in double support: the CoM comes to rest between the feet.
     Stopping,
+    /// The walk is lost (`wpg::fall`): no more planning, the last output is held.
+    Fallen,
 }
 
 impl Mode {
@@ -27,6 +29,7 @@ impl Mode {
             Mode::Starting => "starting",
             Mode::Walking => "walking",
             Mode::Stopping => "stopping",
+            Mode::Fallen => "fallen",
         }
     }
 }
@@ -63,6 +66,15 @@ pub struct LandedStep {
     pub from: Pose2,
 }
 
+/// Where the current step is while one foot swings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepPhase {
+    /// Time since the step started (its first sample is double support), s.
+    pub elapsed: f64,
+    /// The step's duration, s.
+    pub duration: f64,
+}
+
 /// Index of a side in `[left, right]` arrays.
 pub fn side_index(s: Side) -> usize {
     match s {
@@ -81,6 +93,9 @@ pub struct GaitState {
     pub double_support: usize,
     /// Samples left on the current support before the next touchdown.
     pub remaining: usize,
+    /// Samples of the current step, double support included (nominal `timing.samples_per_step`;
+    /// step timing adaptation moves it with `remaining`).
+    pub step_samples: usize,
     /// Support at the current instant (the start of period 0 of the preview).
     pub start: Support,
     pub support: Side,
@@ -103,6 +118,7 @@ impl GaitState {
             mode: Mode::Standing,
             double_support: timing.horizon,
             remaining: timing.samples_per_step,
+            step_samples: timing.samples_per_step,
             start: Support::Double,
             support: Side::Right,
             feet: [initial.left, initial.right],
@@ -140,10 +156,13 @@ impl GaitState {
         self.mode == Mode::Walking && self.double_support == 0
     }
 
-    /// Time since the start of the current step (whose first period is double support), while
-    /// swinging.
-    pub fn step_time(&self, timing: &TimingSettings) -> Option<f64> {
-        self.swinging().then(|| (timing.samples_per_step - self.remaining) as f64 * timing.sample_period)
+    /// Time since the start of the current step (whose first period is double support) and the
+    /// step's duration, while swinging.
+    pub fn step_time(&self, timing: &TimingSettings) -> Option<StepPhase> {
+        self.swinging().then(|| StepPhase {
+            elapsed: (self.step_samples - self.remaining) as f64 * timing.sample_period,
+            duration: timing.sample_period * self.step_samples as f64,
+        })
     }
 
     /// The schedule of the preview that starts now (eq. 4).
@@ -164,6 +183,7 @@ impl GaitState {
         self.mode = Mode::Starting;
         self.double_support = timing.start_double_support_samples;
         self.remaining = timing.samples_per_step;
+        self.step_samples = timing.samples_per_step;
         self.start = Support::Double;
         self.steps_since_stop_request = 0;
     }
@@ -177,7 +197,7 @@ impl GaitState {
     /// Advances the schedule by one sample: `true` when the swing foot touches down now.
     pub fn tick(&mut self) -> bool {
         match self.mode {
-            Mode::Standing | Mode::Stopping => false,
+            Mode::Standing | Mode::Stopping | Mode::Fallen => false,
             Mode::Starting => {
                 self.double_support -= 1;
                 if self.double_support == 0 {
@@ -200,6 +220,7 @@ impl GaitState {
         self.feet[side_index(side)] = pose;
         self.support = side;
         self.remaining = timing.samples_per_step;
+        self.step_samples = timing.samples_per_step;
         self.start = Support::Previous;
         LandedStep { t: self.t, side, pose, from }
     }

@@ -2,11 +2,13 @@
 //! (eq. 21-22) on the [`gait::GaitState`], fallbacks and recovery, and the 5 ms output.
 //!
 //! - [`gait`]: the walking phase as explicit states, the schedule counters, feet, swing, CoM;
+//! - [`fall`]: the fall test;
 //! - [`output`]: the 5 ms samples of one period;
 //! - [`report`]: what an iteration reports, and the counters;
 //! - [`velocity_bias`]: offset-free velocity tracking;
 //! - [`swing`]: the swing foot's polynomials.
 
+pub mod fall;
 pub mod gait;
 pub mod output;
 pub mod report;
@@ -14,11 +16,13 @@ pub mod swing;
 pub mod velocity_bias;
 
 pub use crate::input::InputError;
+pub use fall::{Fall, FallReason};
 pub use gait::{GaitState, InitialState, LandedStep, Mode};
 pub use output::{OutputSample, SupportLabel};
 pub use report::{Counters, FallbackReason, IterationReport};
 
 use crate::geometry::{mean_angle, Pose2, Side};
+use swing::landing_interval;
 use crate::input::{check_command, check_obstacles};
 use crate::nmpc::lipm::AxisState;
 use crate::nmpc::recovery::{MARGIN_PENALTY, SOFT_PENALTY};
@@ -66,6 +70,11 @@ pub struct Wpg {
     safe_mode: bool,
     counters: Counters,
     output: Vec<OutputSample>,
+    /// When and why the walk was lost.
+    fall: Option<Fall>,
+    /// Scratch for the step timing candidates: the guess and a trial plan.
+    u0_saved: DVector<f64>,
+    u_trial: DVector<f64>,
 }
 
 impl Wpg {
@@ -153,6 +162,9 @@ impl Wpg {
             safe_mode: false,
             counters: Counters::default(),
             output: vec![OutputSample::default(); settings.timing.substeps()],
+            fall: None,
+            u0_saved: DVector::zeros(nv),
+            u_trial: DVector::zeros(nv),
         })
     }
 
@@ -214,6 +226,11 @@ impl Wpg {
     pub fn output(&self) -> &[OutputSample] {
         &self.output
     }
+    /// When and why the walk was lost (`None` while it goes on).
+    pub fn fall(&self) -> Option<&Fall> {
+        self.fall.as_ref()
+    }
+
     /// The offset-free correction currently added to the linear command (robot frame).
     pub fn velocity_bias(&self) -> [f64; 2] {
         self.velocity_bias.bias
@@ -294,13 +311,18 @@ impl Wpg {
         }
     }
 
+    /// Integrates the velocity bias once per iteration (walking on fresh QP solutions only).
+    fn update_velocity_bias(&mut self) {
+        let s = &self.formulation.problem().settings;
+        let active = self.gait.mode == Mode::Walking && !self.safe_mode && self.consecutive_failures == 0;
+        self.velocity_bias.update(self.command, s.gains.velocity_integral, s.timing.sample_period, &self.com_history, active);
+    }
+
     /// Refreshes the iteration data from the gait state, the command and the obstacles.
     fn prepare(&mut self) {
         let pb = self.formulation.problem();
         let s = &pb.settings;
         let (n, period) = (s.timing.horizon, s.timing.sample_period);
-        let active = self.gait.mode == Mode::Walking && !self.safe_mode && self.consecutive_failures == 0;
-        self.velocity_bias.update(self.command, s.gains.velocity_integral, period, &self.com_history, active);
         let effective = if self.safe_mode || matches!(self.gait.mode, Mode::Standing | Mode::Stopping) {
             [0.0; 3]
         } else {
@@ -327,7 +349,14 @@ impl Wpg {
         }
         d.obstacles.clear();
         d.obstacles.extend_from_slice(&self.obstacles);
-        d.pin_first_step = g.mode == Mode::Walking && g.double_support == 0 && g.remaining <= s.solver.pin_samples;
+        // Step 0 is pinned near touchdown: with step timing adaptation once its landing is within
+        // `swing.landing_freeze` (the swing bounds limit it before), else `solver.pin_samples`.
+        let near_touchdown = if s.step_timing.adapt {
+            g.remaining as f64 * period <= s.swing.landing_freeze + 1e-9
+        } else {
+            g.remaining <= s.solver.pin_samples
+        };
+        d.pin_first_step = g.mode == Mode::Walking && g.double_support == 0 && near_touchdown;
         // Unseen steps start at their nominal place.
         for j in 0..self.layout.nf {
             if d.schedule.samples_in_step(j) == 0 {
@@ -407,10 +436,21 @@ impl Wpg {
     /// One NMPC iteration: solve, apply the first jerk for one period with the 5 ms output, advance.
     /// `forces` holds an external force on the CoM (N) for each output sample of the period (may be empty).
     pub fn step(&mut self, forces: &[[f64; 2]]) -> IterationReport {
+        if self.gait.mode == Mode::Fallen {
+            return self.hold();
+        }
         self.update_mode();
+        self.update_velocity_bias();
+        let started = Instant::now();
+        let adapt = self.settings().step_timing.adapt;
+        if adapt && self.gait.swinging() {
+            self.choose_step_timing();
+        }
         self.prepare();
         self.formulation.build_qp(&self.data, &self.u0, &mut self.qp);
-        let started = Instant::now();
+        if adapt {
+            self.bound_landing();
+        }
         let (status, backend, fallback) = self.solve_iteration();
         let solve_us = started.elapsed().as_secs_f64() * 1e6;
         self.count_outcome(fallback);
@@ -418,6 +458,7 @@ impl Wpg {
         self.emit_output(forces);
         let landed = self.advance();
         self.shift(landed.is_some());
+        self.detect_fall();
         IterationReport {
             t: self.gait.t - self.settings().timing.sample_period,
             mode: report_mode,
@@ -429,6 +470,124 @@ impl Wpg {
             safe_mode: self.safe_mode,
             remaining: report_remaining,
             landed,
+        }
+    }
+
+    /// The current step's duration as a decision (`docs/formulation.md`, "Step timing"): the QP
+    /// of every allowed touchdown (up to `step_timing.max_advance` samples earlier, nominal, one
+    /// later, within the step duration bounds) is solved from the same guess, and the one with
+    /// the lowest cost plus `deviation_weight` times the squared change of the step's duration
+    /// wins; one that solves wins over one that does not. The winner is then solved again as
+    /// the iteration's QP (with the recovery if need be).
+    fn choose_step_timing(&mut self) {
+        let s = self.formulation.problem().settings.clone();
+        let (st, tm) = (&s.step_timing, &s.timing);
+        let (remaining, steps) = (self.gait.remaining, self.gait.step_samples);
+        self.u0_saved.copy_from(&self.u0);
+        let mut best: Option<(i64, f64)> = None;
+        for d in -(st.max_advance as i64)..=1 {
+            let (r, total) = (remaining as i64 + d, steps as i64 + d);
+            if r < 1 || total < st.min_step_samples as i64 || total > st.max_step_samples as i64 {
+                continue;
+            }
+            self.gait.remaining = r as usize;
+            self.gait.step_samples = total as usize;
+            self.u0.copy_from(&self.u0_saved);
+            self.prepare();
+            self.formulation.build_qp(&self.data, &self.u0, &mut self.qp);
+            self.bound_landing();
+            let status = self.primary.solve(&self.qp, &mut self.solution);
+            if status != QpStatus::Solved || !self.solution.x.iter().all(|v| v.is_finite()) {
+                continue;
+            }
+            self.u_trial.copy_from(&self.u0);
+            self.u_trial += &self.solution.x;
+            let change = (total - tm.samples_per_step as i64) as f64 * tm.sample_period;
+            let cost = self.formulation.cost_value(&self.data, &self.u_trial) + st.deviation_weight * change * change;
+            if best.is_none_or(|(_, c)| cost < c) {
+                best = Some((d, cost));
+            }
+        }
+        let d = best.map_or(0, |(d, _)| d);
+        self.gait.remaining = (remaining as i64 + d) as usize;
+        self.gait.step_samples = (steps as i64 + d) as usize;
+        self.u0.copy_from(&self.u0_saved);
+        if d != 0 {
+            self.counters.timing_changes += 1;
+        }
+    }
+
+    /// Late landing adjustment: while the swing foot can still be redirected (step 0 not pinned),
+    /// its landing is bounded, per axis, to what a quintic from the foot's current state can reach
+    /// by touchdown within `swing.max_speed` and `swing.max_acceleration`.
+    fn bound_landing(&mut self) {
+        let s = &self.formulation.problem().settings;
+        let Some(phase) = self.gait.step_time(&s.timing) else { return };
+        if self.data.pin_first_step {
+            return;
+        }
+        let ds = s.timing.sample_period;
+        let (start, left) = if phase.elapsed < ds {
+            let f = self.gait.other_pose();
+            ([[f.x, 0.0, 0.0], [f.y, 0.0, 0.0]], phase.duration - ds)
+        } else {
+            ([self.gait.swing[0], self.gait.swing[1]], phase.duration - phase.elapsed)
+        };
+        let l = self.layout;
+        for (axis, k) in [l.step_x(0), l.step_y(0)].into_iter().enumerate() {
+            let [p, v, a] = start[axis];
+            match landing_interval(p, v, a, left, s.swing.max_speed, s.swing.max_acceleration) {
+                Some((lo, hi)) => {
+                    self.qp.xlb[k] = lo - self.u0[k];
+                    self.qp.xub[k] = hi - self.u0[k];
+                }
+                None => self.counters.landing_limit_exceeded += 1,
+            }
+        }
+    }
+
+    /// After a period: the fall test on the new state.
+    fn detect_fall(&mut self) {
+        let pb = self.formulation.problem();
+        let (s, tm) = (&pb.settings, &pb.settings.timing);
+        let elapsed = self.gait.step_samples - self.gait.remaining;
+        let (earliest, shortest) = if s.step_timing.adapt {
+            (self.gait.remaining.min(s.step_timing.min_step_samples.saturating_sub(elapsed).max(1)), s.step_timing.min_step_samples)
+        } else {
+            (self.gait.remaining, tm.samples_per_step)
+        };
+        let reach = pb.reach_polygon(self.gait.support);
+        let touchdown = earliest as f64 * tm.sample_period;
+        if let Some(reason) = fall::check(&self.gait, s, reach, touchdown, shortest as f64 * tm.sample_period) {
+            self.fall = Some(Fall { t: self.gait.t, reason });
+            self.gait.mode = Mode::Fallen;
+            self.counters.falls += 1;
+        }
+    }
+
+    /// A period once fallen: no planning, the last output sample held (time goes on).
+    fn hold(&mut self) -> IterationReport {
+        let tm = self.formulation.problem().settings.timing.clone();
+        let last = self.output.last().copied().unwrap_or_default();
+        let dt = tm.sample_period / self.output.len().max(1) as f64;
+        let t0 = self.gait.t;
+        for (k, o) in self.output.iter_mut().enumerate() {
+            *o = OutputSample { t: t0 + (k + 1) as f64 * dt, ..last };
+        }
+        self.plan_start = self.gait;
+        self.gait.t += tm.sample_period;
+        self.counters.iterations += 1;
+        IterationReport {
+            t: t0,
+            mode: Mode::Fallen,
+            backend: "none",
+            qp_status: QpStatus::Skipped,
+            qp_iterations: 0,
+            solve_us: 0.0,
+            fallback: None,
+            safe_mode: self.safe_mode,
+            remaining: self.gait.remaining,
+            landed: None,
         }
     }
 

@@ -3,7 +3,7 @@
 //! towards its target. The pattern generator's output and the plan reference
 //! (`filter::plan_reference`) both sample their periods here.
 
-use super::gait::{side_index, GaitState};
+use super::gait::{side_index, GaitState, StepPhase};
 use super::swing::{swing_height, Quintic};
 use crate::geometry::{Pose2, Side};
 use crate::nmpc::lipm::{self, AxisState};
@@ -57,16 +57,16 @@ pub struct PeriodEnd {
 }
 
 /// Writes the samples of the period that starts in `gait` into `out` (one per control period)
-/// under the jerk `jerk` on x and y, with the swing foot heading for `target`. `step_time` is the
-/// time since the start of the current step while one foot swings (its first period is double
-/// support), `None` while both feet stay on the ground. `forces` is an external force on the
+/// under the jerk `jerk` on x and y, with the swing foot heading for `target`. `step` is where
+/// the current step is while one foot swings (its first period is double support), `None` while
+/// both feet stay on the ground. `forces` is an external force on the
 /// CoM (N) per sample (may be empty), integrated into its position and velocity only. `out`
 /// should hold one period (`timing.substeps()` samples); a shorter one cuts the period short
 /// (the end state is then that of its last sample), a longer one is written in part.
 #[allow(clippy::too_many_arguments)]
 pub fn sample_period(
     gait: &GaitState,
-    step_time: Option<f64>,
+    step: Option<StepPhase>,
     settings: &WpgSettings,
     h_over_g: f64,
     jerk: [f64; 2],
@@ -85,11 +85,11 @@ pub fn sample_period(
     let [cx0, cy0] = gait.com;
     // Push: extra CoM acceleration integrated into position and velocity (not the jerk state).
     let (mut px, mut py) = ([0.0f64; 2], [0.0f64; 2]);
-    let t_step = tm.step_period();
+    let t_step = step.map_or(tm.step_period(), |s| s.duration);
     let ds_time = period;
-    let phase0 = step_time.unwrap_or(0.0);
-    let swing_foot = step_time.map(|_| side_index(gait.support.other()));
-    let polys = step_time.map(|_| {
+    let phase0 = step.map_or(0.0, |s| s.elapsed);
+    let swing_foot = step.map(|_| side_index(gait.support.other()));
+    let polys = step.map(|_| {
         let tau0 = phase0.max(ds_time);
         let left = (t_step - tau0).max(1e-9);
         let st = &gait.swing;

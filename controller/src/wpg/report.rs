@@ -57,4 +57,11 @@ pub struct Counters {
     pub soft_recoveries: u64,
     pub rejected_commands: u64,
     pub rejected_obstacles: u64,
+    /// Iterations whose step timing differed from the schedule's (step timing adaptation).
+    pub timing_changes: u64,
+    /// Iterations where the swing foot's current motion alone broke `swing.max_speed` or
+    /// `max_acceleration`, so its landing was left unbounded.
+    pub landing_limit_exceeded: u64,
+    /// Falls detected (at most one: the generator stops planning).
+    pub falls: u64,
 }

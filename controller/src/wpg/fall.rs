@@ -1,0 +1,97 @@
+//! Fall detection: the walk is lost when the CoM leaves a bound around the feet, or when no
+//! reachable step can capture the state any more. Then the generator stops planning, holds its
+//! last finite output and says when and why (`docs/recovery.md`, "Falls").
+//!
+//! The capture test is a necessary condition of N-step capturability (Koolen, Pratt et al. 2012)
+//! for the LIPM: with `xi = c + c'/omega` the DCM and the CoP anywhere in the support box `B`,
+//! the DCM at the swing foot's touchdown `T1` seconds from now lies in the box
+//! `e^(omega T1) xi ⊕ (e^(omega T1) - 1) B` about the support ankle. From there, steps of at most
+//! `r` (the farthest vertex of the reachable polygon) every `Ts` seconds (the shortest step) can
+//! capture a DCM at most `d_inf = b + r e^(-omega Ts) / (1 - e^(-omega Ts))` from the first new
+//! foot (`b` the box's half diagonal). The state is lost when that box is farther than `d_inf`
+//! from every place the next foot can land.
+
+use super::gait::{GaitState, Mode};
+use crate::geometry::{ConvexPolygon, Pose2};
+use crate::settings::WpgSettings;
+
+/// Why the walk is lost.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum FallReason {
+    /// The CoM is `distance` m from the nearer foot, beyond `fall.com_bound`.
+    ComOutOfBounds { distance: f64 },
+    /// No reachable step captures the DCM: it will be at least `gap` m beyond what the steps
+    /// after touchdown can bring back.
+    NotCapturable { gap: f64 },
+}
+
+impl FallReason {
+    pub fn describe(&self) -> String {
+        match self {
+            FallReason::ComOutOfBounds { distance } => format!("com_out_of_bounds ({distance:.3} m from the nearer foot)"),
+            FallReason::NotCapturable { gap } => format!("not_capturable (DCM {gap:.3} m beyond the reachable steps)"),
+        }
+    }
+
+    pub fn kind(&self) -> &'static str {
+        match self {
+            FallReason::ComOutOfBounds { .. } => "com_out_of_bounds",
+            FallReason::NotCapturable { .. } => "not_capturable",
+        }
+    }
+}
+
+/// When and why the walk was lost.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Fall {
+    pub t: f64,
+    pub reason: FallReason,
+}
+
+/// Distance from `p` to the convex polygon `poly` (0 inside).
+fn distance_to(poly: &ConvexPolygon, p: [f64; 2]) -> f64 {
+    if poly.signed_violation(p) <= 0.0 {
+        return 0.0;
+    }
+    let v = poly.vertices();
+    (0..v.len())
+        .map(|i| {
+            let (a, b) = (v[i], v[(i + 1) % v.len()]);
+            let e = [b[0] - a[0], b[1] - a[1]];
+            let t = (((p[0] - a[0]) * e[0] + (p[1] - a[1]) * e[1]) / (e[0] * e[0] + e[1] * e[1]).max(1e-18)).clamp(0.0, 1.0);
+            (p[0] - a[0] - t * e[0]).hypot(p[1] - a[1] - t * e[1])
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The fall test on the state `gait` at the start of a period (the capture test in single
+/// support only). `reach` is the reachable polygon
+/// of the swing foot in the support frame, `touchdown` the earliest time (s) the swing foot can
+/// land, `shortest_step` the shortest step duration (s).
+pub fn check(gait: &GaitState, settings: &WpgSettings, reach: &ConvexPolygon, touchdown: f64, shortest_step: f64) -> Option<FallReason> {
+    let f = &settings.fall;
+    let [cx, cy] = gait.com;
+    let near = gait.feet.iter().map(|p| (cx[0] - p.x).hypot(cy[0] - p.y)).fold(f64::INFINITY, f64::min);
+    if !(near <= f.com_bound) {
+        return Some(FallReason::ComOutOfBounds { distance: near });
+    }
+    // In single support only: during a step's first sample (double support) the CoP may be
+    // anywhere in the hull of both feet, so the test's one-foot box does not hold.
+    let single = gait.mode == Mode::Walking && gait.double_support == 0 && gait.step_samples > gait.remaining;
+    if !f.capture_test || !single {
+        return None;
+    }
+    let omega = (settings.robot.gravity / settings.robot.com_height).sqrt();
+    let support: Pose2 = gait.support_pose();
+    let xi = support.to_local([cx[0] + cx[1] / omega, cy[0] + cy[1] / omega]);
+    let (hx, hy) = (settings.support_polygon.half_length, settings.support_polygon.half_width);
+    let grow = (omega * touchdown).exp();
+    let centre = [grow * xi[0], grow * xi[1]];
+    let spread = (grow - 1.0) * hx.hypot(hy);
+    let r = reach.vertices().iter().map(|v| v[0].hypot(v[1])).fold(0.0, f64::max);
+    let shrink = (-omega * shortest_step).exp();
+    let d_inf = hx.hypot(hy) + r * shrink / (1.0 - shrink);
+    let gap = distance_to(reach, centre) - spread - d_inf;
+    (gap > 0.0).then_some(FallReason::NotCapturable { gap })
+}
