@@ -10,6 +10,7 @@ pub mod replay;
 
 use std::time::{SystemTime, UNIX_EPOCH};
 
+pub use footfall_link::signal::shutdown_signal;
 pub use info::{read_info, ChannelInfo, FileInfo, InfoError};
 pub use record::{record, ChannelStats, RecordError, RecordOptions, RecordStats, Recorder};
 pub use replay::{replay, ReplayError, ReplayOptions, ReplayStats};
@@ -22,28 +23,4 @@ pub fn now_ns() -> u64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos() as u64)
-}
-
-/// A future that resolves on Ctrl-C (SIGINT) or SIGTERM. The handlers are installed by this
-/// call, not on first poll, so a signal that arrives during start-up is not lost. Needs a
-/// Tokio runtime.
-pub fn shutdown_signal() -> std::io::Result<impl std::future::Future<Output = ()>> {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{signal, SignalKind};
-        let mut int = signal(SignalKind::interrupt())?;
-        let mut term = signal(SignalKind::terminate())?;
-        Ok(async move {
-            tokio::select! {
-                _ = int.recv() => {}
-                _ = term.recv() => {}
-            }
-        })
-    }
-    #[cfg(not(unix))]
-    {
-        Ok(async {
-            let _ = tokio::signal::ctrl_c().await;
-        })
-    }
 }

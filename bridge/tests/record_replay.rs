@@ -109,6 +109,8 @@ fn diagnostics(seq: u64, t: f64) -> Diagnostics {
         rejected_messages: 0,
         last_fallback_reason: None,
         mode: "walking".into(),
+        fell_at: None,
+        fall_reason: None,
     }
 }
 

@@ -9,6 +9,7 @@
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use footfall::experiments::percentile;
 use footfall::filter::{DynamicFilter, FilterOutput, FilterSettings};
 use footfall::multibody::hrp2;
 use footfall::filter::walk::{straight_walk, WalkParams};
@@ -42,19 +43,18 @@ fn bench(c: &mut Criterion) {
             total
         })
     });
-    report("dynamic filter pass", &mut times);
+    report("dynamic filter pass", &times);
     bench_online(c);
 }
 
-fn report(label: &str, times: &mut [Duration]) {
-    times.sort();
-    let pct = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
+fn report(label: &str, times: &[Duration]) {
+    let ms: Vec<f64> = times.iter().map(|t| t.as_secs_f64() * 1e3).collect();
     println!(
         "{label}: {} timed passes, median {:.3} ms, p99 {:.3} ms, max {:.3} ms",
-        times.len(),
-        pct(0.5).as_secs_f64() * 1e3,
-        pct(0.99).as_secs_f64() * 1e3,
-        times.last().unwrap().as_secs_f64() * 1e3
+        ms.len(),
+        percentile(&ms, 0.5),
+        percentile(&ms, 0.99),
+        percentile(&ms, 1.0)
     );
 }
 
@@ -87,7 +87,7 @@ fn bench_online(c: &mut Criterion) {
             total
         })
     });
-    report("online filter pass", &mut times);
+    report("online filter pass", &times);
 }
 
 criterion_group! {

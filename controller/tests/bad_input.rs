@@ -34,7 +34,7 @@ fn nan_and_absurd_commands_are_rejected_and_the_walk_goes_on() {
     for _ in 0..30 {
         let r = w.step(&[]);
         assert!(r.fallback.is_none());
-        assert!(w.output().iter().all(|o| o.com.iter().chain(&o.cop).all(|v| v.is_finite())));
+        assert!(w.output().iter().all(|o| o.is_finite()));
     }
 }
 
@@ -82,7 +82,7 @@ fn an_obstacle_that_appears_over_the_next_footstep_is_avoided_without_panic() {
     let (mut landed, mut recovered_at) = (0, None);
     for k in 0..40 {
         let r = w.step(&[]);
-        assert!(w.output().iter().all(|o| o.com.iter().chain(&o.cop).chain(&o.left).chain(&o.right).all(|v| v.is_finite())));
+        assert!(w.output().iter().all(|o| o.is_finite()));
         if matches!(r.fallback, Some(FallbackReason::SoftRecovery { reach_relaxed: false, .. })) {
             recovered_at = Some(k);
         }

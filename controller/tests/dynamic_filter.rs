@@ -3,11 +3,7 @@
 
 mod common;
 
-use std::path::PathBuf;
-use std::process::Command;
-
 use footfall::filter::{Continuation, DynamicFilter, FilterError, FilterSettings, PreviewController, PreviewState, PreviewTail, ReferenceSample};
-use footfall::multibody::kinematics::{center_of_mass, forward_kinematics, frame_placement, Data};
 use footfall::filter::walk::{straight_walk, WalkParams};
 use footfall::multibody::{hrp2, LegConfig, Model};
 
@@ -71,28 +67,10 @@ fn filter_halves_zmp_error_along_the_walk() {
 /// feet distance.
 #[test]
 fn filter_halves_zmp_error_on_talos() {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf();
-    let python = std::env::var_os("FOOTFALL_PYTHON").map(PathBuf::from).unwrap_or_else(|| root.join(".venv/bin/python"));
-    let out = Command::new(&python)
-        .args(["-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"])
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run {python:?}: {e}"));
-    assert!(out.status.success());
-    let urdf = PathBuf::from(String::from_utf8(out.stdout).unwrap().trim())
-        .join("cmeel.prefix/share/example-robot-data/robots/talos_data/robots/talos_reduced.urdf");
-    let model = Model::from_urdf_str(&std::fs::read_to_string(&urdf).unwrap()).unwrap();
+    let model = Model::from_urdf_str(&common::talos_urdf()).unwrap();
     let legs = LegConfig::talos();
-    let mut q = model.neutral();
-    for (name, v) in common::TALOS_HALF_SITTING {
-        q[7 + model.joint_index(name).unwrap()] = v;
-    }
-    let mut d = Data::new(&model);
-    forward_kinematics(&model, &mut d, &q);
-    let c = center_of_mass(&model, &mut d);
-    let l = frame_placement(&model, &d, model.frame_index(&legs.left_foot).unwrap()).p;
-    let r = frame_placement(&model, &d, model.frame_index(&legs.right_foot).unwrap()).p;
-    q[2] -= l.z;
-    let params = WalkParams { com_height: c.z - l.z, feet_distance: l.y - r.y, ..walk_params() };
+    let (q, com_height, feet_distance) = common::talos_standing(&model, &legs);
+    let params = WalkParams { com_height, feet_distance, ..walk_params() };
     let walk = straight_walk(&params).unwrap();
     let settings = FilterSettings { com_height: params.com_height, legs, initial_posture: Some(q), ..FilterSettings::default() };
     let mut filter = DynamicFilter::new(model, settings).unwrap();

@@ -4,45 +4,15 @@
 
 mod common;
 
-use common::{achieved, within_limits};
-use std::path::PathBuf;
-use std::process::Command;
+use common::{achieved, talos_standing, talos_urdf, within_limits};
 
 use footfall::filter::ReferenceSample;
 use footfall::multibody::ik::IkError;
-use footfall::multibody::kinematics::{center_of_mass, forward_kinematics, frame_placement, Data};
 use footfall::filter::walk::{straight_walk, WalkParams};
 use footfall::multibody::{hrp2, IkSettings, IkStatus, IkTarget, LegConfig, Model, WholeBodyIk};
 use nalgebra::DVector;
 
 const TOL: f64 = 1e-6;
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-fn talos_urdf() -> String {
-    let python = std::env::var_os("FOOTFALL_PYTHON").map(PathBuf::from).unwrap_or_else(|| repo().join(".venv/bin/python"));
-    let out = Command::new(&python)
-        .args(["-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"])
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run {python:?}: {e}"));
-    assert!(out.status.success());
-    let purelib = PathBuf::from(String::from_utf8(out.stdout).unwrap().trim());
-    let path = purelib.join("cmeel.prefix/share/example-robot-data/robots/talos_data/robots/talos_reduced.urdf");
-    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("Talos URDF at {path:?}: {e}"))
-}
-
-/// Talos half-sitting (example-robot-data `talos.srdf`), base lowered so the soles are on z = 0
-/// by the caller.
-fn talos_half_sitting(model: &Model) -> DVector<f64> {
-    let mut q = model.neutral();
-    q[2] = 1.01927;
-    for (name, v) in common::TALOS_HALF_SITTING {
-        q[7 + model.joint_index(name).unwrap()] = v;
-    }
-    q
-}
 
 /// Solves every sample warm-started from the previous one and checks the achieved tasks.
 fn track(label: &str, model: &Model, legs: &LegConfig, q0: DVector<f64>, walk: &[ReferenceSample]) {
@@ -112,14 +82,8 @@ fn hrp2_tracks_rotated_walk_with_yawing_feet() {
 fn talos_tracks_straight_walk() {
     let model = Model::from_urdf_str(&talos_urdf()).unwrap();
     let legs = LegConfig::talos();
-    let mut q = talos_half_sitting(&model);
-    let mut d = Data::new(&model);
-    forward_kinematics(&model, &mut d, &q);
-    let c = center_of_mass(&model, &mut d);
-    let l = frame_placement(&model, &d, model.frame_index(&legs.left_foot).unwrap()).p;
-    let r = frame_placement(&model, &d, model.frame_index(&legs.right_foot).unwrap()).p;
-    q[2] -= l.z;
-    let params = WalkParams { com_height: c.z - l.z, feet_distance: l.y - r.y, ..WalkParams::default() };
+    let (q, com_height, feet_distance) = talos_standing(&model, &legs);
+    let params = WalkParams { com_height, feet_distance, ..WalkParams::default() };
     println!("talos half-sitting: CoM height {:.4} m, feet distance {:.4} m", params.com_height, params.feet_distance);
     let walk = straight_walk(&params).unwrap();
     track("talos straight walk", &model, &legs, q, &walk);

@@ -5,7 +5,9 @@
 //! Runs `tests/oracles/pinocchio_oracle.py` with `$FOOTFALL_PYTHON` (default
 //! `<repo>/.venv/bin/python`); fails if it cannot.
 
-use std::path::PathBuf;
+mod common;
+
+use common::{python, repo};
 use std::process::Command;
 
 use footfall::multibody::kinematics::{center_of_mass, com_jacobian, forward_kinematics, frame_jacobian, frame_placement};
@@ -14,14 +16,6 @@ use nalgebra::{DMatrix, DVector};
 use serde_json::Value;
 
 const TOL: f64 = 1e-8;
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-fn python() -> PathBuf {
-    std::env::var_os("FOOTFALL_PYTHON").map(PathBuf::from).unwrap_or_else(|| repo().join(".venv/bin/python"))
-}
 
 fn run_oracle(source: &[&str], seed: u64, frames: &[&str], jac_frames: &[&str]) -> Value {
     let out = std::env::temp_dir().join(format!("footfall-oracle-{}-{seed}.json", std::process::id()));

@@ -105,8 +105,7 @@ fn reinitialised_walks_keep_their_invariants_and_the_error_is_cut() {
         let cop = rec.samples.iter().map(|o| cop_violation(&s, o)).fold(f64::NEG_INFINITY, f64::max);
         assert!(cop <= 1e-6, "{name}: CoP {cop:.2e} m outside its support region");
         for o in &rec.samples {
-            let all = o.com.iter().chain(&o.com_vel).chain(&o.com_acc).chain(&o.cop).chain(&o.left).chain(&o.right);
-            assert!(all.copied().all(f64::is_finite), "{name}: non-finite output at t = {}", o.t);
+            assert!(o.is_finite(), "{name}: non-finite output at t = {}", o.t);
         }
         for st in &rec.steps {
             let poly = if st.side == Side::Right { reach } else { reach.mirrored() };
@@ -156,7 +155,7 @@ fn a_non_finite_com_state_is_refused() {
     w.set_com_state([x[0] + 1e-3, x[1], x[2]], y).unwrap();
     assert_eq!(w.com_state().0[0], x[0] + 1e-3);
     let r = w.step(&[]);
-    assert!(r.fallback.is_none() && w.output().iter().all(|o| o.com.iter().all(|v| v.is_finite())));
+    assert!(r.fallback.is_none() && w.output().iter().all(|o| o.is_finite()));
 }
 
 #[test]

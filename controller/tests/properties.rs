@@ -74,8 +74,7 @@ proptest! {
         for _ in 0..30 {
             let r = w.step(&[]);
             for o in w.output() {
-                let all = o.com.iter().chain(&o.com_vel).chain(&o.com_acc).chain(&o.cop).chain(&o.left).chain(&o.right);
-                prop_assert!(all.copied().all(f64::is_finite), "non-finite output at t = {}", o.t);
+                prop_assert!(o.is_finite(), "non-finite output at t = {}", o.t);
                 if r.fallback.is_none() {
                     let v = common::cop_violation(&s, o);
                     prop_assert!(v <= 1e-6, "CoP {:.3e} m outside at t = {:.3} without a fallback", v, o.t);

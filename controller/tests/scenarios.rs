@@ -49,8 +49,7 @@ fn alternating_feet_and_no_nan() {
             assert_ne!(w[0].side, w[1].side, "{name}: two {:?} steps in a row at t = {:.2}", w[1].side, w[1].t);
         }
         for o in &rec.samples {
-            let all = o.com.iter().chain(&o.com_vel).chain(&o.com_acc).chain(&o.cop).chain(&o.left).chain(&o.right);
-            assert!(all.copied().all(f64::is_finite), "{name}: non-finite output at t = {}", o.t);
+            assert!(o.is_finite(), "{name}: non-finite output at t = {}", o.t);
         }
         assert!(rec.rejected.is_empty(), "{name}: inputs rejected: {:?}", rec.rejected);
     }

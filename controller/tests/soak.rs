@@ -171,8 +171,7 @@ fn soak(minutes: f64, seed: u64) -> Tally {
         }
         t.safe_mode_iterations += report.safe_mode as u64;
         for o in w.output() {
-            let all = o.com.iter().chain(&o.com_vel).chain(&o.com_acc).chain(&o.cop).chain(&o.left).chain(&o.right);
-            assert!(all.copied().all(f64::is_finite), "non-finite output at t = {}", o.t);
+            assert!(o.is_finite(), "non-finite output at t = {}", o.t);
             let v = common::cop_violation(&s, o);
             t.worst_cop = t.worst_cop.max(v);
             assert!(v <= 1e-6, "CoP {v:.3e} m outside its support region at t = {:.3}; last iterations:\n{}", o.t, history());

@@ -1,10 +1,11 @@
-//! Footfall messages, key expressions and Zenoh session arguments.
+//! Footfall messages, key expressions, Zenoh session arguments and the shutdown signal.
 //!
 //! The JSON Schemas in `config/schemas/` are the definition of every message; the types in
 //! [`messages`] mirror them (the conformance test `tests/conformance.rs` checks both agree).
 //! Payloads are JSON (Zenoh encoding `application/json`) on `footfall/<robot>/<suffix>`.
 
 pub mod messages;
+pub mod signal;
 mod zenoh_args;
 
 use std::fmt;

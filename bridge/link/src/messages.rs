@@ -599,6 +599,12 @@ pub struct Diagnostics {
     pub last_fallback_reason: Option<String>,
     /// Non-empty controller mode.
     pub mode: String,
+    /// When the walk was lost (controller time, s), absent or `null` while it goes on.
+    #[serde(default)]
+    pub fell_at: Option<f64>,
+    /// Why the walk was lost, absent or `null` while it goes on.
+    #[serde(default)]
+    pub fall_reason: Option<String>,
 }
 
 impl Validate for Diagnostics {

@@ -179,6 +179,8 @@ fn examples() -> Vec<AnyMessage> {
             rejected_messages: 3,
             last_fallback_reason: Some("qp_failed".into()),
             mode: "walking".into(),
+            fell_at: None,
+            fall_reason: None,
         }
         .into(),
         Diagnostics {
@@ -193,6 +195,8 @@ fn examples() -> Vec<AnyMessage> {
             rejected_messages: 0,
             last_fallback_reason: None,
             mode: "standing".into(),
+            fell_at: None,
+            fall_reason: None,
         }
         .into(),
         Clock {

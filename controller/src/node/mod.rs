@@ -166,8 +166,11 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         node.rejected_messages = inputs.rejected();
         let seq = out.next_seq(Topic::FootstepPlan);
         out.send(&publish::footsteps(&ctl.wpg, &report, seq));
-        let seq = out.next_seq(Topic::Trajectory);
-        out.send(&publish::trajectory(&ctl.wpg, &report, seq));
+        // Once fallen, no more references for the robot to track (state and diagnostics go on).
+        if ctl.wpg.mode() != footfall::wpg::Mode::Fallen {
+            let seq = out.next_seq(Topic::Trajectory);
+            out.send(&publish::trajectory(&ctl.wpg, &report, seq));
+        }
         let elapsed = began.elapsed();
         worst = worst.max(elapsed);
         if elapsed > budget {

@@ -219,6 +219,8 @@ pub fn diagnostics(
         rejected_messages: node.rejected_messages + c.rejected_commands + c.rejected_obstacles,
         last_fallback_reason: last_fallback.clone(),
         mode: wpg.mode().as_str().to_string(),
+        fell_at: wpg.fall().map(|f| f.t),
+        fall_reason: wpg.fall().map(|f| f.reason.describe()),
     }
 }
 

@@ -66,10 +66,16 @@ fn distance_to(poly: &ConvexPolygon, p: [f64; 2]) -> f64 {
 }
 
 /// The fall test on the state `gait` at the start of a period (the capture test in single
-/// support only). `reach` is the reachable polygon
-/// of the swing foot in the support frame, `touchdown` the earliest time (s) the swing foot can
-/// land, `shortest_step` the shortest step duration (s).
-pub fn check(gait: &GaitState, settings: &WpgSettings, reach: &ConvexPolygon, touchdown: f64, shortest_step: f64) -> Option<FallReason> {
+/// support only). `reach` is the reachable polygon of the swing foot in the support frame,
+/// `touchdowns` the times (s) at which the swing foot may land (the state is lost only if none
+/// of them can capture it), `shortest_step` the shortest step duration (s).
+pub fn check(
+    gait: &GaitState,
+    settings: &WpgSettings,
+    reach: &ConvexPolygon,
+    touchdowns: impl Iterator<Item = f64>,
+    shortest_step: f64,
+) -> Option<FallReason> {
     let f = &settings.fall;
     let [cx, cy] = gait.com;
     let near = gait.feet.iter().map(|p| (cx[0] - p.x).hypot(cy[0] - p.y)).fold(f64::INFINITY, f64::min);
@@ -86,12 +92,15 @@ pub fn check(gait: &GaitState, settings: &WpgSettings, reach: &ConvexPolygon, to
     let support: Pose2 = gait.support_pose();
     let xi = support.to_local([cx[0] + cx[1] / omega, cy[0] + cy[1] / omega]);
     let (hx, hy) = (settings.support_polygon.half_length, settings.support_polygon.half_width);
-    let grow = (omega * touchdown).exp();
-    let centre = [grow * xi[0], grow * xi[1]];
-    let spread = (grow - 1.0) * hx.hypot(hy);
     let r = reach.vertices().iter().map(|v| v[0].hypot(v[1])).fold(0.0, f64::max);
     let shrink = (-omega * shortest_step).exp();
     let d_inf = hx.hypot(hy) + r * shrink / (1.0 - shrink);
-    let gap = distance_to(reach, centre) - spread - d_inf;
+    let gap = touchdowns
+        .map(|t1| {
+            let grow = (omega * t1).exp();
+            let centre = [grow * xi[0], grow * xi[1]];
+            distance_to(reach, centre) - (grow - 1.0) * hx.hypot(hy) - d_inf
+        })
+        .fold(f64::INFINITY, f64::min);
     (gap > 0.0).then_some(FallReason::NotCapturable { gap })
 }

@@ -448,8 +448,8 @@ impl Wpg {
         }
         self.prepare();
         self.formulation.build_qp(&self.data, &self.u0, &mut self.qp);
-        if adapt {
-            self.bound_landing();
+        if adapt && !self.bound_landing() {
+            self.counters.landing_limit_exceeded += 1;
         }
         let (status, backend, fallback) = self.solve_iteration();
         let solve_us = started.elapsed().as_secs_f64() * 1e6;
@@ -495,7 +495,9 @@ impl Wpg {
             self.u0.copy_from(&self.u0_saved);
             self.prepare();
             self.formulation.build_qp(&self.data, &self.u0, &mut self.qp);
-            self.bound_landing();
+            if !self.bound_landing() {
+                continue;
+            }
             let status = self.primary.solve(&self.qp, &mut self.solution);
             if status != QpStatus::Solved || !self.solution.x.iter().all(|v| v.is_finite()) {
                 continue;
@@ -519,12 +521,14 @@ impl Wpg {
 
     /// Late landing adjustment: while the swing foot can still be redirected (step 0 not pinned),
     /// its landing is bounded, per axis, to what a quintic from the foot's current state can reach
-    /// by touchdown within `swing.max_speed` and `swing.max_acceleration`.
-    fn bound_landing(&mut self) {
+    /// by touchdown within `swing.max_speed` and `swing.max_acceleration`. False when the foot's
+    /// current motion alone breaks them by then (a touchdown too early for it): the landing then
+    /// keeps the previous plan's.
+    fn bound_landing(&mut self) -> bool {
         let s = &self.formulation.problem().settings;
-        let Some(phase) = self.gait.step_time(&s.timing) else { return };
+        let Some(phase) = self.gait.step_time(&s.timing) else { return true };
         if self.data.pin_first_step {
-            return;
+            return true;
         }
         let ds = s.timing.sample_period;
         let (start, left) = if phase.elapsed < ds {
@@ -534,31 +538,37 @@ impl Wpg {
             ([self.gait.swing[0], self.gait.swing[1]], phase.duration - phase.elapsed)
         };
         let l = self.layout;
+        let mut reachable = true;
         for (axis, k) in [l.step_x(0), l.step_y(0)].into_iter().enumerate() {
             let [p, v, a] = start[axis];
-            match landing_interval(p, v, a, left, s.swing.max_speed, s.swing.max_acceleration) {
-                Some((lo, hi)) => {
-                    self.qp.xlb[k] = lo - self.u0[k];
-                    self.qp.xub[k] = hi - self.u0[k];
+            let (lo, hi) = match landing_interval(p, v, a, left, s.swing.max_speed, s.swing.max_acceleration) {
+                Some((lo, hi)) => (lo - self.u0[k], hi - self.u0[k]),
+                None => {
+                    reachable = false;
+                    (0.0, 0.0)
                 }
-                None => self.counters.landing_limit_exceeded += 1,
-            }
+            };
+            self.qp.xlb[k] = lo;
+            self.qp.xub[k] = hi;
         }
+        reachable
     }
 
-    /// After a period: the fall test on the new state.
+    /// After a period: the fall test on the new state, over every touchdown time still allowed.
     fn detect_fall(&mut self) {
         let pb = self.formulation.problem();
         let (s, tm) = (&pb.settings, &pb.settings.timing);
         let elapsed = self.gait.step_samples - self.gait.remaining;
-        let (earliest, shortest) = if s.step_timing.adapt {
-            (self.gait.remaining.min(s.step_timing.min_step_samples.saturating_sub(elapsed).max(1)), s.step_timing.min_step_samples)
+        let st = &s.step_timing;
+        let (earliest, latest, shortest) = if st.adapt {
+            let earliest = st.min_step_samples.saturating_sub(elapsed).max(1).min(self.gait.remaining);
+            (earliest, st.max_step_samples.saturating_sub(elapsed).max(self.gait.remaining), st.min_step_samples)
         } else {
-            (self.gait.remaining, tm.samples_per_step)
+            (self.gait.remaining, self.gait.remaining, tm.samples_per_step)
         };
         let reach = pb.reach_polygon(self.gait.support);
-        let touchdown = earliest as f64 * tm.sample_period;
-        if let Some(reason) = fall::check(&self.gait, s, reach, touchdown, shortest as f64 * tm.sample_period) {
+        let touchdowns = (earliest..=latest).map(|k| k as f64 * tm.sample_period);
+        if let Some(reason) = fall::check(&self.gait, s, reach, touchdowns, shortest as f64 * tm.sample_period) {
             self.fall = Some(Fall { t: self.gait.t, reason });
             self.gait.mode = Mode::Fallen;
             self.counters.falls += 1;

@@ -60,7 +60,7 @@ pub struct Counters {
     /// Iterations whose step timing differed from the schedule's (step timing adaptation).
     pub timing_changes: u64,
     /// Iterations where the swing foot's current motion alone broke `swing.max_speed` or
-    /// `max_acceleration`, so its landing was left unbounded.
+    /// `max_acceleration` by touchdown, so its landing kept the previous plan's.
     pub landing_limit_exceeded: u64,
     /// Falls detected (at most one: the generator stops planning).
     pub falls: u64,

@@ -3,7 +3,11 @@
 //! formulation's rows).
 #![allow(dead_code)]
 
+pub mod qp_gen;
 pub mod recorded;
+pub mod rng;
+
+pub use rng::Rng;
 
 use footfall::experiments::{run, RunRecord, Scenario};
 use footfall::settings::WpgSettings;
@@ -164,40 +168,48 @@ pub fn within_limits(model: &footfall::multibody::Model, q: &nalgebra::DVector<f
     Ok(())
 }
 
+/// The Python of the oracles and of example-robot-data: `$FOOTFALL_PYTHON`, default
+/// `<repo>/.venv/bin/python`.
+pub fn python() -> PathBuf {
+    std::env::var_os("FOOTFALL_PYTHON").map(PathBuf::from).unwrap_or_else(|| repo().join(".venv/bin/python"))
+}
 
-/// Seeded generator of test inputs (splitmix64).
-pub struct Rng(pub u64);
+/// Talos (`talos_reduced.urdf`) from example-robot-data, located in [`python`]'s environment.
+pub fn talos_urdf() -> String {
+    let python = python();
+    let out = std::process::Command::new(&python)
+        .args(["-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"])
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {python:?}: {e}"));
+    assert!(out.status.success());
+    let purelib = PathBuf::from(String::from_utf8(out.stdout).unwrap().trim());
+    let path = purelib.join("cmeel.prefix/share/example-robot-data/robots/talos_data/robots/talos_reduced.urdf");
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("Talos URDF at {path:?}: {e}"))
+}
 
-impl Rng {
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+/// Talos half-sitting ([`TALOS_HALF_SITTING`]), base at the height of `talos.srdf` (the soles
+/// about on z = 0).
+pub fn talos_half_sitting(model: &footfall::multibody::Model) -> nalgebra::DVector<f64> {
+    let mut q = model.neutral();
+    q[2] = 1.01927;
+    for (name, v) in TALOS_HALF_SITTING {
+        q[7 + model.joint_index(name).unwrap()] = v;
     }
+    q
+}
 
-    /// Uniform in `[0, 1)`.
-    pub fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// Uniform in `[lo, hi)`.
-    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-
-    /// Uniform in `0..k`.
-    pub fn below(&mut self, k: usize) -> usize {
-        (self.unit() * k as f64) as usize
-    }
-
-    /// Standard normal (Box-Muller).
-    pub fn normal(&mut self) -> f64 {
-        let u = 1.0 - self.unit();
-        let v = self.unit();
-        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
-    }
+/// Talos standing in half-sitting with the left sole exactly on z = 0: the configuration, the
+/// CoM height above the sole and the distance between the feet (left minus right, along y).
+pub fn talos_standing(model: &footfall::multibody::Model, legs: &footfall::multibody::LegConfig) -> (nalgebra::DVector<f64>, f64, f64) {
+    use footfall::multibody::kinematics::{center_of_mass, forward_kinematics, frame_placement, Data};
+    let mut q = talos_half_sitting(model);
+    let mut d = Data::new(model);
+    forward_kinematics(model, &mut d, &q);
+    let c = center_of_mass(model, &mut d);
+    let l = frame_placement(model, &d, model.frame_index(&legs.left_foot).unwrap()).p;
+    let r = frame_placement(model, &d, model.frame_index(&legs.right_foot).unwrap()).p;
+    q[2] -= l.z;
+    (q, c.z - l.z, l.y - r.y)
 }
 
 /// Talos half-sitting (example-robot-data `talos.srdf`), other joints zero.

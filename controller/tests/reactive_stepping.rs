@@ -1,0 +1,128 @@
+//! Reactive stepping: the fall test, step timing as a decision and the late landing adjustment,
+//! on walks pushed in the model (the paper's push: a force on the CoM for 0.1 s).
+
+mod common;
+
+use footfall::experiments::{run, RunRecord, Scenario, Summary};
+use footfall::qp::QpStatus;
+use footfall::settings::WpgSettings;
+use footfall::wpg::{FallReason, Mode};
+
+fn pushed_walk(velocity: [f64; 3], pushes: &[(f64, [f64; 2])], duration: f64) -> Scenario {
+    let mut text = format!("name = \"pushed\"\nduration = {duration}\n[[command]]\nt = 0.0\nvelocity = {velocity:?}\n");
+    for (t, f) in pushes {
+        text += &format!("[[push]]\nt = {t}\nduration = 0.1\nforce = {f:?}\n");
+    }
+    Scenario::from_toml_str(&text).unwrap()
+}
+
+fn fixed_timing() -> WpgSettings {
+    let mut s = common::settings();
+    s.step_timing.adapt = false;
+    s
+}
+
+/// Distance from the CoM of a sample to the nearer foot.
+fn com_to_feet(o: &footfall::wpg::OutputSample) -> f64 {
+    [o.left, o.right].iter().map(|f| (o.com[0] - f[0]).hypot(o.com[1] - f[1])).fold(f64::INFINITY, f64::min)
+}
+
+fn check_fallen(s: &WpgSettings, rec: &RunRecord, onset: f64, within: f64) {
+    let fall = rec.fall.unwrap_or_else(|| panic!("no fall detected; the walk ended with the CoM {:.2} m from the feet", com_to_feet(rec.samples.last().unwrap())));
+    assert!(fall.t > onset && fall.t <= onset + within, "fell at {:.2} s, the push at {onset} s", fall.t);
+    assert!(rec.samples.iter().all(|o| o.is_finite()), "a non-finite output");
+    let worst = rec.samples.iter().map(com_to_feet).fold(0.0, f64::max);
+    assert!(worst <= s.fall.com_bound + 0.1, "the output went {worst:.2} m from the feet");
+    // After the fall: no planning, the last output held.
+    let after: Vec<_> = rec.iterations.iter().filter(|i| i.report.t >= fall.t - 1e-9).collect();
+    assert!(!after.is_empty() && after.iter().all(|i| i.report.mode == Mode::Fallen && i.report.qp_status == QpStatus::Skipped));
+    let held: Vec<_> = rec.samples.iter().filter(|o| o.t > fall.t + 0.1).collect();
+    assert!(held.windows(2).all(|w| w[0].com == w[1].com && w[0].left == w[1].left && w[0].right == w[1].right));
+    let summary = Summary::of(s, &pushed_walk([0.0; 3], &[], 1.0), rec);
+    assert_eq!(summary.fell_at, Some(fall.t));
+    assert!(summary.fall_reason.is_some());
+}
+
+#[test]
+fn a_push_beyond_the_limit_ends_in_fallen_with_finite_outputs() {
+    for (name, s) in [("adapted timing", common::settings()), ("fixed timing", fixed_timing())] {
+        for force in [[0.0, 600.0], [0.0, -600.0], [900.0, 0.0]] {
+            let sc = pushed_walk([0.2, 0.0, 0.0], &[(3.05, force)], 8.0);
+            let rec = run(&s, &sc, |_, _| {}).unwrap();
+            check_fallen(&s, &rec, 3.05, 1.5);
+            println!("{name}, {force:?} N: fell at {:.2} s ({})", rec.fall.unwrap().t, rec.fall.unwrap().reason.describe());
+        }
+    }
+}
+
+#[test]
+fn the_capture_test_fires_before_the_com_leaves_its_bound() {
+    // A lateral push too large for any step: the capture test sees it long before the CoM is
+    // 0.4 m away.
+    let rec = run(&common::settings(), &pushed_walk([0.2, 0.0, 0.0], &[(3.05, [0.0, 600.0])], 8.0), |_, _| {}).unwrap();
+    let fall = rec.fall.expect("a fall");
+    assert!(matches!(fall.reason, FallReason::NotCapturable { .. }), "{fall:?}");
+    assert!(fall.t < 3.05 + 0.5, "fell only at {:.2} s", fall.t);
+}
+
+#[test]
+fn no_fall_in_the_shipped_scenarios() {
+    for s in [common::settings(), fixed_timing()] {
+        for name in common::scenario_names() {
+            let rec = run(&s, &common::scenario(&name), |_, _| {}).unwrap();
+            assert!(rec.fall.is_none(), "{name} (adapt {}): {:?}", s.step_timing.adapt, rec.fall);
+        }
+    }
+}
+
+/// Landing times of the steps after the first, and the durations between them.
+fn step_durations(rec: &RunRecord) -> Vec<f64> {
+    rec.steps.windows(2).map(|w| w[1].t - w[0].t).collect()
+}
+
+#[test]
+fn adapted_timing_stays_within_its_bounds_and_is_used_under_pushes() {
+    let s = common::settings();
+    let pushes: Vec<(f64, [f64; 2])> = (0..8).map(|k| (3.0 + 1.3 * k as f64, [if k % 3 == 0 { 60.0 } else { 0.0 }, if k % 2 == 0 { 30.0 } else { -30.0 }])).collect();
+    let rec = run(&s, &pushed_walk([0.2, 0.0, 0.0], &pushes, 16.0), |_, _| {}).unwrap();
+    assert!(rec.fall.is_none(), "{:?}", rec.fall);
+    let tm = &s.timing;
+    let (lo, hi) = (s.step_timing.min_step_samples as f64 * tm.sample_period, s.step_timing.max_step_samples as f64 * tm.sample_period);
+    let durations = step_durations(&rec);
+    assert!(durations.iter().all(|d| *d >= lo - 1e-9 && *d <= hi + 1e-9), "{durations:?} outside [{lo}, {hi}]");
+    assert!(rec.counters.timing_changes > 0, "no timing change under pushes");
+    let off = durations.iter().filter(|d| (*d - tm.step_period()).abs() > 1e-9).count();
+    println!("step durations off the nominal: {off} of {}; timing changes: {}", durations.len(), rec.counters.timing_changes);
+    assert!(off > 0);
+}
+
+#[test]
+fn fixed_timing_keeps_every_step_nominal() {
+    let s = fixed_timing();
+    let rec = run(&s, &pushed_walk([0.2, 0.0, 0.0], &[(3.05, [0.0, 40.0])], 8.0), |_, _| {}).unwrap();
+    assert!(step_durations(&rec).iter().all(|d| (d - s.timing.step_period()).abs() < 1e-9));
+    assert_eq!(rec.counters.timing_changes, 0);
+}
+
+#[test]
+fn a_late_landing_respects_the_swing_limits() {
+    let s = common::settings();
+    let pushes: Vec<(f64, [f64; 2])> = (0..6).map(|k| (3.0 + 1.1 * k as f64, [if k % 3 == 0 { 60.0 } else { 0.0 }, if k % 2 == 0 { 30.0 } else { -30.0 }])).collect();
+    let rec = run(&s, &pushed_walk([0.2, 0.0, 0.0], &pushes, 12.0), |_, _| {}).unwrap();
+    assert!(rec.fall.is_none(), "{:?}", rec.fall);
+    assert_eq!(rec.counters.landing_limit_exceeded, 0);
+    let dt = s.timing.control_period;
+    let (mut vmax, mut amax) = (0.0f64, 0.0f64);
+    for foot in 0..2 {
+        let p: Vec<[f64; 2]> = rec.samples.iter().map(|o| if foot == 0 { [o.left[0], o.left[1]] } else { [o.right[0], o.right[1]] }).collect();
+        for k in 1..p.len() - 1 {
+            for axis in 0..2 {
+                vmax = vmax.max(((p[k + 1][axis] - p[k - 1][axis]) / (2.0 * dt)).abs());
+                amax = amax.max(((p[k + 1][axis] - 2.0 * p[k][axis] + p[k - 1][axis]) / (dt * dt)).abs());
+            }
+        }
+    }
+    println!("swing peaks: {vmax:.2} m/s, {amax:.1} m/s^2 (limits {}, {})", s.swing.max_speed, s.swing.max_acceleration);
+    assert!(vmax <= s.swing.max_speed * 1.02, "{vmax} m/s");
+    assert!(amax <= s.swing.max_acceleration * 1.05, "{amax} m/s^2");
+}
