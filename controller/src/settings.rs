@@ -320,11 +320,16 @@ pub struct StepTimingSettings {
     /// Cost of a step duration off its nominal, per s^2: the timing changes only when it lowers
     /// the NMPC's cost by more than this, or restores feasibility.
     pub deviation_weight: f64,
+    /// The timing stays nominal while an obstacle's keep-out circle (`R + m`) is within this
+    /// distance (m) of the support foot: near obstacles a changed timing that restored one QP's
+    /// feasibility led to runs of recoveries (experiment A re-initialised from the dynamic filter:
+    /// 15 fallbacks against 1, a step 87 mm into the margin).
+    pub obstacle_clearance: f64,
 }
 
 impl Default for StepTimingSettings {
     fn default() -> Self {
-        Self { adapt: true, min_step_samples: 5, max_step_samples: 10, max_advance: 2, deviation_weight: 100.0 }
+        Self { adapt: true, min_step_samples: 5, max_step_samples: 10, max_advance: 2, deviation_weight: 1000.0, obstacle_clearance: 1.0 }
     }
 }
 
@@ -466,6 +471,9 @@ impl WpgSettings {
         }
         if st.max_advance > 4 {
             return Err(invalid("step_timing.max_advance", "at most 4"));
+        }
+        if !(st.obstacle_clearance.is_finite() && st.obstacle_clearance >= 0.0) {
+            return Err(invalid("step_timing.obstacle_clearance", "must be finite and >= 0"));
         }
         if !(st.deviation_weight.is_finite() && st.deviation_weight >= 0.0) {
             return Err(invalid("step_timing.deviation_weight", "must be finite and >= 0"));

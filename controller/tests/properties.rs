@@ -137,12 +137,20 @@ fn out_of_range(path: &str) -> Option<&'static [&'static str]> {
         "limits.vx_max" | "limits.vy_max" | "limits.wz_max" => &["0.0", "-0.1", "nan", "inf"],
         "swing.height" => &["-0.01", "0.5", "2.0", "nan"],
         "solver.pin_samples" => &["8", "9", "-1"],
+        "swing.max_speed" | "swing.max_acceleration" => &["0.0", "-1.0", "nan", "inf"],
+        "swing.landing_freeze" => &["-0.01", "1.0", "nan"],
+        "fall.com_bound" => &["0.0", "-0.1", "11.0", "nan", "inf"],
+        "step_timing.min_step_samples" => &["1", "9", "-1"],
+        "step_timing.max_step_samples" => &["7", "33", "-1"],
+        "step_timing.max_advance" => &["5", "-1"],
+        "step_timing.deviation_weight" | "step_timing.obstacle_clearance" => &["-1.0", "nan", "inf"],
         _ => return None,
     })
 }
 
 /// Fields with no out-of-range value: any value of the right type is meaningful.
-const NO_RANGE: &[&str] = &["robot.name", "solver.max_consecutive_fallbacks", "filter.reinitialise_nmpc"];
+const NO_RANGE: &[&str] =
+    &["robot.name", "solver.max_consecutive_fallbacks", "filter.reinitialise_nmpc", "fall.capture_test", "step_timing.adapt"];
 
 fn doc(section: &str, key: &str, value: &str) -> String {
     format!("[{section}]\n{key} = {value}\n")

@@ -41,7 +41,6 @@ fn nmpc_iterations_do_not_allocate() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let s = common::settings();
     let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
-    w.set_obstacles(&[Obstacle { x: 1.5, y: 0.0, radius: 0.23 }]).unwrap();
     let forces = vec![[0.0; 2]; s.timing.substeps()];
     let run = |w: &mut Wpg, cmd: [f64; 3], n: usize, counted: bool| {
         w.set_command(cmd).unwrap();
@@ -51,7 +50,10 @@ fn nmpc_iterations_do_not_allocate() {
         }
         COUNTING.store(false, Ordering::SeqCst);
     };
-    // Warm-up: every mode and schedule once (buffers and factor caches reach their size).
+    // Warm-up: every mode and schedule once (buffers and factor caches reach their size), with
+    // the step timing candidates (away from obstacles) and without.
+    run(&mut w, [-0.15, 0.0, 0.0], 60, false);
+    w.set_obstacles(&[Obstacle { x: 1.5, y: 0.0, radius: 0.23 }]).unwrap();
     run(&mut w, [0.2, 0.0, 0.0], 60, false);
     run(&mut w, [0.0; 3], 60, false);
     run(&mut w, [0.2, 0.0, 0.1], 60, false);

@@ -87,8 +87,11 @@ const HISTORY: usize = 60;
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn soak(minutes: f64, seed: u64) -> Tally {
+    soak_with(common::settings(), minutes, seed)
+}
+
+fn soak_with(s: footfall::settings::WpgSettings, minutes: f64, seed: u64) -> Tally {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let s = common::settings();
     let mut rng = Rng(seed);
     let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
     let reach = ConvexPolygon::from_vertices(&s.reachability.vertices).unwrap();
@@ -240,10 +243,18 @@ fn obstacles_appearing_within_reach_of_a_fast_walk() {
 }
 
 /// A soak that once failed: it passes, reaches a recovery, and needs no hard fallback.
+/// A seed found with the paper's fixed step timing: with it, the walk reaches the recovery it
+/// checks; with the default (adapted timing, the landing a decision until touchdown) it takes
+/// another path, which must not fall either (`soak` checks the CoM stays over the feet).
 fn regression(minutes: f64, seed: u64) {
-    let t = soak(minutes, seed);
-    eprintln!("soak {minutes} min, seed {seed}: {t:?}");
+    let mut fixed = common::settings();
+    fixed.step_timing.adapt = false;
+    let t = soak_with(fixed, minutes, seed);
+    eprintln!("soak {minutes} min, seed {seed}, fixed timing: {t:?}");
     assert!(t.soft_recoveries > 0, "seed {seed} reached no recovery");
+    assert_eq!(t.hard_fallbacks, 0);
+    let t = soak(minutes, seed);
+    eprintln!("soak {minutes} min, seed {seed}, adapted timing: {t:?}");
     assert_eq!(t.hard_fallbacks, 0);
 }
 

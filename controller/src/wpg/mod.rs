@@ -51,6 +51,9 @@ pub struct Wpg {
     soft_solver: Box<dyn QpSolver>,
     primary: Box<dyn QpSolver>,
     secondary: Option<Box<dyn QpSolver>>,
+    /// Solves the step timing candidates, so that the primary's warm start follows the QPs that
+    /// are applied (with the nominal timing kept, the walk is that of fixed timing).
+    timing_solver: Box<dyn QpSolver>,
     /// The last iteration's problem data, refreshed from `gait` before each build.
     data: IterationData,
     /// Current plan `U` and the shifted guess `U0`.
@@ -89,26 +92,30 @@ impl Wpg {
             Backend::ClarabelSparse => (sparse(&settings), None),
             Backend::ActiveSet => (Box::new(ActiveSetSolver::default()), Some(Box::new(ClarabelSolver::new()))),
         };
-        let soft_solver: Box<dyn QpSolver> = match backend {
-            Backend::Clarabel => Box::new(ClarabelSolver::new()),
-            Backend::ClarabelSparse => sparse(&settings),
-            Backend::ActiveSet => Box::new(ActiveSetSolver::default()),
+        let own = |s: &WpgSettings| -> Box<dyn QpSolver> {
+            match backend {
+                Backend::Clarabel => Box::new(ClarabelSolver::new()),
+                Backend::ClarabelSparse => sparse(s),
+                Backend::ActiveSet => Box::new(ActiveSetSolver::default()),
+            }
         };
-        Self::build(settings, initial, primary, secondary, soft_solver)
+        let (soft_solver, timing_solver) = (own(&settings), own(&settings));
+        Self::build(settings, initial, [primary, soft_solver, timing_solver], secondary)
     }
 
     /// A controller whose every QP (primary and recovery) is solved by `solver` (no secondary).
     pub fn with_solver(settings: WpgSettings, initial: InitialState, solver: impl Fn() -> Box<dyn QpSolver>) -> Result<Self, ConfigError> {
-        Self::build(settings, initial, solver(), None, solver())
+        Self::build(settings, initial, [solver(), solver(), solver()], None)
     }
 
+    /// `solvers`: the primary, the recovery's and the step timing candidates'.
     fn build(
         settings: WpgSettings,
         initial: InitialState,
-        primary: Box<dyn QpSolver>,
+        solvers: [Box<dyn QpSolver>; 3],
         secondary: Option<Box<dyn QpSolver>>,
-        soft_solver: Box<dyn QpSolver>,
     ) -> Result<Self, ConfigError> {
+        let [primary, soft_solver, timing_solver] = solvers;
         settings.validate()?;
         if !initial.is_finite() {
             return Err(ConfigError::Invalid { key: "initial".into(), reason: "non-finite initial state".into() });
@@ -148,6 +155,7 @@ impl Wpg {
             soft_solver,
             primary,
             secondary,
+            timing_solver,
             data,
             u: DVector::zeros(nv),
             u0: DVector::zeros(nv),
@@ -443,7 +451,7 @@ impl Wpg {
         self.update_velocity_bias();
         let started = Instant::now();
         let adapt = self.settings().step_timing.adapt;
-        if adapt && self.gait.swinging() {
+        if adapt && self.gait.swinging() && self.clear_of_obstacles() {
             self.choose_step_timing();
         }
         self.prepare();
@@ -473,6 +481,14 @@ impl Wpg {
         }
     }
 
+    /// No obstacle's keep-out circle within `step_timing.obstacle_clearance` of the support foot.
+    fn clear_of_obstacles(&self) -> bool {
+        let s = self.settings();
+        let f = self.gait.support_pose();
+        let keep_out = s.obstacles.security_margin + s.step_timing.obstacle_clearance;
+        self.obstacles.iter().all(|o| (f.x - o.x).hypot(f.y - o.y) > o.radius + keep_out)
+    }
+
     /// The current step's duration as a decision (`docs/formulation.md`, "Step timing"): the QP
     /// of every allowed touchdown (up to `step_timing.max_advance` samples earlier, nominal, one
     /// later, within the step duration bounds) is solved from the same guess, and the one with
@@ -480,8 +496,10 @@ impl Wpg {
     /// wins; one that solves wins over one that does not. The winner is then solved again as
     /// the iteration's QP (with the recovery if need be).
     fn choose_step_timing(&mut self) {
-        let s = self.formulation.problem().settings.clone();
-        let (st, tm) = (&s.step_timing, &s.timing);
+        let (st, tm) = {
+            let s = &self.formulation.problem().settings;
+            (s.step_timing.clone(), s.timing.clone())
+        };
         let (remaining, steps) = (self.gait.remaining, self.gait.step_samples);
         self.u0_saved.copy_from(&self.u0);
         let mut best: Option<(i64, f64)> = None;
@@ -498,7 +516,7 @@ impl Wpg {
             if !self.bound_landing() {
                 continue;
             }
-            let status = self.primary.solve(&self.qp, &mut self.solution);
+            let status = self.timing_solver.solve(&self.qp, &mut self.solution);
             if status != QpStatus::Solved || !self.solution.x.iter().all(|v| v.is_finite()) {
                 continue;
             }
