@@ -58,15 +58,9 @@ impl FileInfo {
 #[derive(Debug, thiserror::Error)]
 pub enum InfoError {
     #[error("cannot read {path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     #[error("{path} is not an MCAP file: {source}")]
-    NotMcap {
-        path: PathBuf,
-        source: mcap::McapError,
-    },
+    NotMcap { path: PathBuf, source: mcap::McapError },
 }
 
 fn channel_info(c: &mcap::Channel<'_>, messages: u64) -> ChannelInfo {
@@ -84,15 +78,9 @@ fn channel_info(c: &mcap::Channel<'_>, messages: u64) -> ChannelInfo {
 
 /// Reads the channels and counts of the MCAP file at `path`.
 pub fn read_info(path: &Path) -> Result<FileInfo, InfoError> {
-    let buf = std::fs::read(path).map_err(|source| InfoError::Io {
-        path: path.into(),
-        source,
-    })?;
+    let buf = std::fs::read(path).map_err(|source| InfoError::Io { path: path.into(), source })?;
     if !buf.starts_with(mcap::MAGIC) {
-        return Err(InfoError::NotMcap {
-            path: path.into(),
-            source: mcap::McapError::BadMagic,
-        });
+        return Err(InfoError::NotMcap { path: path.into(), source: mcap::McapError::BadMagic });
     }
     let mut info = FileInfo {
         path: path.into(),
@@ -116,26 +104,13 @@ pub fn read_info(path: &Path) -> Result<FileInfo, InfoError> {
             channels.sort_by_key(|c| c.id);
             info.channels = channels
                 .into_iter()
-                .map(|c| {
-                    channel_info(
-                        c,
-                        stats
-                            .channel_message_counts
-                            .get(&c.id)
-                            .copied()
-                            .unwrap_or(0),
-                    )
-                })
+                .map(|c| channel_info(c, stats.channel_message_counts.get(&c.id).copied().unwrap_or(0)))
                 .collect();
             return Ok(info);
         }
     }
-    let stream = MessageStream::new_with_options(&buf, Options::IgnoreEndMagic.into()).map_err(
-        |source| InfoError::NotMcap {
-            path: path.into(),
-            source,
-        },
-    )?;
+    let stream = MessageStream::new_with_options(&buf, Options::IgnoreEndMagic.into())
+        .map_err(|source| InfoError::NotMcap { path: path.into(), source })?;
     let mut channels: BTreeMap<u16, ChannelInfo> = BTreeMap::new();
     for msg in stream {
         let msg = match msg {
@@ -148,10 +123,7 @@ pub fn read_info(path: &Path) -> Result<FileInfo, InfoError> {
         info.messages += 1;
         info.start_ns = Some(info.start_ns.map_or(msg.log_time, |t| t.min(msg.log_time)));
         info.end_ns = Some(info.end_ns.map_or(msg.log_time, |t| t.max(msg.log_time)));
-        channels
-            .entry(msg.channel.id)
-            .or_insert_with(|| channel_info(&msg.channel, 0))
-            .messages += 1;
+        channels.entry(msg.channel.id).or_insert_with(|| channel_info(&msg.channel, 0)).messages += 1;
     }
     info.channels = channels.into_values().collect();
     Ok(info)
@@ -162,14 +134,8 @@ impl fmt::Display for FileInfo {
         writeln!(f, "file:     {} ({} bytes)", self.path.display(), self.size)?;
         match (&self.summary, &self.truncated) {
             (true, _) => writeln!(f, "summary:  present")?,
-            (false, None) => writeln!(
-                f,
-                "summary:  missing; counted by a linear scan of the whole file"
-            )?,
-            (false, Some(e)) => writeln!(
-                f,
-                "summary:  missing; counted by a linear scan that stopped at: {e}"
-            )?,
+            (false, None) => writeln!(f, "summary:  missing; counted by a linear scan of the whole file")?,
+            (false, Some(e)) => writeln!(f, "summary:  missing; counted by a linear scan that stopped at: {e}")?,
         }
         writeln!(f, "messages: {}", self.messages)?;
         writeln!(f, "duration: {:.3} s", self.duration_s())?;
@@ -179,11 +145,7 @@ impl fmt::Display for FileInfo {
                 (Some(n), Some(e)) => format!("{n} ({e}, {} bytes)", c.schema_bytes),
                 _ => "no schema".to_string(),
             };
-            writeln!(
-                f,
-                "  {:>4} {:>9}  {}  [{}; {schema}]",
-                c.id, c.messages, c.topic, c.message_encoding
-            )?;
+            writeln!(f, "  {:>4} {:>9}  {}  [{}; {schema}]", c.id, c.messages, c.topic, c.message_encoding)?;
         }
         Ok(())
     }

@@ -72,58 +72,22 @@ fn seconds(s: f64) -> Result<Duration, String> {
 async fn run(command: Command) -> Result<(), String> {
     let stop = shutdown_signal().map_err(|e| format!("cannot install signal handlers: {e}"))?;
     match command {
-        Command::Record {
-            out,
-            key,
-            progress,
-            no_validate,
-            zenoh,
-        } => {
-            let keys = if key.is_empty() {
-                vec![robot_key_expr(&zenoh.robot)]
-            } else {
-                key
-            };
+        Command::Record { out, key, progress, no_validate, zenoh } => {
+            let keys = if key.is_empty() { vec![robot_key_expr(&zenoh.robot)] } else { key };
             let mut opts = RecordOptions::new(out, keys);
             opts.progress_interval = (progress > 0.0).then(|| seconds(progress)).transpose()?;
             opts.validate = !no_validate;
             let session = zenoh.open().await.map_err(|e| e.to_string())?;
-            eprintln!(
-                "recording {} to {}",
-                opts.keys.join(", "),
-                opts.out.display()
-            );
-            let stats = record(&session, &opts, stop)
-                .await
-                .map_err(|e| e.to_string())?;
+            eprintln!("recording {} to {}", opts.keys.join(", "), opts.out.display());
+            let stats = record(&session, &opts, stop).await.map_err(|e| e.to_string())?;
             eprint!("recorded {}: {stats}", opts.out.display());
             let _ = session.close().await;
         }
-        Command::Replay {
-            file,
-            rate,
-            key,
-            looped,
-            start,
-            wait,
-            zenoh,
-        } => {
-            let opts = ReplayOptions {
-                file,
-                rate,
-                keys: key,
-                looped,
-                start,
-                wait: seconds(wait)?,
-            };
+        Command::Replay { file, rate, key, looped, start, wait, zenoh } => {
+            let opts = ReplayOptions { file, rate, keys: key, looped, start, wait: seconds(wait)? };
             let session = zenoh.open().await.map_err(|e| e.to_string())?;
-            let stats = replay(&session, &opts, stop)
-                .await
-                .map_err(|e| e.to_string())?;
-            eprintln!(
-                "replayed {} messages in {} pass(es)",
-                stats.messages, stats.passes
-            );
+            let stats = replay(&session, &opts, stop).await.map_err(|e| e.to_string())?;
+            eprintln!("replayed {} messages in {} pass(es)", stats.messages, stats.passes);
             for (key, n) in &stats.channels {
                 eprintln!("  {n:>9}  {key}");
             }

@@ -75,11 +75,7 @@ pub struct RecordStats {
 
 impl std::fmt::Display for RecordStats {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        writeln!(
-            f,
-            "{} messages, {} bytes over {:.3} s",
-            self.messages, self.bytes, self.duration_s
-        )?;
+        writeln!(f, "{} messages, {} bytes over {:.3} s", self.messages, self.bytes, self.duration_s)?;
         for (key, c) in &self.channels {
             write!(f, "  {:>9}  {key}", c.messages)?;
             if c.invalid > 0 {
@@ -95,10 +91,7 @@ impl std::fmt::Display for RecordStats {
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
     #[error("cannot create {path}: {source}")]
-    Create {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Create { path: PathBuf, source: std::io::Error },
     #[error("MCAP write failed: {0}")]
     Mcap(#[from] mcap::McapError),
     #[error("invalid key expression {key:?}: {source}")]
@@ -142,17 +135,9 @@ impl Recorder {
         let keys = opts
             .keys
             .iter()
-            .map(|k| {
-                KeyExpr::try_from(k.clone()).map_err(|source| RecordError::Key {
-                    key: k.clone(),
-                    source,
-                })
-            })
+            .map(|k| KeyExpr::try_from(k.clone()).map_err(|source| RecordError::Key { key: k.clone(), source }))
             .collect::<Result<Vec<_>, _>>()?;
-        let file = File::create(&opts.out).map_err(|source| RecordError::Create {
-            path: opts.out.clone(),
-            source,
-        })?;
+        let file = File::create(&opts.out).map_err(|source| RecordError::Create { path: opts.out.clone(), source })?;
         let writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .disable_seeking(true)
@@ -181,12 +166,7 @@ impl Recorder {
                     }
                     let publish_time = sample
                         .timestamp()
-                        .and_then(|ts| {
-                            ts.get_time()
-                                .to_system_time()
-                                .duration_since(UNIX_EPOCH)
-                                .ok()
-                        })
+                        .and_then(|ts| ts.get_time().to_system_time().duration_since(UNIX_EPOCH).ok())
                         .map_or(log_time, |d| d.as_nanos() as u64);
                     let _ = tx.send(Event::Sample(Received {
                         key: sample.key_expr().as_str().to_string(),
@@ -197,18 +177,10 @@ impl Recorder {
                     }));
                 })
                 .await
-                .map_err(|source| RecordError::Subscribe {
-                    key: key.to_string(),
-                    source,
-                })?;
+                .map_err(|source| RecordError::Subscribe { key: key.to_string(), source })?;
             subscribers.push(sub);
         }
-        Ok(Recorder {
-            subscribers,
-            tx,
-            writer: thread,
-            stats,
-        })
+        Ok(Recorder { subscribers, tx, writer: thread, stats })
     }
 
     /// Counts as of the last flush.
@@ -273,21 +245,16 @@ impl Channels {
             Some(t) => match self.schemas.get(&t) {
                 Some(&id) => id,
                 None => {
-                    let id =
-                        w.add_schema(t.schema_name(), SCHEMA_ENCODING, t.schema_text().as_bytes())?;
+                    let id = w.add_schema(t.schema_name(), SCHEMA_ENCODING, t.schema_text().as_bytes())?;
                     self.schemas.insert(t, id);
                     id
                 }
             },
             None => 0,
         };
-        let is_json = r.encoding == Encoding::APPLICATION_JSON.to_string()
-            || r.encoding == Encoding::TEXT_JSON.to_string();
-        let message_encoding = if topic.is_some() || is_json {
-            MESSAGE_ENCODING
-        } else {
-            r.encoding.as_str()
-        };
+        let is_json =
+            r.encoding == Encoding::APPLICATION_JSON.to_string() || r.encoding == Encoding::TEXT_JSON.to_string();
+        let message_encoding = if topic.is_some() || is_json { MESSAGE_ENCODING } else { r.encoding.as_str() };
         let metadata = BTreeMap::from([(ZENOH_ENCODING_KEY.to_string(), r.encoding.clone())]);
         let id = w.add_channel(schema_id, &r.key, message_encoding, &metadata)?;
         self.ids.insert(r.key.clone(), id);
@@ -301,11 +268,7 @@ fn write_loop(
     opts: &RecordOptions,
     shared: &Mutex<RecordStats>,
 ) -> Result<RecordStats, RecordError> {
-    let mut channels = Channels {
-        ids: HashMap::new(),
-        schemas: HashMap::new(),
-        sequence: HashMap::new(),
-    };
+    let mut channels = Channels { ids: HashMap::new(), schemas: HashMap::new(), sequence: HashMap::new() };
     let mut stats = RecordStats::default();
     let (mut first, mut last) = (None::<u64>, 0u64);
     let start = Instant::now();
@@ -328,8 +291,7 @@ fn write_loop(
                 w.write_to_known_channel(&header, &r.payload)?;
                 dirty = true;
                 let invalid = opts.validate
-                    && Topic::parse_key(&r.key)
-                        .is_some_and(|(_, t)| footfall_link::decode_any(t, &r.payload).is_err());
+                    && Topic::parse_key(&r.key).is_some_and(|(_, t)| footfall_link::decode_any(t, &r.payload).is_err());
                 let c = stats.channels.entry(r.key).or_default();
                 c.messages += 1;
                 c.bytes += r.payload.len() as u64;

@@ -37,14 +37,7 @@ pub struct ReplayOptions {
 
 impl ReplayOptions {
     pub fn new(file: impl Into<PathBuf>) -> Self {
-        Self {
-            file: file.into(),
-            rate: 1.0,
-            keys: Vec::new(),
-            looped: false,
-            start: 0.0,
-            wait: Duration::from_secs(2),
-        }
+        Self { file: file.into(), rate: 1.0, keys: Vec::new(), looped: false, start: 0.0, wait: Duration::from_secs(2) }
     }
 }
 
@@ -66,15 +59,9 @@ pub struct ReplayStats {
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
     #[error("cannot read {path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     #[error("{path} is not a readable MCAP file: {source}")]
-    Mcap {
-        path: PathBuf,
-        source: mcap::McapError,
-    },
+    Mcap { path: PathBuf, source: mcap::McapError },
     #[error("invalid key filter {key:?}: {source}")]
     Filter { key: String, source: zenoh::Error },
     #[error("invalid rate {0}: expected a finite number >= 0")]
@@ -100,30 +87,17 @@ pub async fn replay(
     let filters = opts
         .keys
         .iter()
-        .map(|k| {
-            KeyExpr::try_from(k.clone()).map_err(|source| ReplayError::Filter {
-                key: k.clone(),
-                source,
-            })
-        })
+        .map(|k| KeyExpr::try_from(k.clone()).map_err(|source| ReplayError::Filter { key: k.clone(), source }))
         .collect::<Result<Vec<_>, _>>()?;
     let path = &opts.file;
-    let buf = std::fs::read(path).map_err(|source| ReplayError::Io {
-        path: path.clone(),
-        source,
-    })?;
-    let mcap_err = |source| ReplayError::Mcap {
-        path: path.clone(),
-        source,
-    };
+    let buf = std::fs::read(path).map_err(|source| ReplayError::Io { path: path.clone(), source })?;
+    let mcap_err = |source| ReplayError::Mcap { path: path.clone(), source };
 
     // First pass: channels to publish on and the time origin.
     let mut stats = ReplayStats::default();
     let mut channels: BTreeMap<u16, Option<Publisher<'static>>> = BTreeMap::new();
     let mut first_log_time = None;
-    for msg in
-        MessageStream::new_with_options(&buf, Options::IgnoreEndMagic.into()).map_err(mcap_err)?
-    {
+    for msg in MessageStream::new_with_options(&buf, Options::IgnoreEndMagic.into()).map_err(mcap_err)? {
         let msg = match msg {
             Ok(m) => m,
             Err(e) => {
@@ -184,9 +158,7 @@ pub async fn replay(
     let origin_ns = first_log_time.saturating_add((opts.start * 1e9) as u64);
     loop {
         let wall_origin = tokio::time::Instant::now();
-        for msg in MessageStream::new_with_options(&buf, Options::IgnoreEndMagic.into())
-            .map_err(mcap_err)?
-        {
+        for msg in MessageStream::new_with_options(&buf, Options::IgnoreEndMagic.into()).map_err(mcap_err)? {
             let Ok(msg) = msg else { break };
             if msg.log_time < origin_ns {
                 continue;
@@ -195,23 +167,15 @@ pub async fn replay(
                 continue;
             };
             if opts.rate > 0.0 {
-                let at = wall_origin
-                    + Duration::from_secs_f64((msg.log_time - origin_ns) as f64 * 1e-9 / opts.rate);
+                let at = wall_origin + Duration::from_secs_f64((msg.log_time - origin_ns) as f64 * 1e-9 / opts.rate);
                 tokio::select! {
                     _ = &mut stop => return Ok(stats),
                     _ = tokio::time::sleep_until(at) => {}
                 }
-            } else if stats.messages % 256 == 0
-                && tokio::time::timeout(Duration::ZERO, &mut stop)
-                    .await
-                    .is_ok()
-            {
+            } else if stats.messages % 256 == 0 && tokio::time::timeout(Duration::ZERO, &mut stop).await.is_ok() {
                 return Ok(stats);
             }
-            publisher
-                .put(msg.data.into_owned())
-                .await
-                .map_err(ReplayError::Zenoh)?;
+            publisher.put(msg.data.into_owned()).await.map_err(ReplayError::Zenoh)?;
             stats.messages += 1;
             *stats.channels.entry(msg.channel.topic.clone()).or_default() += 1;
         }
@@ -219,10 +183,7 @@ pub async fn replay(
         if !opts.looped {
             return Ok(stats);
         }
-        if tokio::time::timeout(Duration::ZERO, &mut stop)
-            .await
-            .is_ok()
-        {
+        if tokio::time::timeout(Duration::ZERO, &mut stop).await.is_ok() {
             return Ok(stats);
         }
     }

@@ -18,32 +18,15 @@ fn header(seq: u64, t: f64) -> Header {
 }
 
 fn state(seq: u64, t: f64) -> RobotState {
-    let foot = |y| FootPose {
-        x: 0.01 * seq as f64,
-        y,
-        z: 0.0,
-        yaw: 0.0,
-    };
+    let foot = |y| FootPose { x: 0.01 * seq as f64, y, z: 0.0, yaw: 0.0 };
     RobotState {
         header: header(seq, t),
         t,
-        com: ComState {
-            x: 0.001 * seq as f64,
-            y: 0.0,
-            z: 0.8,
-            vx: 0.2,
-            vy: 0.0,
-            ax: 0.0,
-            ay: 0.0,
-        },
+        com: ComState { x: 0.001 * seq as f64, y: 0.0, z: 0.8, vx: 0.2, vy: 0.0, ax: 0.0, ay: 0.0 },
         cop: Vec2 { x: 0.0, y: 0.0 },
         left_foot: foot(0.1),
         right_foot: foot(-0.1),
-        support: if seq.is_multiple_of(2) {
-            Support::Left
-        } else {
-            Support::Double
-        },
+        support: if seq.is_multiple_of(2) { Support::Left } else { Support::Double },
         mode: "walking".into(),
     }
 }
@@ -53,12 +36,7 @@ fn plan(seq: u64, t: f64) -> FootstepPlan {
         header: header(seq, t),
         iteration: seq,
         status: "solved".into(),
-        support_foot: SupportFoot {
-            side: Side::Left,
-            x: 0.0,
-            y: 0.1,
-            yaw: 0.0,
-        },
+        support_foot: SupportFoot { side: Side::Left, x: 0.0, y: 0.1, yaw: 0.0 },
         steps: (0..4)
             .map(|i| Footstep {
                 side: if i % 2 == 0 { Side::Right } else { Side::Left },
@@ -72,22 +50,13 @@ fn plan(seq: u64, t: f64) -> FootstepPlan {
 }
 
 fn trajectory(seq: u64, t: f64) -> Trajectory {
-    let foot = FootPose {
-        x: 0.0,
-        y: 0.1,
-        z: 0.0,
-        yaw: 0.0,
-    };
+    let foot = FootPose { x: 0.0, y: 0.1, z: 0.0, yaw: 0.0 };
     Trajectory {
         header: header(seq, t),
         samples: (0..20)
             .map(|i| TrajectorySample {
                 t: t + 0.005 * i as f64,
-                com: Point3 {
-                    x: 0.0,
-                    y: 0.0,
-                    z: 0.8,
-                },
+                com: Point3 { x: 0.0, y: 0.0, z: 0.8 },
                 cop: Vec2 { x: 0.0, y: 0.0 },
                 left_foot: foot,
                 right_foot: FootPose { y: -0.1, ..foot },
@@ -123,16 +92,10 @@ type Sent = Vec<(String, Vec<u8>)>;
 /// every 100 ms, raw bytes on an unknown key every 50 ms.
 async fn publish_session(port: u16) -> Sent {
     let session = peer(None, Some(port)).await;
-    let keys: Vec<String> = [
-        Topic::State,
-        Topic::Clock,
-        Topic::FootstepPlan,
-        Topic::Trajectory,
-        Topic::Diagnostics,
-    ]
-    .iter()
-    .map(|t| t.key_expr(DEFAULT_ROBOT))
-    .collect();
+    let keys: Vec<String> = [Topic::State, Topic::Clock, Topic::FootstepPlan, Topic::Trajectory, Topic::Diagnostics]
+        .iter()
+        .map(|t| t.key_expr(DEFAULT_ROBOT))
+        .collect();
     let mut all: Vec<&str> = keys.iter().map(String::as_str).collect();
     all.push(UNKNOWN_KEY);
     let pubs = publishers(&session, &all, CongestionControl::Block).await;
@@ -140,17 +103,8 @@ async fn publish_session(port: u16) -> Sent {
     let start = Instant::now();
     for i in 0..200u64 {
         let t = i as f64 * 0.005;
-        let mut msgs: Vec<(usize, Vec<u8>)> = vec![
-            (0, encode(&state(i, t)).unwrap()),
-            (
-                1,
-                encode(&Clock {
-                    header: header(i, t),
-                    t,
-                })
-                .unwrap(),
-            ),
-        ];
+        let mut msgs: Vec<(usize, Vec<u8>)> =
+            vec![(0, encode(&state(i, t)).unwrap()), (1, encode(&Clock { header: header(i, t), t }).unwrap())];
         if i % 20 == 0 {
             msgs.push((2, encode(&plan(i / 20, t)).unwrap()));
             msgs.push((3, encode(&trajectory(i / 20, t)).unwrap()));
@@ -207,27 +161,15 @@ async fn record_read_back_and_replay() {
         }
     }
     let read = rust_messages(&file);
-    let read_pairs: Sent = read
-        .iter()
-        .map(|m| (m.topic.clone(), m.data.clone()))
-        .collect();
+    let read_pairs: Sent = read.iter().map(|m| (m.topic.clone(), m.data.clone())).collect();
     for key in sent.iter().map(|(k, _)| k) {
         let mine: Vec<_> = sent.iter().filter(|(k, _)| k == key).collect();
         let theirs: Vec<_> = read_pairs.iter().filter(|(k, _)| k == key).collect();
         assert_eq!(mine, theirs, "payloads on {key} differ or are out of order");
     }
-    assert!(
-        read.windows(2).all(|w| w[0].log_time <= w[1].log_time),
-        "log times not monotonic"
-    );
-    assert!(
-        read.iter().all(|m| m.publish_time <= m.log_time),
-        "publish time (sample timestamp) after receive time"
-    );
-    assert!(
-        read.iter().all(|m| m.publish_time < m.log_time),
-        "publish time not taken from the sample timestamp"
-    );
+    assert!(read.windows(2).all(|w| w[0].log_time <= w[1].log_time), "log times not monotonic");
+    assert!(read.iter().all(|m| m.publish_time <= m.log_time), "publish time (sample timestamp) after receive time");
+    assert!(read.iter().all(|m| m.publish_time < m.log_time), "publish time not taken from the sample timestamp");
     for m in read.iter().filter(|m| m.topic != UNKNOWN_KEY) {
         let (_, topic) = Topic::parse_key(&m.topic).unwrap();
         decode_any(topic, &m.data).unwrap();
@@ -254,45 +196,21 @@ async fn record_read_back_and_replay() {
         .as_array()
         .unwrap()
         .iter()
-        .map(|m| {
-            (
-                m["topic"].as_str().unwrap().into(),
-                m["data"].as_str().unwrap().into(),
-            )
-        })
+        .map(|m| (m["topic"].as_str().unwrap().into(), m["data"].as_str().unwrap().into()))
         .collect();
-    let rust_pairs: Vec<(String, String)> = read
-        .iter()
-        .map(|m| (m.topic.clone(), hex(&m.data)))
-        .collect();
-    assert_eq!(
-        py_pairs, rust_pairs,
-        "Python and Rust read different messages"
-    );
+    let rust_pairs: Vec<(String, String)> = read.iter().map(|m| (m.topic.clone(), hex(&m.data))).collect();
+    assert_eq!(py_pairs, rust_pairs, "Python and Rust read different messages");
 
     // Replay everything at the recorded pace into a subscriber.
     let received = replay_into(17411, &file, &[]).await;
     assert_eq!(
-        received
-            .iter()
-            .map(|(k, d, _)| (k.clone(), d.clone()))
-            .collect::<Sent>(),
+        received.iter().map(|(k, d, _)| (k.clone(), d.clone())).collect::<Sent>(),
         read_pairs,
         "replayed payloads or order differ"
     );
-    let recorded_times: Vec<f64> = read
-        .iter()
-        .map(|m| (m.log_time - read[0].log_time) as f64 * 1e-9)
-        .collect();
-    let replay_times: Vec<f64> = received
-        .iter()
-        .map(|(_, _, t)| *t - received[0].2)
-        .collect();
-    let lag: Vec<f64> = recorded_times
-        .iter()
-        .zip(&replay_times)
-        .map(|(a, b)| b - a)
-        .collect();
+    let recorded_times: Vec<f64> = read.iter().map(|m| (m.log_time - read[0].log_time) as f64 * 1e-9).collect();
+    let replay_times: Vec<f64> = received.iter().map(|(_, _, t)| *t - received[0].2).collect();
+    let lag: Vec<f64> = recorded_times.iter().zip(&replay_times).map(|(a, b)| b - a).collect();
     let median = quantile(&lag, 0.5);
     let dev: Vec<f64> = lag.iter().map(|l| (l - median).abs()).collect();
     let (p95, worst) = (quantile(&dev, 0.95), quantile(&dev, 1.0));
@@ -310,22 +228,10 @@ async fn record_read_back_and_replay() {
 
     // Twice as fast, only the clock, from 0.5 s on.
     let clock_key = Topic::Clock.key_expr(DEFAULT_ROBOT);
-    let received = replay_into(
-        17412,
-        &file,
-        &["--rate", "2", "--key", "footfall/*/clock", "--start", "0.5"],
-    )
-    .await;
+    let received = replay_into(17412, &file, &["--rate", "2", "--key", "footfall/*/clock", "--start", "0.5"]).await;
     let origin = read[0].log_time + 500_000_000;
-    let expected: Vec<&Read> = read
-        .iter()
-        .filter(|m| m.topic == clock_key && m.log_time >= origin)
-        .collect();
-    assert!(
-        expected.len() > 80 && expected.len() < 120,
-        "{} clock messages after 0.5 s",
-        expected.len()
-    );
+    let expected: Vec<&Read> = read.iter().filter(|m| m.topic == clock_key && m.log_time >= origin).collect();
+    assert!(expected.len() > 80 && expected.len() < 120, "{} clock messages after 0.5 s", expected.len());
     assert_eq!(
         received.iter().map(|(_, d, _)| d).collect::<Vec<_>>(),
         expected.iter().map(|m| &m.data).collect::<Vec<_>>()
@@ -348,11 +254,7 @@ fn quantile(v: &[f64], q: f64) -> f64 {
 
 /// Runs `bridge replay FILE` connected to a subscriber on `port`; returns key, payload and
 /// receive time (s) of every sample.
-async fn replay_into(
-    port: u16,
-    file: &std::path::Path,
-    extra: &[&str],
-) -> Vec<(String, Vec<u8>, f64)> {
+async fn replay_into(port: u16, file: &std::path::Path, extra: &[&str]) -> Vec<(String, Vec<u8>, f64)> {
     let session = peer(Some(port), None).await;
     let got = Arc::new(Mutex::new(Vec::new()));
     let t0 = Instant::now();
@@ -361,20 +263,11 @@ async fn replay_into(
         .declare_subscriber("footfall/**")
         .callback(move |s| {
             let t = t0.elapsed().as_secs_f64();
-            sink.lock().unwrap().push((
-                s.key_expr().to_string(),
-                s.payload().to_bytes().into_owned(),
-                t,
-            ));
+            sink.lock().unwrap().push((s.key_expr().to_string(), s.payload().to_bytes().into_owned(), t));
         })
         .await
         .unwrap();
-    let mut args = vec![
-        "replay".to_string(),
-        file.display().to_string(),
-        "--wait".into(),
-        "10".into(),
-    ];
+    let mut args = vec!["replay".to_string(), file.display().to_string(), "--wait".into(), "10".into()];
     args.extend(extra.iter().map(|s| s.to_string()));
     args.extend(zenoh_flags(None, Some(port)));
     let mut replay = Proc::bridge(&args);
@@ -397,22 +290,13 @@ async fn sigkilled_recorder_leaves_a_readable_file() {
     let file = dir.join("crash.mcap");
     let mut recorder = start_recorder(&file, 17420, &[]);
     let session = peer(None, Some(17420)).await;
-    let pubs = publishers(
-        &session,
-        &[&Topic::Clock.key_expr(DEFAULT_ROBOT)],
-        CongestionControl::Block,
-    )
-    .await;
+    let pubs = publishers(&session, &[&Topic::Clock.key_expr(DEFAULT_ROBOT)], CongestionControl::Block).await;
     let start = Instant::now();
     let mut sent: Vec<(Instant, Vec<u8>)> = Vec::new();
     let mut killed_at = None;
     for i in 0..700u64 {
         let t = i as f64 * 0.005;
-        let payload = encode(&Clock {
-            header: header(i, t),
-            t,
-        })
-        .unwrap();
+        let payload = encode(&Clock { header: header(i, t), t }).unwrap();
         pubs[0].put(payload.clone()).await.unwrap();
         sent.push((Instant::now(), payload));
         if i == 530 {
@@ -429,15 +313,9 @@ async fn sigkilled_recorder_leaves_a_readable_file() {
     assert_eq!(info["summary"], false);
     let recovered = info["messages"].as_u64().unwrap();
     let before_kill = sent.iter().filter(|(t, _)| *t <= killed_at).count() as u64;
-    let a_second_before = sent
-        .iter()
-        .filter(|(t, _)| *t + Duration::from_secs(1) <= killed_at)
-        .count() as u64;
+    let a_second_before = sent.iter().filter(|(t, _)| *t + Duration::from_secs(1) <= killed_at).count() as u64;
     eprintln!("SIGKILL after {before_kill} messages: {recovered} recovered (at least {a_second_before} required)");
-    assert!(
-        recovered >= a_second_before && recovered <= before_kill,
-        "{recovered} recovered of {before_kill}"
-    );
+    assert!(recovered >= a_second_before && recovered <= before_kill, "{recovered} recovered of {before_kill}");
     assert_eq!(info["channels"][0]["schema_name"], "clock");
     assert_eq!(info["channels"][0]["messages"].as_u64(), Some(recovered));
 
@@ -446,33 +324,18 @@ async fn sigkilled_recorder_leaves_a_readable_file() {
         assert!(p.wait_timeout(Duration::from_secs(30)).success());
         p.stdout()
     };
-    assert!(
-        text.contains("summary:  missing") && text.contains(&format!("messages: {recovered}")),
-        "{text}"
-    );
+    assert!(text.contains("summary:  missing") && text.contains(&format!("messages: {recovered}")), "{text}");
 
     let py = python_dump(&file, "stream");
     let py_msgs = py["messages"].as_array().unwrap();
-    assert_eq!(
-        py_msgs.len() as u64,
-        recovered,
-        "Python NonSeekingReader recovers a different count"
-    );
-    eprintln!(
-        "Python NonSeekingReader: {} messages, stopped by {}",
-        py_msgs.len(),
-        py["error"]
-    );
+    assert_eq!(py_msgs.len() as u64, recovered, "Python NonSeekingReader recovers a different count");
+    eprintln!("Python NonSeekingReader: {} messages, stopped by {}", py_msgs.len(), py["error"]);
     for (m, (_, payload)) in py_msgs.iter().zip(&sent) {
         assert_eq!(m["data"].as_str().unwrap(), hex(payload));
     }
 
     let replayed = replay_into(17421, &file, &["--rate", "0"]).await;
-    assert_eq!(
-        replayed.len() as u64,
-        recovered,
-        "a cut-short file replays up to its last chunk"
-    );
+    assert_eq!(replayed.len() as u64, recovered, "a cut-short file replays up to its last chunk");
     assert!(replayed.iter().zip(&sent).all(|((_, d, _), (_, p))| d == p));
     std::fs::remove_dir_all(dir).unwrap();
 }
@@ -481,26 +344,13 @@ async fn sigkilled_recorder_leaves_a_readable_file() {
 async fn malformed_payloads_are_recorded_as_is_and_rejected_by_decoding() {
     let dir = tmp_dir("malformed");
     let file = dir.join("malformed.mcap");
-    let mut recorder = start_recorder(
-        &file,
-        17430,
-        &[
-            "--key",
-            "footfall/**",
-            "--key",
-            "footfall/hrp2/map/obstacles",
-        ],
-    );
+    let mut recorder = start_recorder(&file, 17430, &["--key", "footfall/**", "--key", "footfall/hrp2/map/obstacles"]);
     let session = peer(None, Some(17430)).await;
     let key = Topic::ObstacleMap.key_expr(DEFAULT_ROBOT);
     let pubs = publishers(&session, &[&key], CongestionControl::Block).await;
     let good = encode(&ObstacleMap {
         header: header(0, 1.0),
-        circles: vec![Circle {
-            x: 1.0,
-            y: 0.0,
-            radius: 0.5,
-        }],
+        circles: vec![Circle { x: 1.0, y: 0.0, radius: 0.5 }],
         polygons: vec![],
     })
     .unwrap();
@@ -521,10 +371,7 @@ async fn malformed_payloads_are_recorded_as_is_and_rejected_by_decoding() {
     session.close().await.unwrap();
     assert!(recorder.terminate().success());
     let stderr = recorder.stderr();
-    assert!(
-        stderr.contains("(6 invalid)"),
-        "the recorder should count 6 invalid samples: {stderr}"
-    );
+    assert!(stderr.contains("(6 invalid)"), "the recorder should count 6 invalid samples: {stderr}");
 
     let read = rust_messages(&file);
     assert_eq!(
@@ -532,30 +379,19 @@ async fn malformed_payloads_are_recorded_as_is_and_rejected_by_decoding() {
         payloads.iter().collect::<Vec<_>>(),
         "bytes not recorded as is"
     );
-    let errors: Vec<String> = read
-        .iter()
-        .map(|m| decode::<ObstacleMap>(&m.data).map_or_else(|e| e.to_string(), |_| "ok".into()))
-        .collect();
+    let errors: Vec<String> =
+        read.iter().map(|m| decode::<ObstacleMap>(&m.data).map_or_else(|e| e.to_string(), |_| "ok".into())).collect();
     assert_eq!(errors[0], "ok");
-    assert_eq!(
-        errors[1],
-        "obstacle_map: circles[0].radius = -0.5 is out of range: expected > 0"
-    );
+    assert_eq!(errors[1], "obstacle_map: circles[0].radius = -0.5 is out of range: expected > 0");
     assert!(
         errors[2].starts_with("obstacle_map: payload has the wrong shape: unknown field `colour`"),
         "{}",
         errors[2]
     );
     for e in &errors[3..6] {
-        assert!(
-            e.starts_with("obstacle_map: payload is not valid JSON"),
-            "{e}"
-        );
+        assert!(e.starts_with("obstacle_map: payload is not valid JSON"), "{e}");
     }
-    assert_eq!(
-        errors[6],
-        "obstacle_map: polygons[0] is not a convex polygon with non-zero area"
-    );
+    assert_eq!(errors[6], "obstacle_map: polygons[0] is not a convex polygon with non-zero area");
     assert_eq!(errors[7], "ok");
     std::fs::remove_dir_all(dir).unwrap();
 }
@@ -566,46 +402,24 @@ async fn replay_loops_until_terminated() {
     let file = dir.join("loop.mcap");
     let key = Topic::Clock.key_expr(DEFAULT_ROBOT);
     let payloads: Vec<Vec<u8>> = (0..10u64)
-        .map(|i| {
-            encode(&Clock {
-                header: header(i, i as f64 * 0.02),
-                t: i as f64 * 0.02,
-            })
-            .unwrap()
-        })
+        .map(|i| encode(&Clock { header: header(i, i as f64 * 0.02), t: i as f64 * 0.02 }).unwrap())
         .collect();
     {
-        let mut w = mcap::Writer::new(std::io::BufWriter::new(
-            std::fs::File::create(&file).unwrap(),
-        ))
-        .unwrap();
-        let schema = w
-            .add_schema("clock", "jsonschema", Topic::Clock.schema_text().as_bytes())
-            .unwrap();
-        let channel = w
-            .add_channel(schema, &key, "json", &Default::default())
-            .unwrap();
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&file).unwrap())).unwrap();
+        let schema = w.add_schema("clock", "jsonschema", Topic::Clock.schema_text().as_bytes()).unwrap();
+        let channel = w.add_channel(schema, &key, "json", &Default::default()).unwrap();
         for (i, p) in payloads.iter().enumerate() {
             let t = 1_000_000_000 + i as u64 * 20_000_000;
-            let header = mcap::records::MessageHeader {
-                channel_id: channel,
-                sequence: i as u32,
-                log_time: t,
-                publish_time: t,
-            };
+            let header =
+                mcap::records::MessageHeader { channel_id: channel, sequence: i as u32, log_time: t, publish_time: t };
             w.write_to_known_channel(&header, p).unwrap();
         }
         w.finish().unwrap();
     }
     let session = peer(Some(17415), None).await;
     let sub = session.declare_subscriber(key.clone()).await.unwrap();
-    let mut args = vec![
-        "replay".to_string(),
-        file.display().to_string(),
-        "--loop".into(),
-        "--wait".into(),
-        "10".into(),
-    ];
+    let mut args =
+        vec!["replay".to_string(), file.display().to_string(), "--loop".into(), "--wait".into(), "10".into()];
     args.extend(zenoh_flags(None, Some(17415)));
     let mut replay = Proc::bridge(&args);
     let mut got = Vec::new();
@@ -616,9 +430,7 @@ async fn replay_loops_until_terminated() {
             .unwrap();
         got.push(s.payload().to_bytes().into_owned());
     }
-    let status = tokio::task::spawn_blocking(move || replay.terminate())
-        .await
-        .unwrap();
+    let status = tokio::task::spawn_blocking(move || replay.terminate()).await.unwrap();
     assert!(status.success(), "replay did not exit cleanly on SIGTERM");
     for (i, p) in got.iter().enumerate() {
         assert_eq!(p, &payloads[i % 10], "message {i} of the looped replay");

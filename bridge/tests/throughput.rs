@@ -15,12 +15,7 @@ use zenoh::qos::CongestionControl;
 /// A 5 ms state message (about 560 bytes of JSON).
 fn state(seq: u64) -> Vec<u8> {
     let t = seq as f64 * 0.005;
-    let foot = |y| FootPose {
-        x: 0.123456,
-        y,
-        z: 0.0,
-        yaw: 0.012345,
-    };
+    let foot = |y| FootPose { x: 0.123456, y, z: 0.0, yaw: 0.012345 };
     encode(&RobotState {
         header: Header::new(t, "world", seq),
         t,
@@ -33,10 +28,7 @@ fn state(seq: u64) -> Vec<u8> {
             ax: 0.1234567,
             ay: 0.3123456,
         },
-        cop: Vec2 {
-            x: 0.0512345,
-            y: 0.0912345,
-        },
+        cop: Vec2 { x: 0.0512345, y: 0.0912345 },
         left_foot: foot(0.1),
         right_foot: foot(-0.1),
         support: Support::Double,
@@ -71,13 +63,9 @@ async fn run(port: u16, n: u64, per_ms: u64, cc: CongestionControl) -> Run {
     let bytes = payloads[0].len() as u64;
     let start = Instant::now();
     for i in 0..n {
-        pubs[0]
-            .put(payloads[(i % 1000) as usize].clone())
-            .await
-            .unwrap();
+        pubs[0].put(payloads[(i % 1000) as usize].clone()).await.unwrap();
         if per_ms > 0 && (i + 1) % per_ms == 0 {
-            tokio::time::sleep_until((start + Duration::from_millis((i + 1) / per_ms)).into())
-                .await;
+            tokio::time::sleep_until((start + Duration::from_millis((i + 1) / per_ms)).into()).await;
         }
     }
     let publish_s = start.elapsed().as_secs_f64();
@@ -90,31 +78,14 @@ async fn run(port: u16, n: u64, per_ms: u64, cc: CongestionControl) -> Run {
     assert!(status.success(), "recorder failed: {}", recorder.stderr());
     let info = bridge::read_info(&file).unwrap();
     std::fs::remove_dir_all(dir).unwrap();
-    Run {
-        sent: n,
-        recorded: info.messages,
-        publish_s,
-        receive_s: info.duration_s(),
-        stop_s,
-        cpu_s,
-        bytes,
-    }
+    Run { sent: n, recorded: info.messages, publish_s, receive_s: info.duration_s(), stop_s, cpu_s, bytes }
 }
 
 /// User plus system CPU seconds of process `pid` (Linux; clock ticks of 10 ms).
 fn cpu_seconds(pid: u32) -> f64 {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-    let fields: Vec<&str> = stat
-        .rsplit_once(')')
-        .map_or("", |(_, rest)| rest)
-        .split_whitespace()
-        .collect();
-    let ticks = |i: usize| {
-        fields
-            .get(i)
-            .and_then(|f| f.parse::<f64>().ok())
-            .unwrap_or(0.0)
-    };
+    let fields: Vec<&str> = stat.rsplit_once(')').map_or("", |(_, rest)| rest).split_whitespace().collect();
+    let ticks = |i: usize| fields.get(i).and_then(|f| f.parse::<f64>().ok()).unwrap_or(0.0);
     (ticks(11) + ticks(12)) / 100.0
 }
 
@@ -169,10 +140,7 @@ async fn fixed_10khz() {
 async fn max_rate_blocking() {
     let r = run(17441, 200_000, 0, CongestionControl::Block).await;
     report("as fast as possible, block", &r);
-    assert_eq!(
-        r.recorded, r.sent,
-        "blocking congestion control must not lose samples"
-    );
+    assert_eq!(r.recorded, r.sent, "blocking congestion control must not lose samples");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -10,10 +10,10 @@ use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use footfall::experiments::percentile;
+use footfall::filter::online::OnlineFilter;
+use footfall::filter::walk::{straight_walk, WalkParams};
 use footfall::filter::{DynamicFilter, FilterOutput, FilterSettings};
 use footfall::multibody::hrp2;
-use footfall::filter::walk::{straight_walk, WalkParams};
-use footfall::filter::online::OnlineFilter;
 use footfall::settings::WpgSettings;
 use footfall::wpg::{InitialState, Wpg};
 

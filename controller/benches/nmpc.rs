@@ -6,8 +6,8 @@
 //! interior-point form factors (the condensed QP, and the sparse form with the states as variables).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use footfall::qp::{ClarabelSolver, ClarabelSparseSolver, QpSolution, QpSolver};
 use footfall::experiments::{percentile, Scenario};
+use footfall::qp::{ClarabelSolver, ClarabelSparseSolver, QpSolution, QpSolver};
 use footfall::settings::{Backend, WpgSettings};
 use footfall::wpg::{InitialState, Wpg};
 use std::time::Instant;
@@ -76,9 +76,14 @@ fn print_sizes(settings: &WpgSettings, sc: &Scenario, f: &footfall::nmpc::Proble
 
 fn bench(c: &mut Criterion) {
     let base = WpgSettings::from_toml_str(&load("config/hrp2.toml")).unwrap();
-    let scenarios = ["experiment_a", "experiment_b"].map(|n| Scenario::from_toml_str(&load(&format!("config/scenarios/{n}.toml"))).unwrap());
+    let scenarios = ["experiment_a", "experiment_b"]
+        .map(|n| Scenario::from_toml_str(&load(&format!("config/scenarios/{n}.toml"))).unwrap());
     let f = footfall::nmpc::Problem::new(&base);
-    println!("QP: {} variables, {} rows (condensed: jerks, step positions and yaws)", f.layout.variables(), f.rows.total);
+    println!(
+        "QP: {} variables, {} rows (condensed: jerks, step positions and yaws)",
+        f.layout.variables(),
+        f.rows.total
+    );
     print_sizes(&base, &scenarios[0], &f);
     for backend in [Backend::ActiveSet, Backend::Clarabel, Backend::ClarabelSparse] {
         let mut settings = base.clone();

@@ -132,7 +132,8 @@ impl ConvexPolygon {
             return None;
         }
         let orientation = area2.signum();
-        let mut poly = Self { normals: [[0.0; 2]; MAX_EDGES], offsets: [0.0; MAX_EDGES], verts: [[0.0; 2]; MAX_EDGES], n };
+        let mut poly =
+            Self { normals: [[0.0; 2]; MAX_EDGES], offsets: [0.0; MAX_EDGES], verts: [[0.0; 2]; MAX_EDGES], n };
         poly.verts[..n].copy_from_slice(vertices);
         for i in 0..n {
             let (a, b) = (vertices[i], vertices[(i + 1) % n]);
@@ -188,7 +189,9 @@ impl ConvexPolygon {
 
     /// Largest `n_e . p - b_e` (<= 0 inside).
     pub fn signed_violation(&self, p: [f64; 2]) -> f64 {
-        (0..self.n).map(|e| self.normals[e][0] * p[0] + self.normals[e][1] * p[1] - self.offsets[e]).fold(f64::NEG_INFINITY, f64::max)
+        (0..self.n)
+            .map(|e| self.normals[e][0] * p[0] + self.normals[e][1] * p[1] - self.offsets[e])
+            .fold(f64::NEG_INFINITY, f64::max)
     }
 
     /// The polygon placed at a foot pose (vertices and half-planes in the world frame).
@@ -236,19 +239,15 @@ pub fn convex_hull(points: &[[f64; 2]], out: &mut [[f64; 2]; 32]) -> usize {
     }
     // Drop vertices that are collinear with their neighbours to rounding (points whose x differ
     // only by rounding can leave one on an edge).
-    let mut changed = true;
-    while changed && k > 3 {
-        changed = false;
-        for i in 0..k {
+    while k > 3 {
+        let collinear = (0..k).find(|&i| {
             let (a, b, c) = (out[(i + k - 1) % k], out[i], out[(i + 1) % k]);
             let scale = ((c[0] - a[0]).powi(2) + (c[1] - a[1]).powi(2)).max(1e-300);
-            if cross(a, b, c) <= 1e-9 * scale {
-                out.copy_within(i + 1..k, i);
-                k -= 1;
-                changed = true;
-                break;
-            }
-        }
+            cross(a, b, c) <= 1e-9 * scale
+        });
+        let Some(i) = collinear else { break };
+        out.copy_within(i + 1..k, i);
+        k -= 1;
     }
     k
 }
@@ -258,12 +257,7 @@ pub fn convex_hull(points: &[[f64; 2]], out: &mut [[f64; 2]; 32]) -> usize {
 /// exact when the feet are side by side. `None` if the four corners are not strictly convex.
 pub fn double_support_quad(support_box: &ConvexPolygon, left: &Pose2, right: &Pose2) -> Option<ConvexPolygon> {
     let (hx, hy) = (support_box.vertices()[0][0].abs(), support_box.vertices()[0][1].abs());
-    let v = [
-        right.to_world([-hx, -hy]),
-        right.to_world([hx, -hy]),
-        left.to_world([hx, hy]),
-        left.to_world([-hx, hy]),
-    ];
+    let v = [right.to_world([-hx, -hy]), right.to_world([hx, -hy]), left.to_world([hx, hy]), left.to_world([-hx, hy])];
     ConvexPolygon::from_vertices(&v)
 }
 

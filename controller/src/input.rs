@@ -16,7 +16,9 @@ pub enum InputError {
     OutOfRange { axis: &'static str, value: f64, limit: f64 },
     #[error("obstacle {index} is malformed: {reason}")]
     BadObstacle { index: usize, reason: String },
-    #[error("obstacle {index} covers the current support foot (distance {distance:.3} m < keep-out radius {keep_out:.3} m)")]
+    #[error(
+        "obstacle {index} covers the current support foot (distance {distance:.3} m < keep-out radius {keep_out:.3} m)"
+    )]
     ObstacleOnSupportFoot { index: usize, distance: f64, keep_out: f64 },
     #[error("{count} obstacles given, the QP has rows for at most {max}")]
     TooManyObstacles { count: usize, max: usize },
@@ -51,7 +53,10 @@ pub fn check_obstacles(obstacles: &[Obstacle], max: usize, support: Pose2, margi
             return Err(InputError::BadObstacle { index, reason: "non-finite value".into() });
         }
         if o.radius <= 0.0 || o.radius > MAX_RADIUS {
-            return Err(InputError::BadObstacle { index, reason: format!("radius {} outside (0, {MAX_RADIUS}] m", o.radius) });
+            return Err(InputError::BadObstacle {
+                index,
+                reason: format!("radius {} outside (0, {MAX_RADIUS}] m", o.radius),
+            });
         }
         let distance = ((support.x - o.x).powi(2) + (support.y - o.y).powi(2)).sqrt();
         let keep_out = o.radius + margin;

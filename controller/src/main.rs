@@ -75,7 +75,13 @@ fn main() -> ExitCode {
         Command::Simulate { scenario, out, config, backend, quiet, filter, no_timing } => (|| {
             let settings = cli::load_settings(&config, backend.map(Into::into))?;
             let scenario = cli::load_scenario(&scenario)?;
-            let summary = cli::simulate::simulate(&settings, &scenario, &out, cli::simulate::SimulateOptions { progress: !quiet, filter, timing: !no_timing }).map_err(|e| e.to_string())?;
+            let summary = cli::simulate::simulate(
+                &settings,
+                &scenario,
+                &out,
+                cli::simulate::SimulateOptions { progress: !quiet, filter, timing: !no_timing },
+            )
+            .map_err(|e| e.to_string())?;
             println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
             println!("wrote {}", out.display());
             Ok::<(), String>(())

@@ -104,7 +104,11 @@ mod tests {
 
     #[test]
     fn obstacles_nearest_first_within_reach() {
-        let circles = [Obstacle { x: 2.0, y: 0.0, radius: 0.2 }, Obstacle { x: 1.0, y: 0.0, radius: 0.3 }, Obstacle { x: 10.0, y: 0.0, radius: 0.3 }];
+        let circles = [
+            Obstacle { x: 2.0, y: 0.0, radius: 0.2 },
+            Obstacle { x: 1.0, y: 0.0, radius: 0.3 },
+            Obstacle { x: 10.0, y: 0.0, radius: 0.3 },
+        ];
         let square = [[0.0, 2.0], [1.0, 2.0], [1.0, 3.0], [0.0, 3.0]];
         let o = nearest(circles, [&square[..]], [0.0, 0.0], 3.0, 8);
         assert_eq!(o.len(), 3);

@@ -81,10 +81,7 @@ pub struct ReachabilitySettings {
 
 impl Default for ReachabilitySettings {
     fn default() -> Self {
-        Self {
-            vertices: vec![[-0.28, -0.2], [-0.2, -0.3], [0.0, -0.4], [0.2, -0.3], [0.28, -0.2]],
-            theta_max: 0.17,
-        }
+        Self { vertices: vec![[-0.28, -0.2], [-0.2, -0.3], [0.0, -0.4], [0.2, -0.3], [0.28, -0.2]], theta_max: 0.17 }
     }
 }
 
@@ -175,7 +172,16 @@ pub struct GainSettings {
 
 impl Default for GainSettings {
     fn default() -> Self {
-        Self { alpha: 2.5, beta: 1e3, gamma: 1e-5, unseen_step_weight: 1.0, step_nominal_weight: 0.0, velocity_tracking: VelocityTracking::MeanOverStep, velocity_window_steps: 2, velocity_integral: 0.5 }
+        Self {
+            alpha: 2.5,
+            beta: 1e3,
+            gamma: 1e-5,
+            unseen_step_weight: 1.0,
+            step_nominal_weight: 0.0,
+            velocity_tracking: VelocityTracking::MeanOverStep,
+            velocity_window_steps: 2,
+            velocity_integral: 0.5,
+        }
     }
 }
 
@@ -273,7 +279,13 @@ pub enum TerminalCapture {
 
 impl Default for SolverSettings {
     fn default() -> Self {
-        Self { backend: Backend::ActiveSet, pin_samples: 2, yaw_damping: 100.0, max_consecutive_fallbacks: 3, terminal_capture: TerminalCapture::Support }
+        Self {
+            backend: Backend::ActiveSet,
+            pin_samples: 2,
+            yaw_damping: 100.0,
+            max_consecutive_fallbacks: 3,
+            terminal_capture: TerminalCapture::Support,
+        }
     }
 }
 
@@ -329,7 +341,14 @@ pub struct StepTimingSettings {
 
 impl Default for StepTimingSettings {
     fn default() -> Self {
-        Self { adapt: true, min_step_samples: 5, max_step_samples: 10, max_advance: 2, deviation_weight: 1000.0, obstacle_clearance: 1.0 }
+        Self {
+            adapt: true,
+            min_step_samples: 5,
+            max_step_samples: 10,
+            max_advance: 2,
+            deviation_weight: 1000.0,
+            obstacle_clearance: 1.0,
+        }
     }
 }
 
@@ -420,7 +439,10 @@ impl WpgSettings {
         }
         let g = &self.gains;
         if !(g.velocity_integral.is_finite() && (0.0..=10.0).contains(&g.velocity_integral)) {
-            return Err(invalid("gains.velocity_integral", format!("must be in [0, 10] 1/s, got {}", g.velocity_integral)));
+            return Err(invalid(
+                "gains.velocity_integral",
+                format!("must be in [0, 10] 1/s, got {}", g.velocity_integral),
+            ));
         }
         positive("gains.alpha", g.alpha)?;
         positive("gains.beta", g.beta)?;
@@ -467,7 +489,10 @@ impl WpgSettings {
             return Err(invalid("step_timing.min_step_samples", "must be in 2..=timing.samples_per_step"));
         }
         if st.max_step_samples < t.samples_per_step || st.max_step_samples > 4 * t.samples_per_step {
-            return Err(invalid("step_timing.max_step_samples", "must be in timing.samples_per_step..=4 timing.samples_per_step"));
+            return Err(invalid(
+                "step_timing.max_step_samples",
+                "must be in timing.samples_per_step..=4 timing.samples_per_step",
+            ));
         }
         if st.max_advance > 4 {
             return Err(invalid("step_timing.max_advance", "at most 4"));

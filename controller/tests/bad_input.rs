@@ -20,7 +20,9 @@ fn walking_wpg() -> Wpg {
 #[test]
 fn nan_and_absurd_commands_are_rejected_and_the_walk_goes_on() {
     let mut w = walking_wpg();
-    for (cmd, axis) in [([f64::NAN, 0.0, 0.0], "vx"), ([0.1, f64::INFINITY, 0.0], "vy"), ([0.0, 0.0, f64::NEG_INFINITY], "wz")] {
+    for (cmd, axis) in
+        [([f64::NAN, 0.0, 0.0], "vx"), ([0.1, f64::INFINITY, 0.0], "vy"), ([0.0, 0.0, f64::NEG_INFINITY], "wz")]
+    {
         let e = w.set_command(cmd).unwrap_err();
         assert!(matches!(e, InputError::NonFinite { axis: a, .. } if a == axis), "{e}");
         assert!(e.to_string().contains(axis));
@@ -75,7 +77,10 @@ fn an_obstacle_that_appears_over_the_next_footstep_is_avoided_without_panic() {
     let d = dx.hypot(dy);
     let ob = Obstacle { x: support.x + 0.55 * dx / d, y: support.y + 0.55 * dy / d, radius: 0.1 };
     let keep_out = ob.radius + w.settings().obstacles.security_margin;
-    assert!((step0.x - ob.x).hypot(step0.y - ob.y) < keep_out, "the planned step must start inside the keep-out circle");
+    assert!(
+        (step0.x - ob.x).hypot(step0.y - ob.y) < keep_out,
+        "the planned step must start inside the keep-out circle"
+    );
     w.set_obstacles(&[ob]).unwrap();
     // The step is already under way: the recovery may use the security margin, never the obstacle.
     let on_obstacle = ob.radius + 0.5 * w.settings().robot.foot_length.hypot(w.settings().robot.foot_width);
@@ -114,7 +119,9 @@ fn malformed_configuration_names_the_key() {
             other => panic!("{text}: expected an error naming {key}, got {other:?}"),
         }
     }
-    for (text, needle) in [("[gains]\nalhpa = 2.5\n", "alhpa"), ("[robot\n", "robot"), ("[gains]\nalpha = \"big\"\n", "alpha")] {
+    for (text, needle) in
+        [("[gains]\nalhpa = 2.5\n", "alhpa"), ("[robot\n", "robot"), ("[gains]\nalpha = \"big\"\n", "alpha")]
+    {
         let e = WpgSettings::from_toml_str(text).unwrap_err();
         assert!(matches!(e, ConfigError::Parse(_)));
         assert!(e.to_string().contains(needle), "{text}: {e}");

@@ -31,7 +31,11 @@ fn without_timing_two_runs_write_identical_files() {
     }
     let summary: serde_json::Value = serde_json::from_str(&read(&a.join("summary.json"))).unwrap();
     assert!(summary["solve_us_median"].is_null(), "no timing, yet solve_us_median = {}", summary["solve_us_median"]);
-    let solve_us = read(&a.join("iterations.csv")).lines().skip(1).map(|l| l.split(',').nth(5).unwrap_or("?").to_string()).find(|c| !c.is_empty());
+    let solve_us = read(&a.join("iterations.csv"))
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(5).unwrap_or("?").to_string())
+        .find(|c| !c.is_empty());
     assert_eq!(solve_us, None, "a solve_us value without timing");
     let mut names: Vec<_> = std::fs::read_dir(&a).unwrap().map(|e| e.unwrap().file_name()).collect();
     names.sort();
@@ -50,7 +54,11 @@ fn read(p: &Path) -> String {
 /// Drops the wall-clock columns (`solve_us` in iterations.csv, `solve_us_*` in summary.json).
 fn without_timing(name: &str, text: &str) -> String {
     match name {
-        "iterations.csv" => text.lines().map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 5).map(|(_, c)| c).collect::<Vec<_>>().join(",")).collect::<Vec<_>>().join("\n"),
+        "iterations.csv" => text
+            .lines()
+            .map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 5).map(|(_, c)| c).collect::<Vec<_>>().join(","))
+            .collect::<Vec<_>>()
+            .join("\n"),
         "summary.json" => text.lines().filter(|l| !l.contains("solve_us")).collect::<Vec<_>>().join("\n"),
         _ => text.to_string(),
     }
@@ -65,13 +73,24 @@ fn simulate_writes_every_file_and_is_deterministic() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     let header = read(&a.join("trajectory.csv")).lines().next().unwrap().to_string();
-    for col in ["t", "com_x", "com_y", "com_z", "com_vx", "com_vy", "cop_x", "cop_y", "lf_x", "lf_y", "lf_z", "lf_yaw", "rf_x", "rf_y", "rf_z", "rf_yaw", "support"] {
+    for col in [
+        "t", "com_x", "com_y", "com_z", "com_vx", "com_vy", "cop_x", "cop_y", "lf_x", "lf_y", "lf_z", "lf_yaw", "rf_x",
+        "rf_y", "rf_z", "rf_yaw", "support",
+    ] {
         assert!(header.split(',').any(|c| c == col), "trajectory.csv lacks {col}");
     }
     assert!(read(&a.join("steps.csv")).starts_with("t,side,x,y,yaw"));
     assert!(read(&a.join("iterations.csv")).starts_with("t,mode,status,backend,qp_iterations,solve_us,fallback"));
     let summary: serde_json::Value = serde_json::from_str(&read(&a.join("summary.json"))).unwrap();
-    for key in ["distance_walked", "mean_velocity", "min_obstacle_clearance", "max_constraint_violation", "fallbacks", "solve_us_median", "solve_us_p99"] {
+    for key in [
+        "distance_walked",
+        "mean_velocity",
+        "min_obstacle_clearance",
+        "max_constraint_violation",
+        "fallbacks",
+        "solve_us_median",
+        "solve_us_p99",
+    ] {
         assert!(summary.get(key).is_some(), "summary.json lacks {key}");
     }
     assert!(summary["distance_walked"].as_f64().unwrap() > 1.5);
@@ -82,7 +101,11 @@ fn simulate_writes_every_file_and_is_deterministic() {
     let rows = read(&a.join("trajectory.csv")).lines().count();
     assert_eq!(rows, 1 + 12 * 200, "one row per 5 ms");
     for name in ["trajectory.csv", "steps.csv", "iterations.csv", "summary.json"] {
-        assert_eq!(without_timing(name, &read(&a.join(name))), without_timing(name, &read(&b.join(name))), "{name} differs between two runs");
+        assert_eq!(
+            without_timing(name, &read(&a.join(name))),
+            without_timing(name, &read(&b.join(name))),
+            "{name} differs between two runs"
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -99,7 +122,8 @@ fn malformed_inputs_give_a_clear_error_and_no_panic() {
     assert!(err.contains("gains.alpha") && !err.contains("panicked"), "{err}");
 
     let bad_scenario = dir.join("scenario.toml");
-    std::fs::write(&bad_scenario, "name = \"x\"\nduration = 5.0\n[[command]]\nt = 0.0\nvelocity = [0.1, 0.0]\n").unwrap();
+    std::fs::write(&bad_scenario, "name = \"x\"\nduration = 5.0\n[[command]]\nt = 0.0\nvelocity = [0.1, 0.0]\n")
+        .unwrap();
     let o = simulate(bad_scenario.to_str().unwrap(), &dir.join("o2"), None);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
@@ -132,7 +156,10 @@ fn simulate_filter_writes_the_online_filter_files() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let joints = read(&out.join("joints.csv"));
     let header = joints.lines().next().unwrap();
-    assert!(header.starts_with("t,base_x") && header.contains(",RLEG_JOINT0,") && header.contains(",RLEG_JOINT0_dot"), "{header}");
+    assert!(
+        header.starts_with("t,base_x") && header.contains(",RLEG_JOINT0,") && header.contains(",RLEG_JOINT0_dot"),
+        "{header}"
+    );
     assert_eq!(joints.lines().count(), 1 + 12 * 200, "one row per 5 ms");
     assert!(read(&out.join("filter_zmp.csv")).starts_with("t,zmp_ref_x,zmp_ref_y,zmp_mb_x,zmp_mb_y,zmp_mb_filtered_x"));
     assert_eq!(&std::fs::read(out.join("filter.png")).unwrap()[1..4], b"PNG");
@@ -140,7 +167,8 @@ fn simulate_filter_writes_the_online_filter_files() {
     let summary: serde_json::Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
     let f = &summary["filter"];
     assert_eq!(f["reinitialise_nmpc"], false);
-    let (before, after) = (f["zmp_error_before"]["rms"].as_f64().unwrap(), f["zmp_error_after"]["rms"].as_f64().unwrap());
+    let (before, after) =
+        (f["zmp_error_before"]["rms"].as_f64().unwrap(), f["zmp_error_after"]["rms"].as_f64().unwrap());
     assert!(after < 0.5 * before, "{before} -> {after}");
     assert!(f["zmp_error_after"]["max"].as_f64().unwrap() < f["zmp_error_before"]["max"].as_f64().unwrap());
     let _ = std::fs::remove_dir_all(&out);

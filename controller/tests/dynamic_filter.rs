@@ -3,8 +3,11 @@
 
 mod common;
 
-use footfall::filter::{Continuation, DynamicFilter, FilterError, FilterSettings, PreviewController, PreviewState, PreviewTail, ReferenceSample};
 use footfall::filter::walk::{straight_walk, WalkParams};
+use footfall::filter::{
+    Continuation, DynamicFilter, FilterError, FilterSettings, PreviewController, PreviewState, PreviewTail,
+    ReferenceSample,
+};
 use footfall::multibody::{hrp2, LegConfig, Model};
 
 /// The test walk: four steps, starting 2 s in (the generator's preview sees the first ZMP transfer
@@ -72,7 +75,8 @@ fn filter_halves_zmp_error_on_talos() {
     let (q, com_height, feet_distance) = common::talos_standing(&model, &legs);
     let params = WalkParams { com_height, feet_distance, ..walk_params() };
     let walk = straight_walk(&params).unwrap();
-    let settings = FilterSettings { com_height: params.com_height, legs, initial_posture: Some(q), ..FilterSettings::default() };
+    let settings =
+        FilterSettings { com_height: params.com_height, legs, initial_posture: Some(q), ..FilterSettings::default() };
     let mut filter = DynamicFilter::new(model, settings).unwrap();
     let (rb, ra, worst) = filter_walk("talos", &mut filter, &walk);
     assert!(rb > 1e-3 && ra <= 0.5 * rb && worst <= 0.5, "{rb} -> {ra}, worst window {worst}");
@@ -103,7 +107,8 @@ fn correction_resumes_across_windows() {
 fn reinitialised_correction_continues_the_corrected_com() {
     let walk = straight_walk(&WalkParams::default()).unwrap();
     let run = |continuation| {
-        let mut filter = DynamicFilter::new(hrp2::model(), FilterSettings { continuation, ..FilterSettings::default() }).unwrap();
+        let mut filter =
+            DynamicFilter::new(hrp2::model(), FilterSettings { continuation, ..FilterSettings::default() }).unwrap();
         let first = filter.filter(&walk[500..660]).unwrap();
         let shift = [first.corrected_com[20][0] - walk[520].com[0], first.corrected_com[20][1] - walk[520].com[1]];
         let moved: Vec<ReferenceSample> = walk[520..680]

@@ -26,7 +26,12 @@ fn experiment_a_walks_around_the_obstacle_and_goes_on() {
     let last = rec.samples.last().unwrap();
     assert!(last.com[0] > o.x + keep_out + 1.0, "did not get past the obstacle: CoM at {:?}", last.com);
     // It went around: when level with the obstacle the CoM is beside it, outside the keep-out circle.
-    let beside = rec.samples.iter().filter(|p| (p.com[0] - o.x).abs() < 0.05).map(|p| (p.com[1] - o.y).abs()).fold(f64::INFINITY, f64::min);
+    let beside = rec
+        .samples
+        .iter()
+        .filter(|p| (p.com[0] - o.x).abs() < 0.05)
+        .map(|p| (p.com[1] - o.y).abs())
+        .fold(f64::INFINITY, f64::min);
     assert!(beside > keep_out - 0.15, "passed the obstacle only {beside:.3} m from its centre");
     // And goes on at the commanded speed over the last 8 s.
     let w = window_speeds(rec, sc.duration - 8.0, sc.duration);

@@ -20,7 +20,8 @@ fn ik_reaches_every_scenario_reference_or_reports_it_cannot() {
             match ik.solve(&model, &target, &mut q) {
                 IkStatus::Converged { .. } => {
                     converged += 1;
-                    within_limits(&model, &q).unwrap_or_else(|e| panic!("{name} t = {:.3}: converged outside limits: {e}", o.t));
+                    within_limits(&model, &q)
+                        .unwrap_or_else(|e| panic!("{name} t = {:.3}: converged outside limits: {e}", o.t));
                     let a = achieved(&model, &legs, &target, &q);
                     let err = a.com.max(a.feet_pos).max(a.feet_rot);
                     assert!(err < 1e-6, "{name} t = {:.3}: converged with error {err:.2e}", o.t);

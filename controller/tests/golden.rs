@@ -66,7 +66,17 @@ fn shipped_scenarios_write_the_checked_in_outputs() {
         std::fs::write(&path, &actual).unwrap();
         return;
     }
-    let expected = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (bless with FOOTFALL_BLESS=1)", path.display()));
-    let differ: Vec<_> = expected.lines().zip(actual.lines()).filter(|(a, b)| a != b).map(|(a, b)| format!("  expected {a}\n  got      {b}")).collect();
-    assert!(differ.is_empty() && expected.lines().count() == actual.lines().count(), "outputs changed:\n{}", differ.join("\n"));
+    let expected = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{}: {e} (bless with FOOTFALL_BLESS=1)", path.display()));
+    let differ: Vec<_> = expected
+        .lines()
+        .zip(actual.lines())
+        .filter(|(a, b)| a != b)
+        .map(|(a, b)| format!("  expected {a}\n  got      {b}"))
+        .collect();
+    assert!(
+        differ.is_empty() && expected.lines().count() == actual.lines().count(),
+        "outputs changed:\n{}",
+        differ.join("\n")
+    );
 }

@@ -4,10 +4,10 @@
 mod common;
 
 use common::Rng;
-use footfall::nmpc::{Formulation, IterationData};
-use footfall::obstacles::Obstacle;
 use footfall::geometry::{Pose2, Side};
 use footfall::nmpc::schedule::{Schedule, Support};
+use footfall::nmpc::{Formulation, IterationData};
+use footfall::obstacles::Obstacle;
 use nalgebra::DVector;
 
 fn random_case(f: &Formulation, rng: &mut Rng, k: usize) -> (IterationData, DVector<f64>) {
@@ -21,7 +21,15 @@ fn random_case(f: &Formulation, rng: &mut Rng, k: usize) -> (IterationData, DVec
         1 => Support::Previous,
         _ => Support::Double,
     };
-    let schedule = Schedule { horizon: n, samples_per_step: sps, previewed_steps: f.problem().layout.nf, double_support, remaining, start };
+    let schedule = Schedule {
+        horizon: n,
+        samples_per_step: sps,
+        previewed_steps: f.problem().layout.nf,
+        double_support,
+        remaining,
+        first_step: sps,
+        start,
+    };
     let yaw = rng.uniform(-3.0, 3.0);
     let support = Pose2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), yaw);
     let side = if k.is_multiple_of(2) { Side::Left } else { Side::Right };
@@ -37,7 +45,13 @@ fn random_case(f: &Formulation, rng: &mut Rng, k: usize) -> (IterationData, DVec
         velocity_ref: vec![[0.1, 0.0]; n],
         command: [0.1, 0.0, 0.1],
         past_com: vec![[support.x, support.y]; s.velocity_window()],
-        obstacles: (0..3).map(|_| Obstacle { x: support.x + rng.uniform(-2.0, 2.0), y: support.y + rng.uniform(-2.0, 2.0), radius: rng.uniform(0.05, 0.3) }).collect(),
+        obstacles: (0..3)
+            .map(|_| Obstacle {
+                x: support.x + rng.uniform(-2.0, 2.0),
+                y: support.y + rng.uniform(-2.0, 2.0),
+                radius: rng.uniform(0.05, 0.3),
+            })
+            .collect(),
         pin_first_step: k.is_multiple_of(7),
     };
     let l = f.problem().layout;
@@ -72,7 +86,11 @@ fn analytic_jacobian_matches_finite_differences() {
             for r in 0..gp.len() {
                 let fd = (gp[r] - gm[r]) / (2.0 * h);
                 let err = (fd - jac[(r, c)]).abs() / (1.0 + fd.abs());
-                assert!(err < 1e-6, "case {k}, row {r}, column {c}: analytic {} vs finite difference {fd}", jac[(r, c)]);
+                assert!(
+                    err < 1e-6,
+                    "case {k}, row {r}, column {c}: analytic {} vs finite difference {fd}",
+                    jac[(r, c)]
+                );
                 worst = worst.max(err);
                 if c >= 2 * f.problem().layout.n + 2 * f.problem().layout.nf && jac[(r, c)].abs() > 1e-9 {
                     checked_nonlinear += 1;
@@ -99,6 +117,7 @@ fn cop_rows_depend_on_the_state_through_the_yaw() {
     let yaw0 = f.problem().layout.step_yaw(0);
     let row = f.problem().rows.cop + 4 * (3 * 5 + 2);
     assert!((j1[(row, yaw0)] - j2[(row, yaw0)]).abs() > 1e-6, "yaw derivative ignores the state");
-    let rows_differ = (0..4).any(|e| (j1[(row + e, yaw0)] - j1[(f.problem().rows.cop + 4 * (3 * 9 + 2) + e, yaw0)]).abs() > 1e-9);
+    let rows_differ =
+        (0..4).any(|e| (j1[(row + e, yaw0)] - j1[(f.problem().rows.cop + 4 * (3 * 9 + 2) + e, yaw0)]).abs() > 1e-9);
     assert!(rows_differ, "every CoP row has the same yaw derivative");
 }

@@ -6,9 +6,9 @@ mod common;
 
 use common::{achieved, talos_standing, talos_urdf, within_limits};
 
+use footfall::filter::walk::{straight_walk, WalkParams};
 use footfall::filter::ReferenceSample;
 use footfall::multibody::ik::IkError;
-use footfall::filter::walk::{straight_walk, WalkParams};
 use footfall::multibody::{hrp2, IkSettings, IkStatus, IkTarget, LegConfig, Model, WholeBodyIk};
 use nalgebra::DVector;
 
@@ -123,7 +123,10 @@ fn unreachable_com_is_not_reported_converged() {
 fn leg_detection_errors() {
     let model = hrp2::model();
     let bad = LegConfig { left_foot: "nope".into(), right_foot: "r_sole".into() };
-    assert_eq!(WholeBodyIk::new(&model, &bad, IkSettings::default()).unwrap_err(), IkError::UnknownFrame("nope".into()));
+    assert_eq!(
+        WholeBodyIk::new(&model, &bad, IkSettings::default()).unwrap_err(),
+        IkError::UnknownFrame("nope".into())
+    );
     let arm = LegConfig { left_foot: "l_hand".into(), right_foot: "r_sole".into() };
     assert_eq!(
         WholeBodyIk::new(&model, &arm, IkSettings::default()).unwrap_err(),

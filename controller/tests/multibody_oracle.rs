@@ -10,7 +10,9 @@ mod common;
 use common::{python, repo};
 use std::process::Command;
 
-use footfall::multibody::kinematics::{center_of_mass, com_jacobian, forward_kinematics, frame_jacobian, frame_placement};
+use footfall::multibody::kinematics::{
+    center_of_mass, com_jacobian, forward_kinematics, frame_jacobian, frame_placement,
+};
 use footfall::multibody::{rnea, zmp_flat_ground, Data, Model};
 use nalgebra::{DMatrix, DVector};
 use serde_json::Value;

@@ -6,12 +6,12 @@
 mod common;
 
 use common::*;
+use footfall::experiments::{run_filtered, FilteredRun, RunRecord, Scenario};
+use footfall::filter::online::OnlineFilter;
+use footfall::filter::plan_reference::{sample_plan, PlanReferenceError};
 use footfall::filter::FilterSettings;
 use footfall::geometry::{ConvexPolygon, Side};
 use footfall::multibody::hrp2;
-use footfall::filter::online::OnlineFilter;
-use footfall::filter::plan_reference::{sample_plan, PlanReferenceError};
-use footfall::experiments::{run_filtered, FilteredRun, RunRecord, Scenario};
 use footfall::settings::{ConfigError, WpgSettings};
 use footfall::wpg::{InitialState, InputError, OutputSample, Wpg};
 
@@ -36,7 +36,11 @@ fn plan_reference_starts_with_the_pattern_generators_output() {
     let mut plan = vec![OutputSample::default(); sub * s.timing.samples_per_step];
     for name in ["start_walk_stop", "experiment_a"] {
         let sc: Scenario = scenario(name);
-        let mut w = Wpg::new(s.clone(), InitialState::standing(sc.initial.x, sc.initial.y, sc.initial.yaw, s.robot.feet_distance)).unwrap();
+        let mut w = Wpg::new(
+            s.clone(),
+            InitialState::standing(sc.initial.x, sc.initial.y, sc.initial.yaw, s.robot.feet_distance),
+        )
+        .unwrap();
         w.set_obstacles(&sc.obstacles_at(0.0)).unwrap();
         let (mut checked, mut touchdowns, mut swinging) = (0, 0, 0);
         for k in 0..(sc.duration.min(20.0) / s.timing.sample_period) as usize {
@@ -52,8 +56,15 @@ fn plan_reference_starts_with_the_pattern_generators_output() {
             // Consecutive samples of the prediction join up: no jump of the CoM or the feet.
             for w2 in plan.windows(2) {
                 let d = (w2[1].com[0] - w2[0].com[0]).hypot(w2[1].com[1] - w2[0].com[1]);
-                let f = (0..3).map(|c| (w2[1].left[c] - w2[0].left[c]).abs().max((w2[1].right[c] - w2[0].right[c]).abs())).fold(0.0, f64::max);
-                assert!(d < 0.01 && f < 0.01, "{name} t = {:.1}: jump at t = {:.3} (CoM {d}, feet {f})", report.t, w2[1].t);
+                let f = (0..3)
+                    .map(|c| (w2[1].left[c] - w2[0].left[c]).abs().max((w2[1].right[c] - w2[0].right[c]).abs()))
+                    .fold(0.0, f64::max);
+                assert!(
+                    d < 0.01 && f < 0.01,
+                    "{name} t = {:.1}: jump at t = {:.3} (CoM {d}, feet {f})",
+                    report.t,
+                    w2[1].t
+                );
             }
         }
         println!("{name}: {checked} plan references checked, {touchdowns} touchdowns, {swinging} with a swing");
@@ -111,15 +122,28 @@ fn reinitialised_walks_keep_their_invariants_and_the_error_is_cut() {
             let poly = if st.side == Side::Right { reach } else { reach.mirrored() };
             let v = poly.signed_violation(st.from.to_local([st.pose.x, st.pose.y]));
             assert!(v <= 1e-6, "{name}: step at t = {:.2} lands {v:.2e} m outside the reachable polygon", st.t);
-            assert!((st.pose.yaw - st.from.yaw).abs() <= s.reachability.theta_max + 1e-9, "{name}: step at t = {:.2} turns too much", st.t);
+            assert!(
+                (st.pose.yaw - st.from.yaw).abs() <= s.reachability.theta_max + 1e-9,
+                "{name}: step at t = {:.2} turns too much",
+                st.t
+            );
             for o in &sc.obstacle {
                 let d = (st.pose.x - o.x).hypot(st.pose.y - o.y);
-                assert!(d >= o.radius + s.obstacles.security_margin - 1e-3, "{name}: step at t = {:.2} is {d:.3} m from the obstacle", st.t);
+                assert!(
+                    d >= o.radius + s.obstacles.security_margin - 1e-3,
+                    "{name}: step at t = {:.2} is {d:.3} m from the obstacle",
+                    st.t
+                );
             }
         }
         let fallbacks = rec.iterations.iter().filter(|i| i.report.fallback.is_some()).count();
         let unfiltered = shipped_run(name);
-        let moved = rec.samples.iter().zip(&unfiltered.samples).map(|(a, b)| (a.com[0] - b.com[0]).hypot(a.com[1] - b.com[1])).fold(0.0, f64::max);
+        let moved = rec
+            .samples
+            .iter()
+            .zip(&unfiltered.samples)
+            .map(|(a, b)| (a.com[0] - b.com[0]).hypot(a.com[1] - b.com[1]))
+            .fold(0.0, f64::max);
         println!(
             "{name}, NMPC re-initialised: ZMP error RMS {:.2} -> {:.2} mm, max {:.2} -> {:.2} mm; {} steps, {fallbacks} fallbacks, \
              {} IK refusals; the NMPC's CoM departs up to {:.1} mm from the walk without the filter",
@@ -132,7 +156,12 @@ fn reinitialised_walks_keep_their_invariants_and_the_error_is_cut() {
             moved * 1e3
         );
         assert!(moved > 1e-3, "{name}: the re-initialisation changed nothing");
-        assert!(rec.steps.len() > 10 && rec.rejected.is_empty(), "{name}: {} steps, rejected {:?}", rec.steps.len(), rec.rejected);
+        assert!(
+            rec.steps.len() > 10 && rec.rejected.is_empty(),
+            "{name}: {} steps, rejected {:?}",
+            rec.steps.len(),
+            rec.rejected
+        );
         assert!(fallbacks <= 2, "{name}: {fallbacks} fallbacks");
         assert!(f.error_after.rms < 0.6 * f.error_before.rms, "{name}: the RMS error was not cut enough");
     }
@@ -145,7 +174,11 @@ fn a_non_finite_com_state_is_refused() {
     w.set_command([0.2, 0.0, 0.0]).unwrap();
     w.step(&[]);
     let before = w.com_state();
-    for (x, y, name) in [([f64::NAN, 0.0, 0.0], [0.0; 3], "x"), ([0.0; 3], [0.0, f64::INFINITY, 0.0], "vy"), ([0.0; 3], [0.0, 0.0, f64::NEG_INFINITY], "ay")] {
+    for (x, y, name) in [
+        ([f64::NAN, 0.0, 0.0], [0.0; 3], "x"),
+        ([0.0; 3], [0.0, f64::INFINITY, 0.0], "vy"),
+        ([0.0; 3], [0.0, 0.0, f64::NEG_INFINITY], "ay"),
+    ] {
         let e = w.set_com_state(x, y).unwrap_err();
         assert!(matches!(e, InputError::NonFiniteComState { component, .. } if component == name), "{e}");
         assert!(e.to_string().contains(name));
@@ -163,7 +196,10 @@ fn the_filter_switch_is_validated() {
     let on = WpgSettings::from_toml_str("[filter]\nreinitialise_nmpc = true\n").unwrap();
     assert!(on.filter.reinitialise_nmpc);
     assert!(!settings().filter.reinitialise_nmpc, "off in the shipped configuration");
-    for (text, key) in [("[filter]\nreinitialise_nmpc = 1\n", "reinitialise_nmpc"), ("[filter]\nreinitialise = true\n", "reinitialise")] {
+    for (text, key) in [
+        ("[filter]\nreinitialise_nmpc = 1\n", "reinitialise_nmpc"),
+        ("[filter]\nreinitialise = true\n", "reinitialise"),
+    ] {
         match WpgSettings::from_toml_str(text) {
             Err(ConfigError::Parse(m)) => assert!(m.contains(key), "{m}"),
             other => panic!("{text:?} gave {other:?}"),

@@ -19,7 +19,11 @@ fn finite() -> impl Strategy<Value = f64> {
 }
 
 fn obstacle() -> impl Strategy<Value = Obstacle> {
-    (prop_oneof![3 => -3.0..3.0f64, 1 => finite()], prop_oneof![3 => -3.0..3.0f64, 1 => finite()], prop_oneof![3 => -0.1..1.0f64, 1 => finite()])
+    (
+        prop_oneof![3 => -3.0..3.0f64, 1 => finite()],
+        prop_oneof![3 => -3.0..3.0f64, 1 => finite()],
+        prop_oneof![3 => -0.1..1.0f64, 1 => finite()],
+    )
         .prop_map(|(x, y, radius)| Obstacle { x, y, radius })
 }
 
@@ -116,10 +120,21 @@ fn wrong_types(default: &toml::Value) -> Vec<&'static str> {
 /// fields with no range are listed in `NO_RANGE`.
 fn out_of_range(path: &str) -> Option<&'static [&'static str]> {
     Some(match path {
-        "robot.com_height" | "robot.gravity" | "robot.mass" | "robot.foot_length" | "robot.foot_width" | "robot.feet_distance" => &["0.0", "-1.0", "nan", "inf", "-inf"],
+        "robot.com_height"
+        | "robot.gravity"
+        | "robot.mass"
+        | "robot.foot_length"
+        | "robot.foot_width"
+        | "robot.feet_distance" => &["0.0", "-1.0", "nan", "inf", "-inf"],
         "support_polygon.half_length" => &["0.0", "-0.01", "0.2", "nan", "inf"],
         "support_polygon.half_width" => &["0.0", "-0.01", "0.1", "nan"],
-        "reachability.vertices" => &["[]", "[[0.0, 0.0], [1.0, 0.0]]", "[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]", "[[0.0, 0.0], [1.0, nan], [0.0, 1.0]]", "[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 0.5]]"],
+        "reachability.vertices" => &[
+            "[]",
+            "[[0.0, 0.0], [1.0, 0.0]]",
+            "[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]",
+            "[[0.0, 0.0], [1.0, nan], [0.0, 1.0]]",
+            "[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 0.5]]",
+        ],
         "reachability.theta_max" => &["0.0", "-0.1", "1.6", "3.0", "nan", "inf"],
         "timing.control_period" => &["0.0", "-0.005", "0.03", "0.2", "nan"],
         "timing.sample_period" => &["0.0", "-0.1", "nan", "inf"],
@@ -128,7 +143,9 @@ fn out_of_range(path: &str) -> Option<&'static [&'static str]> {
         "timing.start_double_support_samples" => &["0", "16", "100"],
         "gains.alpha" | "gains.beta" | "gains.gamma" | "gains.unseen_step_weight" => &["0.0", "-1.0", "nan", "inf"],
         "gains.step_nominal_weight" => &["-1.0", "nan", "inf"],
-        "gains.velocity_tracking" | "solver.backend" | "solver.terminal_capture" => &["\"none\"", "\"\"", "\"MeanOverStep\""],
+        "gains.velocity_tracking" | "solver.backend" | "solver.terminal_capture" => {
+            &["\"none\"", "\"\"", "\"MeanOverStep\""]
+        }
         "gains.velocity_integral" => &["-0.1", "11.0", "nan", "inf"],
         "solver.yaw_damping" => &["-1.0", "nan", "inf"],
         "gains.velocity_window_steps" => &["0", "5", "100"],
@@ -149,8 +166,13 @@ fn out_of_range(path: &str) -> Option<&'static [&'static str]> {
 }
 
 /// Fields with no out-of-range value: any value of the right type is meaningful.
-const NO_RANGE: &[&str] =
-    &["robot.name", "solver.max_consecutive_fallbacks", "filter.reinitialise_nmpc", "fall.capture_test", "step_timing.adapt"];
+const NO_RANGE: &[&str] = &[
+    "robot.name",
+    "solver.max_consecutive_fallbacks",
+    "filter.reinitialise_nmpc",
+    "fall.capture_test",
+    "step_timing.adapt",
+];
 
 fn doc(section: &str, key: &str, value: &str) -> String {
     format!("[{section}]\n{key} = {value}\n")
@@ -174,7 +196,10 @@ fn every_field_of_the_wrong_type_is_rejected_with_a_message_naming_it() {
         for bad in wrong_types(default) {
             let text = doc(section, key, bad);
             match WpgSettings::from_toml_str(&text) {
-                Err(e) => assert!(names_the_field(&e, section, key), "{text:?}: the error does not name `{section}.{key}`: {e}"),
+                Err(e) => assert!(
+                    names_the_field(&e, section, key),
+                    "{text:?}: the error does not name `{section}.{key}`: {e}"
+                ),
                 Ok(_) => panic!("{text:?} was accepted"),
             }
         }
@@ -187,13 +212,18 @@ fn every_field_out_of_its_range_is_rejected_with_a_message_naming_it() {
     for (section, key, _) in fields() {
         let path = format!("{section}.{key}");
         let Some(values) = out_of_range(&path) else {
-            assert!(NO_RANGE.contains(&path.as_str()), "`{path}` has neither out-of-range cases nor a place in NO_RANGE");
+            assert!(
+                NO_RANGE.contains(&path.as_str()),
+                "`{path}` has neither out-of-range cases nor a place in NO_RANGE"
+            );
             continue;
         };
         for bad in values {
             let text = doc(&section, &key, bad);
             match WpgSettings::from_toml_str(&text) {
-                Err(e) => assert!(names_the_field(&e, &section, &key), "{text:?}: the error does not name `{path}`: {e}"),
+                Err(e) => {
+                    assert!(names_the_field(&e, &section, &key), "{text:?}: the error does not name `{path}`: {e}")
+                }
                 Ok(_) => panic!("{text:?} was accepted"),
             }
         }

@@ -5,10 +5,10 @@ mod common;
 
 use common::recorded::{perturb, recorded_qps};
 use common::*;
+use footfall::experiments::run_with;
 use footfall::qp::active_set::ActiveSetSolver;
 use footfall::qp::kkt::{agreement, kkt_residuals};
 use footfall::qp::{ClarabelSolver, QpProblem, QpSolution, QpSolver, QpStatus};
-use footfall::experiments::run_with;
 use footfall::wpg::{InitialState, Wpg};
 
 #[test]
@@ -30,7 +30,8 @@ fn active_set_agrees_with_clarabel_on_recorded_and_perturbed_qps() {
                 s.spawn(move || {
                     // [solved, infeasible, explained_by_reference, worst x 1e-9 units, worst kkt 1e-12 units, recorded]
                     let mut stats = [0usize; 6];
-                    let (mut warm, mut cold, mut reference) = (ActiveSetSolver::default(), ActiveSetSolver::default(), ClarabelSolver::with_tolerance(1e-11));
+                    let (mut warm, mut cold, mut reference) =
+                        (ActiveSetSolver::default(), ActiveSetSolver::default(), ClarabelSolver::with_tolerance(1e-11));
                     for (qp, is_recorded) in chunk.iter() {
                         let (mut a, mut r) = (QpSolution::new(qp.n(), qp.m()), QpSolution::new(qp.n(), qp.m()));
                         let solver = if *is_recorded { &mut warm } else { &mut cold };
@@ -48,7 +49,11 @@ fn active_set_agrees_with_clarabel_on_recorded_and_perturbed_qps() {
                                 let ag = agreement(qp, &a, &r.x);
                                 assert!(ag.objective < 1e-6, "objective differs by {:.2e}", ag.objective);
                                 if ag.x > 1e-6 {
-                                    assert!(ag.explained_by_reference_gap, "x differs by {:.2e} and the reference is not suboptimal", ag.x);
+                                    assert!(
+                                        ag.explained_by_reference_gap,
+                                        "x differs by {:.2e} and the reference is not suboptimal",
+                                        ag.x
+                                    );
                                     stats[2] += 1;
                                 }
                                 stats[3] = stats[3].max((ag.x * 1e9) as usize);
@@ -64,7 +69,9 @@ fn active_set_agrees_with_clarabel_on_recorded_and_perturbed_qps() {
             .collect();
         handles.into_iter().map(|h| h.join().unwrap()).collect()
     });
-    let total: [usize; 6] = results.iter().fold([0; 6], |a, b| [a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3].max(b[3]), a[4].max(b[4]), a[5] + b[5]]);
+    let total: [usize; 6] = results
+        .iter()
+        .fold([0; 6], |a, b| [a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3].max(b[3]), a[4].max(b[4]), a[5] + b[5]]);
     println!(
         "{} QPs ({} recorded): {} solved by both, {} infeasible for both; x within 1e-6 except {} where the reference is suboptimal; worst x {:.1e}, worst scaled KKT {:.1e}",
         all.len(),
@@ -91,7 +98,14 @@ fn whole_runs_match_between_backends() {
         assert!(clarabel.iterations.iter().all(|i| i.report.backend == "clarabel"));
         let mut worst: f64 = 0.0;
         for (a, b) in active.samples.iter().zip(&clarabel.samples) {
-            for (x, y) in a.com.iter().chain(&a.cop).chain(&a.left).chain(&a.right).zip(b.com.iter().chain(&b.cop).chain(&b.left).chain(&b.right)) {
+            for (x, y) in a
+                .com
+                .iter()
+                .chain(&a.cop)
+                .chain(&a.left)
+                .chain(&a.right)
+                .zip(b.com.iter().chain(&b.cop).chain(&b.left).chain(&b.right))
+            {
                 worst = worst.max((x - y).abs());
             }
         }

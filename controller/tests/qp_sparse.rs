@@ -5,10 +5,10 @@ mod common;
 
 use common::recorded::{perturb, recorded_qps};
 use common::*;
+use footfall::experiments::run_with;
 use footfall::nmpc::{Problem, Recovery};
 use footfall::qp::kkt::kkt_residuals;
 use footfall::qp::{ClarabelSolver, ClarabelSparseSolver, QpProblem, QpSolution, QpSolver, QpStatus};
-use footfall::experiments::run_with;
 use footfall::wpg::{InitialState, Wpg};
 
 /// Clarabel's gap and feasibility tolerances for both forms.
@@ -109,7 +109,6 @@ fn sparse_pattern_is_fixed_over_a_run_and_sparser_than_condensed() {
     assert!(ss.a_nnz * 2 < sc.a_nnz, "rows not rewritten sparsely: {} entries against {}", ss.a_nnz, sc.a_nnz);
 }
 
-
 #[test]
 fn experiments_walk_the_same_with_the_sparse_form() {
     let s = settings();
@@ -123,7 +122,14 @@ fn experiments_walk_the_same_with_the_sparse_form() {
         let active = shipped_run(name);
         let mut worst: f64 = 0.0;
         for (a, b) in active.samples.iter().zip(&sparse.samples) {
-            for (x, y) in a.com.iter().chain(&a.cop).chain(&a.left).chain(&a.right).zip(b.com.iter().chain(&b.cop).chain(&b.left).chain(&b.right)) {
+            for (x, y) in a
+                .com
+                .iter()
+                .chain(&a.cop)
+                .chain(&a.left)
+                .chain(&a.right)
+                .zip(b.com.iter().chain(&b.cop).chain(&b.left).chain(&b.right))
+            {
                 worst = worst.max((x - y).abs());
             }
         }

@@ -28,14 +28,22 @@ fn com_to_feet(o: &footfall::wpg::OutputSample) -> f64 {
 }
 
 fn check_fallen(s: &WpgSettings, rec: &RunRecord, onset: f64, within: f64) {
-    let fall = rec.fall.unwrap_or_else(|| panic!("no fall detected; the walk ended with the CoM {:.2} m from the feet", com_to_feet(rec.samples.last().unwrap())));
+    let fall = rec.fall.unwrap_or_else(|| {
+        panic!(
+            "no fall detected; the walk ended with the CoM {:.2} m from the feet",
+            com_to_feet(rec.samples.last().unwrap())
+        )
+    });
     assert!(fall.t > onset && fall.t <= onset + within, "fell at {:.2} s, the push at {onset} s", fall.t);
     assert!(rec.samples.iter().all(|o| o.is_finite()), "a non-finite output");
     let worst = rec.samples.iter().map(com_to_feet).fold(0.0, f64::max);
     assert!(worst <= s.fall.com_bound + 0.1, "the output went {worst:.2} m from the feet");
     // After the fall: no planning, the last output held.
     let after: Vec<_> = rec.iterations.iter().filter(|i| i.report.t >= fall.t - 1e-9).collect();
-    assert!(!after.is_empty() && after.iter().all(|i| i.report.mode == Mode::Fallen && i.report.qp_status == QpStatus::Skipped));
+    assert!(
+        !after.is_empty()
+            && after.iter().all(|i| i.report.mode == Mode::Fallen && i.report.qp_status == QpStatus::Skipped)
+    );
     let held: Vec<_> = rec.samples.iter().filter(|o| o.t > fall.t + 0.1).collect();
     assert!(held.windows(2).all(|w| w[0].com == w[1].com && w[0].left == w[1].left && w[0].right == w[1].right));
     let summary = Summary::of(s, &pushed_walk([0.0; 3], &[], 1.0), rec);
@@ -50,7 +58,11 @@ fn a_push_beyond_the_limit_ends_in_fallen_with_finite_outputs() {
             let sc = pushed_walk([0.2, 0.0, 0.0], &[(3.05, force)], 8.0);
             let rec = run(&s, &sc, |_, _| {}).unwrap();
             check_fallen(&s, &rec, 3.05, 1.5);
-            println!("{name}, {force:?} N: fell at {:.2} s ({})", rec.fall.unwrap().t, rec.fall.unwrap().reason.describe());
+            println!(
+                "{name}, {force:?} N: fell at {:.2} s ({})",
+                rec.fall.unwrap().t,
+                rec.fall.unwrap().reason.describe()
+            );
         }
     }
 }
@@ -83,16 +95,25 @@ fn step_durations(rec: &RunRecord) -> Vec<f64> {
 #[test]
 fn adapted_timing_stays_within_its_bounds_and_is_used_under_pushes() {
     let s = common::settings();
-    let pushes: Vec<(f64, [f64; 2])> = (0..8).map(|k| (3.0 + 1.3 * k as f64, [if k % 3 == 0 { 60.0 } else { 0.0 }, if k % 2 == 0 { 30.0 } else { -30.0 }])).collect();
+    let pushes: Vec<(f64, [f64; 2])> = (0..8)
+        .map(|k| (3.0 + 1.3 * k as f64, [if k % 3 == 0 { 60.0 } else { 0.0 }, if k % 2 == 0 { 30.0 } else { -30.0 }]))
+        .collect();
     let rec = run(&s, &pushed_walk([0.2, 0.0, 0.0], &pushes, 16.0), |_, _| {}).unwrap();
     assert!(rec.fall.is_none(), "{:?}", rec.fall);
     let tm = &s.timing;
-    let (lo, hi) = (s.step_timing.min_step_samples as f64 * tm.sample_period, s.step_timing.max_step_samples as f64 * tm.sample_period);
+    let (lo, hi) = (
+        s.step_timing.min_step_samples as f64 * tm.sample_period,
+        s.step_timing.max_step_samples as f64 * tm.sample_period,
+    );
     let durations = step_durations(&rec);
     assert!(durations.iter().all(|d| *d >= lo - 1e-9 && *d <= hi + 1e-9), "{durations:?} outside [{lo}, {hi}]");
     assert!(rec.counters.timing_changes > 0, "no timing change under pushes");
     let off = durations.iter().filter(|d| (*d - tm.step_period()).abs() > 1e-9).count();
-    println!("step durations off the nominal: {off} of {}; timing changes: {}", durations.len(), rec.counters.timing_changes);
+    println!(
+        "step durations off the nominal: {off} of {}; timing changes: {}",
+        durations.len(),
+        rec.counters.timing_changes
+    );
     assert!(off > 0);
 }
 
@@ -107,22 +128,32 @@ fn fixed_timing_keeps_every_step_nominal() {
 #[test]
 fn a_late_landing_respects_the_swing_limits() {
     let s = common::settings();
-    let pushes: Vec<(f64, [f64; 2])> = (0..6).map(|k| (3.0 + 1.1 * k as f64, [if k % 3 == 0 { 60.0 } else { 0.0 }, if k % 2 == 0 { 30.0 } else { -30.0 }])).collect();
+    let pushes: Vec<(f64, [f64; 2])> = (0..6)
+        .map(|k| (3.0 + 1.1 * k as f64, [if k % 3 == 0 { 60.0 } else { 0.0 }, if k % 2 == 0 { 30.0 } else { -30.0 }]))
+        .collect();
     let rec = run(&s, &pushed_walk([0.2, 0.0, 0.0], &pushes, 12.0), |_, _| {}).unwrap();
     assert!(rec.fall.is_none(), "{:?}", rec.fall);
     assert_eq!(rec.counters.landing_limit_exceeded, 0);
     let dt = s.timing.control_period;
     let (mut vmax, mut amax) = (0.0f64, 0.0f64);
     for foot in 0..2 {
-        let p: Vec<[f64; 2]> = rec.samples.iter().map(|o| if foot == 0 { [o.left[0], o.left[1]] } else { [o.right[0], o.right[1]] }).collect();
-        for k in 1..p.len() - 1 {
+        let p: Vec<[f64; 2]> = rec
+            .samples
+            .iter()
+            .map(|o| if foot == 0 { [o.left[0], o.left[1]] } else { [o.right[0], o.right[1]] })
+            .collect();
+        for w in p.windows(3) {
+            let [a, b, c] = [w[0], w[1], w[2]];
             for axis in 0..2 {
-                vmax = vmax.max(((p[k + 1][axis] - p[k - 1][axis]) / (2.0 * dt)).abs());
-                amax = amax.max(((p[k + 1][axis] - 2.0 * p[k][axis] + p[k - 1][axis]) / (dt * dt)).abs());
+                vmax = vmax.max(((c[axis] - a[axis]) / (2.0 * dt)).abs());
+                amax = amax.max(((c[axis] - 2.0 * b[axis] + a[axis]) / (dt * dt)).abs());
             }
         }
     }
-    println!("swing peaks: {vmax:.2} m/s, {amax:.1} m/s^2 (limits {}, {})", s.swing.max_speed, s.swing.max_acceleration);
+    println!(
+        "swing peaks: {vmax:.2} m/s, {amax:.1} m/s^2 (limits {}, {})",
+        s.swing.max_speed, s.swing.max_acceleration
+    );
     assert!(vmax <= s.swing.max_speed * 1.02, "{vmax} m/s");
     assert!(amax <= s.swing.max_acceleration * 1.05, "{amax} m/s^2");
 }

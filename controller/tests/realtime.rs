@@ -67,9 +67,9 @@ fn nmpc_iterations_do_not_allocate() {
 
 #[test]
 fn online_filter_passes_do_not_allocate() {
+    use footfall::filter::online::OnlineFilter;
     use footfall::filter::FilterSettings;
     use footfall::multibody::hrp2;
-    use footfall::filter::online::OnlineFilter;
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = common::settings();
     for reinitialise in [false, true] {

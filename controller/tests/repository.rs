@@ -18,12 +18,18 @@ fn text_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {
         let p = e.unwrap().path();
         let name = p.file_name().unwrap().to_string_lossy().into_owned();
-        if name.starts_with('.') || ["target", "out", "node_modules", "__pycache__"].contains(&name.as_str()) || name.starts_with("target-") {
+        if name.starts_with('.')
+            || ["target", "out", "node_modules", "__pycache__"].contains(&name.as_str())
+            || name.starts_with("target-")
+        {
             continue;
         }
         if p.is_dir() {
             text_files(&p, out);
-        } else if ["rs", "md", "py", "toml", "sh", "json", "txt", "yaml", "yml", "json5"].iter().any(|x| name.ends_with(&format!(".{x}"))) {
+        } else if ["rs", "md", "py", "toml", "sh", "json", "txt", "yaml", "yml", "json5"]
+            .iter()
+            .any(|x| name.ends_with(&format!(".{x}")))
+        {
             out.push(p);
         }
     }
@@ -91,7 +97,17 @@ fn references(me: &str, text: &str, modules: &BTreeSet<String>) -> BTreeSet<Stri
     // `super` is the parent module, whether `me` is a `mod.rs` or a plain file.
     let supers = me.rsplit_once("::").map(|(p, _)| p.to_string()).unwrap_or_default();
     let text = code(text);
-    let ident = |c: char| c.is_alphanumeric() || c == '_' || c == ':' || c == '{' || c == '}' || c == ',' || c == ' ' || c == '\n' || c == '*';
+    let ident = |c: char| {
+        c.is_alphanumeric()
+            || c == '_'
+            || c == ':'
+            || c == '{'
+            || c == '}'
+            || c == ','
+            || c == ' '
+            || c == '\n'
+            || c == '*'
+    };
     for (prefix, base) in [("crate::", String::new()), ("super::", supers.clone())] {
         for (i, _) in text.match_indices(prefix) {
             let rest: String = text[i + prefix.len()..].chars().take_while(|c| ident(*c)).collect();
@@ -164,7 +180,12 @@ fn modules_depend_one_way() {
         edges.insert(m.clone(), to);
     }
     // Depth-first search for a cycle.
-    fn visit(m: &str, edges: &BTreeMap<String, BTreeSet<String>>, state: &mut BTreeMap<String, u8>, stack: &mut Vec<String>) -> Option<Vec<String>> {
+    fn visit(
+        m: &str,
+        edges: &BTreeMap<String, BTreeSet<String>>,
+        state: &mut BTreeMap<String, u8>,
+        stack: &mut Vec<String>,
+    ) -> Option<Vec<String>> {
         state.insert(m.to_string(), 1);
         stack.push(m.to_string());
         for n in &edges[m] {

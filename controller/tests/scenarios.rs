@@ -5,8 +5,8 @@
 mod common;
 
 use common::*;
-use footfall::geometry::{ConvexPolygon, Side};
 use footfall::experiments::RunRecord;
+use footfall::geometry::{ConvexPolygon, Side};
 
 #[test]
 fn cop_stays_in_the_support_region_at_every_sample() {
@@ -14,7 +14,11 @@ fn cop_stays_in_the_support_region_at_every_sample() {
     for name in scenario_names() {
         let rec = shipped_run(&name);
         assert!(!rec.samples.is_empty());
-        let (worst, t) = rec.samples.iter().map(|o| (cop_violation(&s, o), o.t)).fold((f64::NEG_INFINITY, 0.0), |a, b| if b.0 > a.0 { b } else { a });
+        let (worst, t) = rec
+            .samples
+            .iter()
+            .map(|o| (cop_violation(&s, o), o.t))
+            .fold((f64::NEG_INFINITY, 0.0), |a, b| if b.0 > a.0 { b } else { a });
         assert!(worst <= 1e-6, "{name}: CoP {worst:.3e} m outside its support region at t = {t:.3}");
     }
 }
@@ -32,7 +36,11 @@ fn landed_steps_are_reachable_and_turn_at_most_theta_max() {
             let local = [c * dx + sn * dy, -sn * dx + c * dy];
             let poly = if st.side == Side::Right { left_support } else { left_support.mirrored() };
             let v = poly.signed_violation(local);
-            assert!(v <= 1e-6, "{name}: step at t = {:.2} lands {v:.2e} m outside the reachable polygon ({local:?})", st.t);
+            assert!(
+                v <= 1e-6,
+                "{name}: step at t = {:.2} lands {v:.2e} m outside the reachable polygon ({local:?})",
+                st.t
+            );
             let dyaw = (st.pose.yaw - st.from.yaw).abs();
             assert!(dyaw <= s.reachability.theta_max + 1e-9, "{name}: step at t = {:.2} turns {dyaw} rad", st.t);
         }
@@ -65,7 +73,11 @@ fn landed_steps_stay_outside_every_obstacle() {
         for st in &rec.steps {
             for o in sc.obstacle.iter().filter(|o| o.t <= st.t) {
                 let d = ((st.pose.x - o.x).powi(2) + (st.pose.y - o.y).powi(2)).sqrt();
-                assert!(d >= o.radius + s.obstacles.security_margin - 1e-3, "{name}: step at t = {:.2} is {d:.3} m from an obstacle centre", st.t);
+                assert!(
+                    d >= o.radius + s.obstacles.security_margin - 1e-3,
+                    "{name}: step at t = {:.2} is {d:.3} m from an obstacle centre",
+                    st.t
+                );
                 checked += 1;
             }
         }
@@ -123,9 +135,23 @@ fn velocity_is_tracked_over_the_steady_part_of_each_command() {
             // Turning on the spot, the CoM circles the spot a few cm off centre (its robot-frame
             // velocity is not zero): what must not move is the spot, the mid-point of the feet.
             let speed = if cmd_speed == 0.0 { feet_midpoint_drift(rec, t0, t1) } else { m[0].hypot(m[1]) };
-            println!("{name}: command {:?}: speed {speed:.4} ({:+.1} %), yaw rate {:.4}", c.velocity, if cmd_speed > 0.0 { 100.0 * (speed / cmd_speed - 1.0) } else { 0.0 }, m[2]);
-            assert!((speed - cmd_speed).abs() <= 0.05 * cmd_speed + 5e-3, "{name}: command {k} {:?}: mean speed {speed:.4} vs {cmd_speed}", c.velocity);
-            assert!((m[2] - wz).abs() <= 0.05 * wz.abs() + 5e-3, "{name}: command {k} {:?}: mean yaw rate {:.4} vs {wz}", c.velocity, m[2]);
+            println!(
+                "{name}: command {:?}: speed {speed:.4} ({:+.1} %), yaw rate {:.4}",
+                c.velocity,
+                if cmd_speed > 0.0 { 100.0 * (speed / cmd_speed - 1.0) } else { 0.0 },
+                m[2]
+            );
+            assert!(
+                (speed - cmd_speed).abs() <= 0.05 * cmd_speed + 5e-3,
+                "{name}: command {k} {:?}: mean speed {speed:.4} vs {cmd_speed}",
+                c.velocity
+            );
+            assert!(
+                (m[2] - wz).abs() <= 0.05 * wz.abs() + 5e-3,
+                "{name}: command {k} {:?}: mean yaw rate {:.4} vs {wz}",
+                c.velocity,
+                m[2]
+            );
             segments += 1;
         }
     }

@@ -19,8 +19,8 @@ mod common;
 
 use common::Rng;
 
-use footfall::obstacles::Obstacle;
 use footfall::geometry::{ConvexPolygon, Pose2, Side};
+use footfall::obstacles::Obstacle;
 use footfall::qp::QpStatus;
 use footfall::wpg::{FallbackReason, InitialState, Wpg};
 
@@ -98,7 +98,12 @@ fn soak_with(s: footfall::settings::WpgSettings, minutes: f64, seed: u64) -> Tal
     let period = s.timing.sample_period;
     let iterations = (minutes * 60.0 / period).round() as u64;
     let warmup = (60.0 / period) as u64;
-    let mut t = Tally { worst_cop: f64::NEG_INFINITY, worst_reach: f64::NEG_INFINITY, worst_clearance: f64::INFINITY, ..Default::default() };
+    let mut t = Tally {
+        worst_cop: f64::NEG_INFINITY,
+        worst_reach: f64::NEG_INFINITY,
+        worst_clearance: f64::INFINITY,
+        ..Default::default()
+    };
     let foot_radius = 0.5 * s.robot.foot_length.hypot(s.robot.foot_width);
     // Iteration of the last soft recovery: a step it placed may use the security margin.
     let mut last_soft = None::<u64>;
@@ -115,7 +120,11 @@ fn soak_with(s: footfall::settings::WpgSettings, minutes: f64, seed: u64) -> Tal
             let cmd = if rng.next_u64().is_multiple_of(10) {
                 [0.0; 3]
             } else {
-                [rng.uniform(-lim.vx_max, lim.vx_max), rng.uniform(-lim.vy_max, lim.vy_max), rng.uniform(-lim.wz_max, lim.wz_max)]
+                [
+                    rng.uniform(-lim.vx_max, lim.vx_max),
+                    rng.uniform(-lim.vy_max, lim.vy_max),
+                    rng.uniform(-lim.wz_max, lim.wz_max),
+                ]
             };
             w.set_command(cmd).unwrap_or_else(|e| panic!("a command within the limits was refused: {e}"));
             t.commands += 1;
@@ -177,21 +186,40 @@ fn soak_with(s: footfall::settings::WpgSettings, minutes: f64, seed: u64) -> Tal
             assert!(o.is_finite(), "non-finite output at t = {}", o.t);
             let v = common::cop_violation(&s, o);
             t.worst_cop = t.worst_cop.max(v);
-            assert!(v <= 1e-6, "CoP {v:.3e} m outside its support region at t = {:.3}; last iterations:\n{}", o.t, history());
+            assert!(
+                v <= 1e-6,
+                "CoP {v:.3e} m outside its support region at t = {:.3}; last iterations:\n{}",
+                o.t,
+                history()
+            );
             // Not falling: the CoM stays over the feet.
             let d = |f: &[f64; 4]| (o.com[0] - f[0]).hypot(o.com[1] - f[1]);
             let offset = d(&o.left).min(d(&o.right));
             t.worst_com_offset = t.worst_com_offset.max(offset);
-            assert!(offset <= 0.4, "CoM {offset:.2} m from the nearer foot at t = {:.3}; last iterations:\n{}", o.t, history());
+            assert!(
+                offset <= 0.4,
+                "CoM {offset:.2} m from the nearer foot at t = {:.3}; last iterations:\n{}",
+                o.t,
+                history()
+            );
         }
         if let Some(st) = report.landed {
             t.steps += 1;
             let poly = if st.side == Side::Right { reach } else { reach.mirrored() };
             let v = poly.signed_violation(st.from.to_local([st.pose.x, st.pose.y]));
             t.worst_reach = t.worst_reach.max(v);
-            assert!(v <= 1e-3, "step {st:?} lands {v:.2e} m outside the reachable polygon; last iterations:\n{}", history());
-            assert!((st.pose.yaw - st.from.yaw).abs() <= s.reachability.theta_max + 1e-9, "step at t = {:.2} turns too much", st.t);
-            let keep_out = |o: &Obstacle, p: &Pose2| (p.x - o.x).hypot(p.y - o.y) - (o.radius + s.obstacles.security_margin);
+            assert!(
+                v <= 1e-3,
+                "step {st:?} lands {v:.2e} m outside the reachable polygon; last iterations:\n{}",
+                history()
+            );
+            assert!(
+                (st.pose.yaw - st.from.yaw).abs() <= s.reachability.theta_max + 1e-9,
+                "step at t = {:.2} turns too much",
+                st.t
+            );
+            let keep_out =
+                |o: &Obstacle, p: &Pose2| (p.x - o.x).hypot(p.y - o.y) - (o.radius + s.obstacles.security_margin);
             let recovered = last_soft.is_some_and(|j| k - j < s.timing.samples_per_step as u64);
             for o in w.obstacles() {
                 let c = keep_out(o, &st.pose);
@@ -199,10 +227,20 @@ fn soak_with(s: footfall::settings::WpgSettings, minutes: f64, seed: u64) -> Tal
                 t.obstacle_step_pairs += 1;
                 if c < -1e-3 && recovered {
                     let contact = (st.pose.x - o.x).hypot(st.pose.y - o.y) - (o.radius + foot_radius);
-                    assert!(contact >= -1e-3, "step {st:?} is on {o:?} ({:.3} m) after a soft recovery; last iterations:\n{}", -contact, history());
+                    assert!(
+                        contact >= -1e-3,
+                        "step {st:?} is on {o:?} ({:.3} m) after a soft recovery; last iterations:\n{}",
+                        -contact,
+                        history()
+                    );
                     t.margin_intrusions += 1;
                 } else {
-                    assert!(c >= -1e-3, "step {st:?} is {:.3} m inside the keep-out circle of {o:?}; last iterations:\n{}", -c, history());
+                    assert!(
+                        c >= -1e-3,
+                        "step {st:?} is {:.3} m inside the keep-out circle of {o:?}; last iterations:\n{}",
+                        -c,
+                        history()
+                    );
                 }
             }
         }
@@ -226,7 +264,12 @@ fn soak_with(s: footfall::settings::WpgSettings, minutes: f64, seed: u64) -> Tal
     assert_eq!(t.reach_relaxed, 0, "the recovery relaxed the reachable polygon");
     if let Some(base) = rss_after_warmup.filter(|_| rss_max > 0) {
         let growth = rss_max.saturating_sub(base);
-        eprintln!("RSS after warm-up {} KiB, max after {} KiB, growth {} KiB", base / 1024, rss_max / 1024, growth / 1024);
+        eprintln!(
+            "RSS after warm-up {} KiB, max after {} KiB, growth {} KiB",
+            base / 1024,
+            rss_max / 1024,
+            growth / 1024
+        );
         assert!(growth <= 2 << 20, "RSS grew by {} KiB after the warm-up minute", growth / 1024);
     }
     t
@@ -324,7 +367,11 @@ fn a_command_in_the_first_stopping_iteration_keeps_the_constraints() {
         if let Some(st) = r.landed {
             let poly = if st.side == Side::Right { reach } else { reach.mirrored() };
             let v = poly.signed_violation(st.from.to_local([st.pose.x, st.pose.y]));
-            assert!(v <= 1e-3, "step at t = {:.2} lands {v:.3} m outside the reachable polygon after {soft} soft recoveries", st.t);
+            assert!(
+                v <= 1e-3,
+                "step at t = {:.2} lands {v:.3} m outside the reachable polygon after {soft} soft recoveries",
+                st.t
+            );
         }
     }
 }

@@ -24,7 +24,10 @@ fn stops_in_double_support_and_starts_again() {
         // No step lands while standing.
         let late = rec.steps.iter().filter(|st| st.t > t_stop + 6.0 && st.t < t_next).count();
         assert_eq!(late, 0, "steps after the stop settled");
-        let standing = rec.iterations.iter().any(|it| it.report.mode == Mode::Standing && it.report.t > t_stop && it.report.t < t_next);
+        let standing = rec
+            .iterations
+            .iter()
+            .any(|it| it.report.mode == Mode::Standing && it.report.t > t_stop && it.report.t < t_next);
         assert!(standing, "never reported standing between {t_stop} and {t_next}");
     }
     // It starts again: steps after the second command.

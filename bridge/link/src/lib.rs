@@ -13,8 +13,7 @@ use std::str::FromStr;
 
 pub use messages::*;
 pub use zenoh_args::{
-    wait_for_peers, wait_for_peers_blocking, wait_for_subscribers, ConfigError, Mode, WaitError,
-    ZenohArgs,
+    wait_for_peers, wait_for_peers_blocking, wait_for_subscribers, ConfigError, Mode, WaitError, ZenohArgs,
 };
 
 /// First chunk of every Footfall key expression.
@@ -155,20 +154,11 @@ pub fn robot_key_expr(robot: &str) -> String {
 #[derive(Debug, thiserror::Error)]
 pub enum DecodeError {
     #[error("{schema}: payload is not valid JSON: {source}")]
-    Json {
-        schema: &'static str,
-        source: serde_json::Error,
-    },
+    Json { schema: &'static str, source: serde_json::Error },
     #[error("{schema}: payload has the wrong shape: {source}")]
-    Shape {
-        schema: &'static str,
-        source: serde_json::Error,
-    },
+    Shape { schema: &'static str, source: serde_json::Error },
     #[error("{schema}: {source}")]
-    Invalid {
-        schema: &'static str,
-        source: Invalid,
-    },
+    Invalid { schema: &'static str, source: Invalid },
 }
 
 impl DecodeError {
@@ -185,15 +175,9 @@ impl DecodeError {
 #[derive(Debug, thiserror::Error)]
 pub enum EncodeError {
     #[error("{schema}: {source}")]
-    Invalid {
-        schema: &'static str,
-        source: Invalid,
-    },
+    Invalid { schema: &'static str, source: Invalid },
     #[error("{schema}: {source}")]
-    Json {
-        schema: &'static str,
-        source: serde_json::Error,
-    },
+    Json { schema: &'static str, source: serde_json::Error },
 }
 
 /// Parses and validates a JSON payload as `M`.
@@ -203,8 +187,7 @@ pub fn decode<M: Message>(payload: &[u8]) -> Result<M, DecodeError> {
         serde_json::error::Category::Data => DecodeError::Shape { schema, source },
         _ => DecodeError::Json { schema, source },
     })?;
-    msg.validate(Path::Root)
-        .map_err(|source| DecodeError::Invalid { schema, source })?;
+    msg.validate(Path::Root).map_err(|source| DecodeError::Invalid { schema, source })?;
     Ok(msg)
 }
 
@@ -216,8 +199,7 @@ pub fn decode_any(topic: Topic, payload: &[u8]) -> Result<AnyMessage, DecodeErro
 /// Validates `msg` and serialises it to JSON (non-finite numbers are refused, not sent as `null`).
 pub fn encode<M: Message>(msg: &M) -> Result<Vec<u8>, EncodeError> {
     let schema = M::TOPIC.schema_name();
-    msg.validate(Path::Root)
-        .map_err(|source| EncodeError::Invalid { schema, source })?;
+    msg.validate(Path::Root).map_err(|source| EncodeError::Invalid { schema, source })?;
     serde_json::to_vec(msg).map_err(|source| EncodeError::Json { schema, source })
 }
 
@@ -246,41 +228,26 @@ mod tests {
         let bad_json = decode::<Clock>(b"{\"header\": ").unwrap_err();
         assert!(matches!(bad_json, DecodeError::Json { .. }), "{bad_json}");
         let shape = decode::<Clock>(br#"{"header":{"stamp":0,"frame":"w","seq":0}}"#).unwrap_err();
-        assert!(
-            matches!(shape, DecodeError::Shape { .. }) && shape.to_string().contains("`t`"),
-            "{shape}"
-        );
+        assert!(matches!(shape, DecodeError::Shape { .. }) && shape.to_string().contains("`t`"), "{shape}");
         let radius = decode::<ObstacleMap>(
             br#"{"header":{"stamp":0,"frame":"world","seq":0},"circles":[{"x":0,"y":0,"radius":1},{"x":0,"y":0,"radius":-1}],"polygons":[]}"#,
         )
         .unwrap_err();
-        assert_eq!(
-            radius.to_string(),
-            "obstacle_map: circles[1].radius = -1 is out of range: expected > 0"
-        );
-        let huge = decode::<Clock>(br#"{"header":{"stamp":0,"frame":"w","seq":0},"t":1e400}"#)
-            .unwrap_err();
-        assert!(
-            !matches!(huge, DecodeError::Json { .. }) || huge.to_string().contains("number"),
-            "{huge}"
-        );
+        assert_eq!(radius.to_string(), "obstacle_map: circles[1].radius = -1 is out of range: expected > 0");
+        let huge = decode::<Clock>(br#"{"header":{"stamp":0,"frame":"w","seq":0},"t":1e400}"#).unwrap_err();
+        assert!(!matches!(huge, DecodeError::Json { .. }) || huge.to_string().contains("number"), "{huge}");
     }
 
     #[test]
     fn encode_refuses_non_finite() {
-        let clock = Clock {
-            header: Header::new(0.0, "world", 0),
-            t: f64::NAN,
-        };
+        let clock = Clock { header: Header::new(0.0, "world", 0), t: f64::NAN };
         let err = encode(&clock).unwrap_err();
         assert_eq!(err.to_string(), "clock: t is not finite (NaN)");
     }
 
     #[test]
     fn convexity() {
-        let poly = |pts: &[[f64; 2]]| Polygon {
-            points: pts.to_vec(),
-        };
+        let poly = |pts: &[[f64; 2]]| Polygon { points: pts.to_vec() };
         assert!(poly(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]).is_convex());
         assert!(poly(&[[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]]).is_convex());
         assert!(poly(&[[0.0, 0.0], [0.5, 0.0], [1.0, 0.0], [0.0, 1.0]]).is_convex());

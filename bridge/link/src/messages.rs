@@ -15,11 +15,7 @@ pub enum Invalid {
     #[error("{field} is not finite ({value})")]
     NonFinite { field: String, value: f64 },
     #[error("{field} = {value} is out of range: expected {expected}")]
-    OutOfRange {
-        field: String,
-        value: String,
-        expected: &'static str,
-    },
+    OutOfRange { field: String, value: String, expected: &'static str },
     #[error("{field} is not a convex polygon with non-zero area")]
     NotConvex { field: String },
 }
@@ -64,10 +60,7 @@ fn finite(at: Path<'_>, v: f64) -> Result<(), Invalid> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(Invalid::NonFinite {
-            field: at.to_string(),
-            value: v,
-        })
+        Err(Invalid::NonFinite { field: at.to_string(), value: v })
     }
 }
 
@@ -76,11 +69,7 @@ fn non_negative(at: Path<'_>, v: f64) -> Result<(), Invalid> {
     if v >= 0.0 {
         Ok(())
     } else {
-        Err(Invalid::OutOfRange {
-            field: at.to_string(),
-            value: v.to_string(),
-            expected: ">= 0",
-        })
+        Err(Invalid::OutOfRange { field: at.to_string(), value: v.to_string(), expected: ">= 0" })
     }
 }
 
@@ -89,21 +78,13 @@ fn positive(at: Path<'_>, v: f64) -> Result<(), Invalid> {
     if v > 0.0 {
         Ok(())
     } else {
-        Err(Invalid::OutOfRange {
-            field: at.to_string(),
-            value: v.to_string(),
-            expected: "> 0",
-        })
+        Err(Invalid::OutOfRange { field: at.to_string(), value: v.to_string(), expected: "> 0" })
     }
 }
 
 fn non_empty(at: Path<'_>, s: &str) -> Result<(), Invalid> {
     if s.is_empty() {
-        Err(Invalid::OutOfRange {
-            field: at.to_string(),
-            value: "\"\"".into(),
-            expected: "a non-empty string",
-        })
+        Err(Invalid::OutOfRange { field: at.to_string(), value: "\"\"".into(), expected: "a non-empty string" })
     } else {
         Ok(())
     }
@@ -118,9 +99,7 @@ macro_rules! finite_fields {
 
 /// Deserialises a nullable field that must still be present (serde defaults a missing
 /// `Option` to `None` otherwise, which the schema forbids).
-fn required_nullable<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
-    d: D,
-) -> Result<Option<T>, D::Error> {
+fn required_nullable<'de, D: Deserializer<'de>, T: Deserialize<'de>>(d: D) -> Result<Option<T>, D::Error> {
     Option::deserialize(d)
 }
 
@@ -175,11 +154,7 @@ pub struct Header {
 
 impl Header {
     pub fn new(stamp: f64, frame: impl Into<String>, seq: u64) -> Self {
-        Self {
-            stamp,
-            frame: frame.into(),
-            seq,
-        }
+        Self { stamp, frame: frame.into(), seq }
     }
 }
 
@@ -311,10 +286,7 @@ impl Validate for Goal {
 }
 
 fn validate_all<T: Validate>(at: Path<'_>, items: &[T]) -> Result<(), Invalid> {
-    items
-        .iter()
-        .enumerate()
-        .try_for_each(|(i, item)| item.validate(at.index(i)))
+    items.iter().enumerate().try_for_each(|(i, item)| item.validate(at.index(i)))
 }
 
 /// `plan/waypoints`: the planner's coarse path, world frame.
@@ -408,9 +380,7 @@ impl Validate for Polygon {
         if self.is_convex() {
             Ok(())
         } else {
-            Err(Invalid::NotConvex {
-                field: at.to_string(),
-            })
+            Err(Invalid::NotConvex { field: at.to_string() })
         }
     }
 }

@@ -70,11 +70,7 @@ pub enum ConfigError {
     #[error("cannot load Zenoh config file {path}: {source}")]
     File { path: PathBuf, source: zenoh::Error },
     #[error("invalid Zenoh setting {key} = {value}: {source}")]
-    Setting {
-        key: &'static str,
-        value: String,
-        source: zenoh::Error,
-    },
+    Setting { key: &'static str, value: String, source: zenoh::Error },
     #[error("invalid robot name {0:?}: it must be one non-empty key chunk without '/', '*', '$', '?' or '#'")]
     Robot(String),
     #[error("cannot open Zenoh session: {0}")]
@@ -87,16 +83,13 @@ impl ZenohArgs {
     pub fn to_config(&self) -> Result<zenoh::Config, ConfigError> {
         self.check_robot()?;
         let mut config = match &self.config {
-            Some(path) => zenoh::Config::from_file(path).map_err(|source| ConfigError::File {
-                path: path.clone(),
-                source,
-            })?,
+            Some(path) => {
+                zenoh::Config::from_file(path).map_err(|source| ConfigError::File { path: path.clone(), source })?
+            }
             None => zenoh::Config::default(),
         };
         let mut set = |key: &'static str, value: String| {
-            config
-                .insert_json5(key, &value)
-                .map_err(|source| ConfigError::Setting { key, value, source })
+            config.insert_json5(key, &value).map_err(|source| ConfigError::Setting { key, value, source })
         };
         if let Some(mode) = self.mode {
             set("mode", format!("\"{}\"", mode.as_str()))?;
@@ -116,16 +109,12 @@ impl ZenohArgs {
 
     /// Opens a session with [`Self::to_config`].
     pub async fn open(&self) -> Result<Session, ConfigError> {
-        zenoh::open(self.to_config()?)
-            .await
-            .map_err(ConfigError::Open)
+        zenoh::open(self.to_config()?).await.map_err(ConfigError::Open)
     }
 
     /// Opens a session without an async runtime of the caller's.
     pub fn open_blocking(&self) -> Result<Session, ConfigError> {
-        zenoh::open(self.to_config()?)
-            .wait()
-            .map_err(ConfigError::Open)
+        zenoh::open(self.to_config()?).wait().map_err(ConfigError::Open)
     }
 
     /// The key expression of `topic` for this robot.
@@ -185,8 +174,7 @@ pub async fn wait_for_peers(session: &Session, timeout: Duration) -> Result<usiz
 pub fn wait_for_peers_blocking(session: &Session, timeout: Duration) -> Result<usize, WaitError> {
     let deadline = Instant::now() + timeout;
     loop {
-        let n =
-            session.info().peers_zid().wait().count() + session.info().routers_zid().wait().count();
+        let n = session.info().peers_zid().wait().count() + session.info().routers_zid().wait().count();
         if n > 0 {
             return Ok(n);
         }
@@ -206,19 +194,11 @@ pub async fn wait_for_subscribers(
 ) -> Result<(), WaitError> {
     let deadline = Instant::now() + timeout;
     loop {
-        if publisher
-            .matching_status()
-            .await
-            .map_err(WaitError::Zenoh)?
-            .matching()
-        {
+        if publisher.matching_status().await.map_err(WaitError::Zenoh)?.matching() {
             return Ok(());
         }
         if Instant::now() >= deadline {
-            return Err(WaitError::NoSubscribers {
-                key: publisher.key_expr().to_string(),
-                timeout,
-            });
+            return Err(WaitError::NoSubscribers { key: publisher.key_expr().to_string(), timeout });
         }
         tokio::time::sleep(POLL).await;
     }
@@ -253,50 +233,24 @@ mod tests {
             "talos",
         ]);
         assert_eq!(cli.zenoh.connect.len(), 2);
-        let listen = Cli::parse_from(["node", "-l", "tcp/127.0.0.1:1,tcp/127.0.0.1:2"])
-            .zenoh
-            .listen;
+        let listen = Cli::parse_from(["node", "-l", "tcp/127.0.0.1:1,tcp/127.0.0.1:2"]).zenoh.listen;
         assert_eq!(listen, ["tcp/127.0.0.1:1", "tcp/127.0.0.1:2"]);
         assert_eq!(cli.zenoh.key(Topic::State), "footfall/talos/state");
         let config = cli.zenoh.to_config().unwrap();
         assert_eq!(config.get_json("mode").unwrap(), "\"peer\"");
-        assert_eq!(
-            config.get_json("connect/endpoints").unwrap(),
-            r#"["tcp/127.0.0.1:17401","tcp/127.0.0.1:17402"]"#
-        );
-        assert_eq!(
-            config.get_json("listen/endpoints").unwrap(),
-            r#"["tcp/127.0.0.1:17403"]"#
-        );
-        assert_eq!(
-            config.get_json("scouting/multicast/enabled").unwrap(),
-            "false"
-        );
+        assert_eq!(config.get_json("connect/endpoints").unwrap(), r#"["tcp/127.0.0.1:17401","tcp/127.0.0.1:17402"]"#);
+        assert_eq!(config.get_json("listen/endpoints").unwrap(), r#"["tcp/127.0.0.1:17403"]"#);
+        assert_eq!(config.get_json("scouting/multicast/enabled").unwrap(), "false");
         assert_eq!(Cli::parse_from(["node"]).zenoh, ZenohArgs::default());
     }
 
     #[test]
     fn rejects_bad_input() {
-        let bad_endpoint = ZenohArgs {
-            connect: vec!["nonsense".into()],
-            ..Default::default()
-        };
-        assert!(matches!(
-            bad_endpoint.to_config(),
-            Err(ConfigError::Setting {
-                key: "connect/endpoints",
-                ..
-            })
-        ));
-        let bad_robot = ZenohArgs {
-            robot: "a/b".into(),
-            ..Default::default()
-        };
+        let bad_endpoint = ZenohArgs { connect: vec!["nonsense".into()], ..Default::default() };
+        assert!(matches!(bad_endpoint.to_config(), Err(ConfigError::Setting { key: "connect/endpoints", .. })));
+        let bad_robot = ZenohArgs { robot: "a/b".into(), ..Default::default() };
         assert!(matches!(bad_robot.to_config(), Err(ConfigError::Robot(_))));
-        let missing = ZenohArgs {
-            config: Some("/nonexistent/zenoh.json5".into()),
-            ..Default::default()
-        };
+        let missing = ZenohArgs { config: Some("/nonexistent/zenoh.json5".into()), ..Default::default() };
         assert!(matches!(missing.to_config(), Err(ConfigError::File { .. })));
     }
 
@@ -305,26 +259,13 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("footfall-link-cfg-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("zenoh.json5");
-        std::fs::write(
-            &path,
-            r#"{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:17404"] } }"#,
-        )
-        .unwrap();
-        let args = ZenohArgs {
-            config: Some(path.clone()),
-            listen: vec!["tcp/127.0.0.1:17405".into()],
-            ..Default::default()
-        };
+        std::fs::write(&path, r#"{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:17404"] } }"#).unwrap();
+        let args =
+            ZenohArgs { config: Some(path.clone()), listen: vec!["tcp/127.0.0.1:17405".into()], ..Default::default() };
         let config = args.to_config().unwrap();
         assert_eq!(config.get_json("mode").unwrap(), "\"client\"");
-        assert_eq!(
-            config.get_json("connect/endpoints").unwrap(),
-            r#"["tcp/127.0.0.1:17404"]"#
-        );
-        assert_eq!(
-            config.get_json("listen/endpoints").unwrap(),
-            r#"["tcp/127.0.0.1:17405"]"#
-        );
+        assert_eq!(config.get_json("connect/endpoints").unwrap(), r#"["tcp/127.0.0.1:17404"]"#);
+        assert_eq!(config.get_json("listen/endpoints").unwrap(), r#"["tcp/127.0.0.1:17405"]"#);
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

@@ -16,12 +16,7 @@ fn root() -> PathBuf {
 }
 
 fn python() -> String {
-    std::env::var("FOOTFALL_PYTHON").unwrap_or_else(|_| {
-        root()
-            .join(".venv/bin/python")
-            .to_string_lossy()
-            .into_owned()
-    })
+    std::env::var("FOOTFALL_PYTHON").unwrap_or_else(|_| root().join(".venv/bin/python").to_string_lossy().into_owned())
 }
 
 fn header(seq: u64) -> Header {
@@ -29,92 +24,32 @@ fn header(seq: u64) -> Header {
 }
 
 fn foot(y: f64) -> FootPose {
-    FootPose {
-        x: 0.1,
-        y,
-        z: 0.0,
-        yaw: 0.05,
-    }
+    FootPose { x: 0.1, y, z: 0.0, yaw: 0.05 }
 }
 
 /// One or more examples of every message, with non-empty arrays and both null and non-null options.
 fn examples() -> Vec<AnyMessage> {
     vec![
-        VelocityCommand {
-            header: Header::new(3.0, "base", 7),
-            vx: 0.3,
-            vy: -0.05,
-            wz: 0.1,
-        }
-        .into(),
-        Goal {
-            header: header(1),
-            x: 4.0,
-            y: -1.5,
-            yaw: 1.57,
-        }
-        .into(),
+        VelocityCommand { header: Header::new(3.0, "base", 7), vx: 0.3, vy: -0.05, wz: 0.1 }.into(),
+        Goal { header: header(1), x: 4.0, y: -1.5, yaw: 1.57 }.into(),
         Waypoints {
             header: header(2),
-            goal: Pose2 {
-                x: 4.0,
-                y: -1.5,
-                yaw: 1.57,
-            },
-            waypoints: vec![
-                Pose2 {
-                    x: 0.0,
-                    y: 0.0,
-                    yaw: 0.0,
-                },
-                Pose2 {
-                    x: 2.0,
-                    y: -0.5,
-                    yaw: 0.7,
-                },
-            ],
+            goal: Pose2 { x: 4.0, y: -1.5, yaw: 1.57 },
+            waypoints: vec![Pose2 { x: 0.0, y: 0.0, yaw: 0.0 }, Pose2 { x: 2.0, y: -0.5, yaw: 0.7 }],
         }
         .into(),
-        Waypoints {
-            header: header(3),
-            goal: Pose2 {
-                x: 1.0,
-                y: 0.0,
-                yaw: 0.0,
-            },
-            waypoints: vec![],
-        }
-        .into(),
+        Waypoints { header: header(3), goal: Pose2 { x: 1.0, y: 0.0, yaw: 0.0 }, waypoints: vec![] }.into(),
         ObstacleMap {
             header: header(4),
-            circles: vec![Circle {
-                x: 2.0,
-                y: 0.5,
-                radius: 0.3,
-            }],
-            polygons: vec![Polygon {
-                points: vec![[1.0, 1.0], [4.0, 1.0], [1.0, 4.0]],
-            }],
+            circles: vec![Circle { x: 2.0, y: 0.5, radius: 0.3 }],
+            polygons: vec![Polygon { points: vec![[1.0, 1.0], [4.0, 1.0], [1.0, 4.0]] }],
         }
         .into(),
-        ObstacleMap {
-            header: header(5),
-            circles: vec![],
-            polygons: vec![],
-        }
-        .into(),
+        ObstacleMap { header: header(5), circles: vec![], polygons: vec![] }.into(),
         RobotState {
             header: header(6),
             t: 12.5,
-            com: ComState {
-                x: 0.01,
-                y: 0.02,
-                z: 0.8,
-                vx: 0.2,
-                vy: -0.01,
-                ax: 0.1,
-                ay: 0.3,
-            },
+            com: ComState { x: 0.01, y: 0.02, z: 0.8, vx: 0.2, vy: -0.01, ax: 0.1, ay: 0.3 },
             cop: Vec2 { x: 0.05, y: 0.09 },
             left_foot: foot(0.1),
             right_foot: foot(-0.1),
@@ -126,27 +61,10 @@ fn examples() -> Vec<AnyMessage> {
             header: header(7),
             iteration: 42,
             status: "solved".into(),
-            support_foot: SupportFoot {
-                side: Side::Left,
-                x: 0.0,
-                y: 0.1,
-                yaw: 0.0,
-            },
+            support_foot: SupportFoot { side: Side::Left, x: 0.0, y: 0.1, yaw: 0.0 },
             steps: vec![
-                Footstep {
-                    side: Side::Right,
-                    x: 0.2,
-                    y: -0.1,
-                    yaw: 0.0,
-                    t_land: 13.3,
-                },
-                Footstep {
-                    side: Side::Left,
-                    x: 0.4,
-                    y: 0.1,
-                    yaw: 0.0,
-                    t_land: 14.1,
-                },
+                Footstep { side: Side::Right, x: 0.2, y: -0.1, yaw: 0.0, t_land: 13.3 },
+                Footstep { side: Side::Left, x: 0.4, y: 0.1, yaw: 0.0, t_land: 14.1 },
             ],
         }
         .into(),
@@ -155,11 +73,7 @@ fn examples() -> Vec<AnyMessage> {
             samples: (0..3)
                 .map(|i| TrajectorySample {
                     t: 12.5 + 0.005 * i as f64,
-                    com: Point3 {
-                        x: 0.01 * i as f64,
-                        y: 0.0,
-                        z: 0.8,
-                    },
+                    com: Point3 { x: 0.01 * i as f64, y: 0.0, z: 0.8 },
                     cop: Vec2 { x: 0.0, y: 0.1 },
                     left_foot: foot(0.1),
                     right_foot: foot(-0.1),
@@ -199,21 +113,12 @@ fn examples() -> Vec<AnyMessage> {
             fall_reason: None,
         }
         .into(),
-        Clock {
-            header: header(11),
-            t: 0.0,
-        }
-        .into(),
+        Clock { header: header(11), t: 0.0 }.into(),
     ]
 }
 
 /// Every single-point mutation of `v`, each with a description.
-fn mutations(
-    v: &Value,
-    path: &str,
-    out: &mut Vec<(String, Value)>,
-    rebuild: &dyn Fn(Value) -> Value,
-) {
+fn mutations(v: &Value, path: &str, out: &mut Vec<(String, Value)>, rebuild: &dyn Fn(Value) -> Value) {
     let mut push = |what: &str, new: Value| out.push((format!("{path}: {what}"), rebuild(new)));
     match v {
         Value::Object(map) => {
@@ -270,14 +175,7 @@ fn mutations(
             }
         }
         Value::String(_) => {
-            for new in [
-                json!(5),
-                json!(""),
-                json!("bogus"),
-                json!("left"),
-                json!("double"),
-                Value::Null,
-            ] {
+            for new in [json!(5), json!(""), json!("bogus"), json!("left"), json!("double"), Value::Null] {
                 push(&format!("string -> {new}"), new);
             }
         }
@@ -300,16 +198,11 @@ struct Case {
 fn schema_verdicts(cases: &[Case]) -> Vec<Option<String>> {
     static CALLS: AtomicUsize = AtomicUsize::new(0);
     let call = CALLS.fetch_add(1, Ordering::Relaxed);
-    let dir = std::env::temp_dir().join(format!(
-        "footfall-conformance-{}-{call}",
-        std::process::id()
-    ));
+    let dir = std::env::temp_dir().join(format!("footfall-conformance-{}-{call}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("cases.json");
-    let list: Vec<Value> = cases
-        .iter()
-        .map(|c| json!({"schema": c.topic.schema_name(), "payload": c.payload}))
-        .collect();
+    let list: Vec<Value> =
+        cases.iter().map(|c| json!({"schema": c.topic.schema_name(), "payload": c.payload})).collect();
     std::fs::write(&file, serde_json::to_vec(&list).unwrap()).unwrap();
     let out = Command::new(python())
         .arg(root().join("bridge/link/tests/schema_check.py"))
@@ -318,17 +211,10 @@ fn schema_verdicts(cases: &[Case]) -> Vec<Option<String>> {
         .output()
         .expect("run the Python schema validator (set FOOTFALL_PYTHON)");
     std::fs::remove_dir_all(&dir).unwrap();
-    assert!(
-        out.status.success(),
-        "validator failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "validator failed: {}", String::from_utf8_lossy(&out.stderr));
     let verdicts: Vec<Value> = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(verdicts.len(), cases.len());
-    verdicts
-        .iter()
-        .map(|v| v["error"].as_str().map(str::to_string))
-        .collect()
+    verdicts.iter().map(|v| v["error"].as_str().map(str::to_string)).collect()
 }
 
 #[test]
@@ -349,14 +235,7 @@ fn rust_examples_validate_against_the_schemas() {
         })
         .collect();
     for (case, verdict) in cases.iter().zip(schema_verdicts(&cases)) {
-        assert_eq!(
-            verdict,
-            None,
-            "{} {}: {}",
-            case.topic.schema_name(),
-            case.what,
-            case.payload
-        );
+        assert_eq!(verdict, None, "{} {}: {}", case.topic.schema_name(), case.what, case.payload);
         let back = decode_any(case.topic, case.payload.as_bytes()).unwrap();
         assert_eq!(serde_json::to_string(&back).unwrap(), case.payload);
     }
@@ -371,16 +250,8 @@ fn rust_decoding_agrees_with_the_schemas_on_mutations() {
         mutations(&value, "$", &mut muts, &|v| v);
         muts.push(("not JSON".into(), Value::Null));
         for (what, new) in muts {
-            let payload = if what == "not JSON" {
-                "{\"header\": {".to_string()
-            } else {
-                new.to_string()
-            };
-            cases.push(Case {
-                topic: msg.topic(),
-                what,
-                payload,
-            });
+            let payload = if what == "not JSON" { "{\"header\": {".to_string() } else { new.to_string() };
+            cases.push(Case { topic: msg.topic(), what, payload });
         }
     }
     let verdicts = schema_verdicts(&cases);
@@ -390,69 +261,36 @@ fn rust_decoding_agrees_with_the_schemas_on_mutations() {
         match (schema_err, &rust) {
             (None, Ok(_)) => valid += 1,
             (Some(_), Err(_)) => invalid += 1,
-            (None, Err(e)) => disagree.push(format!(
-                "{} {}: schema accepts, Rust rejects: {e}",
-                case.topic.schema_name(),
-                case.what
-            )),
-            (Some(s), Ok(_)) => disagree.push(format!(
-                "{} {}: Rust accepts, schema rejects: {s}",
-                case.topic.schema_name(),
-                case.what
-            )),
+            (None, Err(e)) => {
+                disagree.push(format!("{} {}: schema accepts, Rust rejects: {e}", case.topic.schema_name(), case.what))
+            }
+            (Some(s), Ok(_)) => {
+                disagree.push(format!("{} {}: Rust accepts, schema rejects: {s}", case.topic.schema_name(), case.what))
+            }
         }
     }
-    assert!(
-        disagree.is_empty(),
-        "{} disagreements:\n{}",
-        disagree.len(),
-        disagree.join("\n")
-    );
-    assert!(
-        valid > 100 && invalid > 500,
-        "too few cases: {valid} valid, {invalid} invalid"
-    );
-    eprintln!(
-        "{} cases: {valid} valid, {invalid} invalid, Rust and schema agree on all",
-        cases.len()
-    );
+    assert!(disagree.is_empty(), "{} disagreements:\n{}", disagree.len(), disagree.join("\n"));
+    assert!(valid > 100 && invalid > 500, "too few cases: {valid} valid, {invalid} invalid");
+    eprintln!("{} cases: {valid} valid, {invalid} invalid, Rust and schema agree on all", cases.len());
 }
 
 #[test]
 fn decoding_rejects_what_the_schema_cannot_express() {
     let map = |points: &str| {
-        format!(
-            r#"{{"header":{{"stamp":0,"frame":"world","seq":0}},"circles":[],"polygons":[{{"points":{points}}}]}}"#
-        )
+        format!(r#"{{"header":{{"stamp":0,"frame":"world","seq":0}},"circles":[],"polygons":[{{"points":{points}}}]}}"#)
     };
     let dart = map("[[0,0],[2,0],[1,0.5],[2,2],[0,2]]");
     let err = decode::<ObstacleMap>(dart.as_bytes()).unwrap_err();
-    assert!(
-        matches!(err.invalid(), Some(Invalid::NotConvex { field }) if field == "polygons[0]"),
-        "{err}"
-    );
+    assert!(matches!(err.invalid(), Some(Invalid::NotConvex { field }) if field == "polygons[0]"), "{err}");
     let cases = [dart, map("[[0,0],[1,0],[2,0]]")];
     let checked: Vec<Case> = cases
         .iter()
-        .map(|p| Case {
-            topic: Topic::ObstacleMap,
-            what: "non-convex".into(),
-            payload: p.clone(),
-        })
+        .map(|p| Case { topic: Topic::ObstacleMap, what: "non-convex".into(), payload: p.clone() })
         .collect();
-    assert!(
-        schema_verdicts(&checked).iter().all(Option::is_none),
-        "the schema itself accepts non-convex polygons"
-    );
+    assert!(schema_verdicts(&checked).iter().all(Option::is_none), "the schema itself accepts non-convex polygons");
     for payload in &cases {
-        assert!(
-            decode::<ObstacleMap>(payload.as_bytes()).is_err(),
-            "{payload}"
-        );
+        assert!(decode::<ObstacleMap>(payload.as_bytes()).is_err(), "{payload}");
     }
     let huge = decode::<Clock>(br#"{"header":{"stamp":0,"frame":"w","seq":0},"t":1e400}"#);
-    assert!(
-        huge.is_err(),
-        "1e400 overflows to infinity and must be rejected"
-    );
+    assert!(huge.is_err(), "1e400 overflows to infinity and must be rejected");
 }

@@ -19,9 +19,8 @@ fn jsonish() -> impl Strategy<Value = String> {
         Just("18446744073709551616".to_string()),
         "-?[0-9]{1,3}(\\.[0-9]{1,3})?".prop_map(|s| s),
         prop::sample::select(vec![
-            "header", "stamp", "frame", "seq", "x", "y", "yaw", "radius", "points", "circles",
-            "polygons", "t", "samples", "steps", "side", "left", "right", "double", "support",
-            "mode", "com", "cop",
+            "header", "stamp", "frame", "seq", "x", "y", "yaw", "radius", "points", "circles", "polygons", "t",
+            "samples", "steps", "side", "left", "right", "double", "support", "mode", "com", "cop",
         ])
         .prop_map(|k| format!("\"{k}\"")),
     ];

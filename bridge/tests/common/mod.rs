@@ -19,12 +19,7 @@ pub fn root() -> PathBuf {
 }
 
 pub fn python() -> String {
-    std::env::var("FOOTFALL_PYTHON").unwrap_or_else(|_| {
-        root()
-            .join(".venv/bin/python")
-            .to_string_lossy()
-            .into_owned()
-    })
+    std::env::var("FOOTFALL_PYTHON").unwrap_or_else(|_| root().join(".venv/bin/python").to_string_lossy().into_owned())
 }
 
 /// A fresh directory for one test.
@@ -41,11 +36,7 @@ pub fn endpoint(port: u16) -> String {
 
 /// Zenoh flags of the `bridge` binary: peer, no multicast scouting, explicit endpoints.
 pub fn zenoh_flags(listen: Option<u16>, connect: Option<u16>) -> Vec<String> {
-    let mut flags = vec![
-        "--mode".to_string(),
-        "peer".into(),
-        "--no-multicast-scouting".into(),
-    ];
+    let mut flags = vec!["--mode".to_string(), "peer".into(), "--no-multicast-scouting".into()];
     if let Some(p) = listen {
         flags.extend(["--listen".into(), endpoint(p)]);
     }
@@ -99,21 +90,14 @@ impl Proc {
             if let Some(status) = self.0.try_wait().unwrap() {
                 return status;
             }
-            assert!(
-                Instant::now() < deadline,
-                "bridge did not exit within {timeout:?}"
-            );
+            assert!(Instant::now() < deadline, "bridge did not exit within {timeout:?}");
             std::thread::sleep(Duration::from_millis(20));
         }
     }
 
     /// Sends SIGTERM and waits for exit.
     pub fn terminate(&mut self) -> ExitStatus {
-        let ok = Command::new("kill")
-            .args(["-TERM", &self.0.id().to_string()])
-            .status()
-            .unwrap()
-            .success();
+        let ok = Command::new("kill").args(["-TERM", &self.0.id().to_string()]).status().unwrap().success();
         assert!(ok, "kill -TERM failed");
         self.wait_timeout(Duration::from_secs(20))
     }
@@ -138,24 +122,15 @@ impl Proc {
 
 /// Starts `bridge record` listening on `port` and waits until it is ready.
 pub fn start_recorder(out: &Path, port: u16, extra: &[&str]) -> Proc {
-    let mut args = vec![
-        "record".to_string(),
-        "--out".into(),
-        out.display().to_string(),
-        "--progress".into(),
-        "0".into(),
-    ];
+    let mut args =
+        vec!["record".to_string(), "--out".into(), out.display().to_string(), "--progress".into(), "0".into()];
     args.extend(extra.iter().map(|s| s.to_string()));
     args.extend(zenoh_flags(Some(port), None));
     Proc::bridge(&args)
 }
 
 /// Declares a JSON publisher per key and waits until the recorder's subscriber matches each.
-pub async fn publishers(
-    session: &Session,
-    keys: &[&str],
-    cc: CongestionControl,
-) -> Vec<Publisher<'static>> {
+pub async fn publishers(session: &Session, keys: &[&str], cc: CongestionControl) -> Vec<Publisher<'static>> {
     let mut out = Vec::new();
     for key in keys {
         let p = session
@@ -164,9 +139,7 @@ pub async fn publishers(
             .congestion_control(cc)
             .await
             .unwrap();
-        wait_for_subscribers(&p, Duration::from_secs(20))
-            .await
-            .expect("the recorder subscribes");
+        wait_for_subscribers(&p, Duration::from_secs(20)).await.expect("the recorder subscribes");
         out.push(p);
     }
     out
@@ -204,11 +177,7 @@ pub fn python_dump(file: &Path, mode: &str) -> Value {
         .arg(mode)
         .output()
         .expect("run Python (set FOOTFALL_PYTHON)");
-    assert!(
-        out.status.success(),
-        "mcap_dump.py {mode} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "mcap_dump.py {mode} failed: {}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
@@ -222,6 +191,5 @@ pub fn info_json(file: &Path) -> Value {
     let status = p.wait_timeout(Duration::from_secs(30));
     let (out, err) = (p.stdout(), p.stderr());
     assert!(status.success(), "bridge info failed: {err}");
-    serde_json::from_str(&out)
-        .unwrap_or_else(|e| panic!("bridge info output is not JSON ({e}): {out}"))
+    serde_json::from_str(&out).unwrap_or_else(|e| panic!("bridge info output is not JSON ({e}): {out}"))
 }

@@ -1,10 +1,10 @@
 //! `controller simulate --filter`: the dynamic filter of Sec. IV online over the run, its joint
 //! trajectory, the multi-body ZMP before and after correction, and the paper's Fig. 6.
 
+use footfall::experiments::FilteredRun;
+use footfall::filter::online::OnlineFilter;
 use footfall::filter::FilterSettings;
 use footfall::multibody::hrp2;
-use footfall::filter::online::OnlineFilter;
-use footfall::experiments::FilteredRun;
 use footfall::settings::WpgSettings;
 use plotters::prelude::*;
 use std::fmt::Write as _;
@@ -36,10 +36,16 @@ pub fn write_files(dir: &Path, f: &FilteredRun) -> std::io::Result<()> {
         s.push('\n');
     }
     std::fs::write(dir.join("joints.csv"), s)?;
-    let mut z = String::from("t,zmp_ref_x,zmp_ref_y,zmp_mb_x,zmp_mb_y,zmp_mb_filtered_x,zmp_mb_filtered_y,com_filtered_x,com_filtered_y\n");
+    let mut z = String::from(
+        "t,zmp_ref_x,zmp_ref_y,zmp_mb_x,zmp_mb_y,zmp_mb_filtered_x,zmp_mb_filtered_y,com_filtered_x,com_filtered_y\n",
+    );
     for k in 0..f.t.len() {
         let (r, b, a, c) = (f.zmp_ref[k], f.zmp_before[k], f.zmp_after[k], f.corrected_com[k]);
-        let _ = writeln!(z, "{:.3},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}", f.t[k], r[0], r[1], b[0], b[1], a[0], a[1], c[0], c[1]);
+        let _ = writeln!(
+            z,
+            "{:.3},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}",
+            f.t[k], r[0], r[1], b[0], b[1], a[0], a[1], c[0], c[1]
+        );
     }
     std::fs::write(dir.join("filter_zmp.csv"), z)
 }

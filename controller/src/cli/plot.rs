@@ -1,8 +1,8 @@
 //! Plots of a run: a top view like the paper's Fig. 8 and the CoP against its support region.
 
-use footfall::obstacles::Obstacle;
-use footfall::geometry::Pose2;
 use footfall::experiments::{support_region, RunRecord};
+use footfall::geometry::Pose2;
+use footfall::obstacles::Obstacle;
 use footfall::settings::WpgSettings;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -31,13 +31,21 @@ fn foot_outline(settings: &WpgSettings, p: Pose2) -> Vec<(f64, f64)> {
 }
 
 fn circle(o: &Obstacle, r: f64) -> Vec<(f64, f64)> {
-    (0..=72).map(|k| {
-        let a = k as f64 * std::f64::consts::TAU / 72.0;
-        (o.x + r * a.cos(), o.y + r * a.sin())
-    }).collect()
+    (0..=72)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / 72.0;
+            (o.x + r * a.cos(), o.y + r * a.sin())
+        })
+        .collect()
 }
 
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &str, settings: &WpgSettings, rec: &RunRecord, obstacles: &[Obstacle]) -> DrawResult
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    title: &str,
+    settings: &WpgSettings,
+    rec: &RunRecord,
+    obstacles: &[Obstacle],
+) -> DrawResult
 where
     DB::ErrorType: 'static,
 {
@@ -85,7 +93,10 @@ where
         .label("CoM")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
     chart
-        .draw_series(LineSeries::new(rec.samples.iter().map(|s| (s.cop[0], s.cop[1])), RGBColor(230, 120, 0).stroke_width(1)))?
+        .draw_series(LineSeries::new(
+            rec.samples.iter().map(|s| (s.cop[0], s.cop[1])),
+            RGBColor(230, 120, 0).stroke_width(1),
+        ))?
         .label("CoP")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(230, 120, 0)));
     chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
@@ -99,7 +110,11 @@ where
             .map(|s| {
                 let poly = support_region(settings, s);
                 let v: Vec<f64> = poly.vertices().iter().map(|p| p[axis]).collect();
-                (s.t, v.iter().copied().fold(f64::INFINITY, f64::min), v.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+                (
+                    s.t,
+                    v.iter().copied().fold(f64::INFINITY, f64::min),
+                    v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                )
             })
             .collect();
         let lo = bounds.iter().map(|b| b.1).fold(f64::INFINITY, f64::min) - 0.05;
@@ -111,12 +126,16 @@ where
             .caption(format!("CoP {name} and its support region"), ("sans-serif", 16))
             .build_cartesian_2d(0.0..t_end, lo..hi)?;
         chart.configure_mesh().x_desc("t (s)").y_desc(format!("{name} (m)")).draw()?;
-        chart.draw_series(LineSeries::new(bounds.iter().map(|b| (b.0, b.1)), GREEN.stroke_width(1)))?
+        chart
+            .draw_series(LineSeries::new(bounds.iter().map(|b| (b.0, b.1)), GREEN.stroke_width(1)))?
             .label("support bounds")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN));
         chart.draw_series(LineSeries::new(bounds.iter().map(|b| (b.0, b.2)), GREEN.stroke_width(1)))?;
         chart
-            .draw_series(LineSeries::new(rec.samples.iter().map(|s| (s.t, s.cop[axis])), RGBColor(230, 120, 0).stroke_width(1)))?
+            .draw_series(LineSeries::new(
+                rec.samples.iter().map(|s| (s.t, s.cop[axis])),
+                RGBColor(230, 120, 0).stroke_width(1),
+            ))?
             .label("CoP")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(230, 120, 0)));
         chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
@@ -125,7 +144,13 @@ where
 }
 
 /// Writes `plot.png` and `plot.svg` into `dir`.
-pub fn write_plots(dir: &Path, title: &str, settings: &WpgSettings, rec: &RunRecord, obstacles: &[Obstacle]) -> DrawResult {
+pub fn write_plots(
+    dir: &Path,
+    title: &str,
+    settings: &WpgSettings,
+    rec: &RunRecord,
+    obstacles: &[Obstacle],
+) -> DrawResult {
     register_font();
     let size = (1200, 1100);
     let (png_path, svg_path) = (dir.join("plot.png"), dir.join("plot.svg"));

@@ -1,6 +1,8 @@
 //! `controller push-sweep`: the push-recovery table of the paper's Sec. V-B.
 
-use footfall::experiments::push::{cell, dcm_offset, sweep_onset, Cell, Direction, OnsetResult, Situation, SweepConfig};
+use footfall::experiments::push::{
+    cell, dcm_offset, sweep_onset, Cell, Direction, OnsetResult, Situation, SweepConfig,
+};
 use footfall::settings::WpgSettings;
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::prelude::*;
@@ -45,7 +47,8 @@ pub fn push_sweep(args: &PushSweepArgs) -> Result<(), String> {
         resolution: args.resolution,
         ..Default::default()
     };
-    if !(cfg.warmup.is_finite() && cfg.warmup >= 1.0) || !(cfg.resolution.is_finite() && cfg.resolution > 0.0) {
+    let valid = cfg.warmup.is_finite() && cfg.warmup >= 1.0 && cfg.resolution.is_finite() && cfg.resolution > 0.0;
+    if !valid {
         return Err("--warmup must be >= 1 s and --resolution > 0 N".into());
     }
     std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
@@ -55,11 +58,15 @@ pub fn push_sweep(args: &PushSweepArgs) -> Result<(), String> {
         .flat_map(|(s, d)| cfg.onset_times().into_iter().map(move |t| (s, d, t)))
         .collect();
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(jobs.len() as u64) };
-    bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} onsets, {msg} trials [{elapsed_precise}<{eta_precise}]").map_err(|e| e.to_string())?);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} onsets, {msg} trials [{elapsed_precise}<{eta_precise}]")
+            .map_err(|e| e.to_string())?,
+    );
     let trials = std::sync::atomic::AtomicU64::new(0);
     let next = std::sync::atomic::AtomicUsize::new(0);
     let mut results: Vec<Option<OnsetResult>> = vec![None; jobs.len()];
-    let slots: Vec<std::sync::Mutex<&mut Option<OnsetResult>>> = results.iter_mut().map(std::sync::Mutex::new).collect();
+    let slots: Vec<std::sync::Mutex<&mut Option<OnsetResult>>> =
+        results.iter_mut().map(std::sync::Mutex::new).collect();
     std::thread::scope(|scope| {
         for _ in 0..args.jobs.max(1) {
             scope.spawn(|| loop {
@@ -80,9 +87,13 @@ pub fn push_sweep(args: &PushSweepArgs) -> Result<(), String> {
     let cells: Vec<Cell> = Situation::ALL
         .iter()
         .flat_map(|s| Direction::ALL.iter().map(move |d| (*s, *d)))
-        .filter_map(|(s, d)| cell(&results.iter().filter(|r| r.situation == s && r.direction == d).cloned().collect::<Vec<_>>()))
+        .filter_map(|(s, d)| {
+            cell(&results.iter().filter(|r| r.situation == s && r.direction == d).cloned().collect::<Vec<_>>())
+        })
         .collect();
-    let write = |name: &str, text: String| std::fs::write(args.out.join(name), text).map_err(|e| format!("cannot write {name}: {e}"));
+    let write = |name: &str, text: String| {
+        std::fs::write(args.out.join(name), text).map_err(|e| format!("cannot write {name}: {e}"))
+    };
     write("push_table.md", table_md(&cells, &cfg, &settings, trials.into_inner()))?;
     write("push_table.csv", table_csv(&cells))?;
     write("push_onsets.csv", onsets_csv(&results))?;
@@ -160,7 +171,8 @@ fn table_md(cells: &[Cell], cfg: &SweepConfig, settings: &WpgSettings, trials: u
         .filter(|c| c.paper.is_some_and(|p| p < c.guaranteed || p > c.best))
         .map(|c| format!("{} {}", c.situation.name(), c.direction.name()))
         .collect();
-    let outside = if outside.is_empty() { "in every cell".to_string() } else { format!("except for {}", outside.join(", ")) };
+    let outside =
+        if outside.is_empty() { "in every cell".to_string() } else { format!("except for {}", outside.join(", ")) };
     let _ = write!(
         s,
         "\n## Reading the table\n\n\
@@ -190,7 +202,9 @@ fn table_md(cells: &[Cell], cfg: &SweepConfig, settings: &WpgSettings, trials: u
 }
 
 fn table_csv(cells: &[Cell]) -> String {
-    let mut s = String::from("situation,direction,paper_n,guaranteed_n,worst_onset_s,best_n,best_onset_s,limits,unbounded_limits\n");
+    let mut s = String::from(
+        "situation,direction,paper_n,guaranteed_n,worst_onset_s,best_n,best_onset_s,limits,unbounded_limits\n",
+    );
     for c in cells {
         let sg = c.direction.sign();
         let _ = writeln!(
@@ -217,7 +231,11 @@ fn onsets_csv(results: &[OnsetResult]) -> String {
         let (ff, kind, detail) = match &r.limit {
             Some((f, t)) => {
                 let fail = t.failure.as_ref();
-                (format!("{f:.1}"), fail.map(|x| x.kind()).unwrap_or(""), fail.map(|x| x.describe(r.onset)).unwrap_or_default())
+                (
+                    format!("{f:.1}"),
+                    fail.map(|x| x.kind()).unwrap_or(""),
+                    fail.map(|x| x.describe(r.onset)).unwrap_or_default(),
+                )
             }
             None => (String::new(), "none", String::new()),
         };
@@ -268,23 +286,34 @@ where
     let colors = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
     for (si, s) in Situation::ALL.iter().enumerate() {
         for (di, d) in Direction::ALL.iter().enumerate() {
-            let pts: Vec<(f64, f64)> = results.iter().filter(|r| r.situation == *s && r.direction == *d).map(|r| (r.onset - t0, r.max_force)).collect();
+            let pts: Vec<(f64, f64)> = results
+                .iter()
+                .filter(|r| r.situation == *s && r.direction == *d)
+                .map(|r| (r.onset - t0, r.max_force))
+                .collect();
             let color = colors[di];
             let style = if si == 0 { color.stroke_width(2) } else { color.mix(0.6).stroke_width(1) };
             let label = format!("{}, {}", s.name(), d.name());
             if si == 0 {
-                chart.draw_series(LineSeries::new(pts.clone(), style))?.label(label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                chart
+                    .draw_series(LineSeries::new(pts.clone(), style))?
+                    .label(label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
                 chart.draw_series(pts.iter().map(|p| Circle::new(*p, 3, color.filled())))?;
             } else {
-                chart
-                    .draw_series(DashedLineSeries::new(pts.clone(), 6, 4, style))?
-                    .label(label)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 8, y), (x + 12, y), (x + 20, y)], color.mix(0.6)));
+                chart.draw_series(DashedLineSeries::new(pts.clone(), 6, 4, style))?.label(label).legend(
+                    move |(x, y)| PathElement::new(vec![(x, y), (x + 8, y), (x + 12, y), (x + 20, y)], color.mix(0.6)),
+                );
                 chart.draw_series(pts.iter().map(|p| Cross::new(*p, 3, color.mix(0.6))))?;
             }
         }
     }
-    chart.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
     Ok(())
 }
 

@@ -39,7 +39,9 @@ pub fn write_steps(rec: &RunRecord) -> String {
 
 /// `iterations.csv`; with `timing` false the wall-clock `solve_us` column is left empty.
 pub fn write_iterations(rec: &RunRecord, timing: bool) -> String {
-    let mut s = String::from("t,mode,status,backend,qp_iterations,solve_us,fallback,safe_mode,remaining,cmd_vx,cmd_vy,cmd_wz\n");
+    let mut s = String::from(
+        "t,mode,status,backend,qp_iterations,solve_us,fallback,safe_mode,remaining,cmd_vx,cmd_vy,cmd_wz\n",
+    );
     for it in &rec.iterations {
         let r = &it.report;
         let _ = writeln!(
@@ -76,7 +78,12 @@ pub struct SimulateOptions {
 
 /// Runs `scenario` and writes `trajectory.csv`, `steps.csv`, `iterations.csv`, `summary.json`,
 /// `plot.png` and `plot.svg` into `out`, and what `options` asks for.
-pub fn simulate(settings: &WpgSettings, scenario: &Scenario, out: &Path, options: SimulateOptions) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
+pub fn simulate(
+    settings: &WpgSettings,
+    scenario: &Scenario,
+    out: &Path,
+    options: SimulateOptions,
+) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
     let SimulateOptions { progress, filter, timing } = options;
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let total = (scenario.duration / settings.timing.sample_period).round() as u64;
@@ -122,6 +129,12 @@ pub fn simulate(settings: &WpgSettings, scenario: &Scenario, out: &Path, options
     }
     std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")?;
     let obstacles = scenario.obstacles_at(f64::INFINITY);
-    super::plot::write_plots(out, &format!("{}: {}", scenario.name, scenario.description.chars().take(90).collect::<String>()), settings, &rec, &obstacles)?;
+    super::plot::write_plots(
+        out,
+        &format!("{}: {}", scenario.name, scenario.description.chars().take(90).collect::<String>()),
+        settings,
+        &rec,
+        &obstacles,
+    )?;
     Ok(summary)
 }

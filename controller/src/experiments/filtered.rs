@@ -45,7 +45,10 @@ impl FilteredRun {
             self.ik_failures += 1;
             if self.first_ik_failure.is_none() {
                 let joint = fail.status.joint_name(model).map(|j| format!(" at {j}")).unwrap_or_default();
-                self.first_ik_failure = Some(format!("t = {:.3} s, pass {}: {:?}{joint}", reference[fail.sample].t, fail.pass, fail.status));
+                self.first_ik_failure = Some(format!(
+                    "t = {:.3} s, pass {}: {:?}{joint}",
+                    reference[fail.sample].t, fail.pass, fail.status
+                ));
             }
         }
         for (i, r) in reference.iter().enumerate().take(kept) {

@@ -8,8 +8,8 @@
 //! velocity over the `recovery_window` ending `recovery_delay` after the onset is within
 //! `max(velocity_rel_tol |v|, velocity_abs_tol)` of the command.
 
-use crate::geometry::{mean_angle, ConvexPolygon, Side};
 use crate::experiments::support_region;
+use crate::geometry::{mean_angle, ConvexPolygon, Side};
 use crate::settings::WpgSettings;
 use crate::wpg::{FallReason, InitialState, OutputSample, Wpg};
 
@@ -157,17 +157,34 @@ impl SweepConfig {
 pub enum Failure {
     /// The WPG could not be built.
     Setup(String),
-    NonFinite { t: f64 },
+    NonFinite {
+        t: f64,
+    },
     /// The CoP left its support region by `violation` m at `t`.
-    Cop { t: f64, violation: f64 },
+    Cop {
+        t: f64,
+        violation: f64,
+    },
     /// A step landed `violation` m outside its reachable polygon (or turned too much) at `t`.
-    Reach { t: f64, violation: f64 },
+    Reach {
+        t: f64,
+        violation: f64,
+    },
     /// More than the allowed fallbacks; `first` is the first one's reason.
-    Fallbacks { count: usize, first: String },
+    Fallbacks {
+        count: usize,
+        first: String,
+    },
     /// The mean velocity over the recovery window missed the command by `error` m/s.
-    Velocity { error: f64, measured: [f64; 2] },
+    Velocity {
+        error: f64,
+        measured: [f64; 2],
+    },
     /// The generator detected a fall (`wpg::fall`).
-    Fell { t: f64, reason: FallReason },
+    Fell {
+        t: f64,
+        reason: FallReason,
+    },
 }
 
 impl Failure {
@@ -188,10 +205,18 @@ impl Failure {
         match self {
             Failure::Setup(e) => format!("setup: {e}"),
             Failure::NonFinite { t } => format!("non-finite output {:.3} s after the onset", t - onset),
-            Failure::Cop { t, violation } => format!("CoP {:.1} mm outside its support {:.3} s after the onset", violation * 1e3, t - onset),
-            Failure::Reach { t, violation } => format!("step {:.1} mm outside its reachable region {:.3} s after the onset", violation * 1e3, t - onset),
+            Failure::Cop { t, violation } => {
+                format!("CoP {:.1} mm outside its support {:.3} s after the onset", violation * 1e3, t - onset)
+            }
+            Failure::Reach { t, violation } => format!(
+                "step {:.1} mm outside its reachable region {:.3} s after the onset",
+                violation * 1e3,
+                t - onset
+            ),
             Failure::Fallbacks { count, first } => format!("{count} fallbacks, the first {first}"),
-            Failure::Velocity { error, measured } => format!("velocity {:.3} m/s off the command (mean [{:.3}, {:.3}])", error, measured[0], measured[1]),
+            Failure::Velocity { error, measured } => {
+                format!("velocity {:.3} m/s off the command (mean [{:.3}, {:.3}])", error, measured[0], measured[1])
+            }
             Failure::Fell { t, reason } => format!("fell {:.3} s after the onset: {}", t - onset, reason.describe()),
         }
     }
@@ -264,7 +289,8 @@ pub fn trial(settings: &WpgSettings, situation: Situation, force: [f64; 2], onse
             out.fallbacks += 1;
             first_fallback.get_or_insert_with(|| format!("{} at {:+.1} s", f.describe(), report.t - onset));
             if out.fallbacks > cfg.max_fallbacks {
-                out.failure = Some(Failure::Fallbacks { count: out.fallbacks, first: first_fallback.unwrap_or_default() });
+                out.failure =
+                    Some(Failure::Fallbacks { count: out.fallbacks, first: first_fallback.unwrap_or_default() });
                 return out;
             }
         }
@@ -304,7 +330,7 @@ pub fn trial(settings: &WpgSettings, situation: Situation, force: [f64; 2], onse
     let measured = [vsum[0] / n, vsum[1] / n];
     let error = (measured[0] - cmd[0]).hypot(measured[1] - cmd[1]);
     let tol = (cfg.velocity_rel_tol * cmd[0].hypot(cmd[1])).max(cfg.velocity_abs_tol);
-    if !(error <= tol) {
+    if error.is_nan() || error > tol {
         out.failure = Some(Failure::Velocity { error, measured });
     }
     out
@@ -330,7 +356,14 @@ pub struct OnsetResult {
 /// Largest force magnitude survived at one onset: scanned upwards in `coarse_step` until the first
 /// failure, then bisected to `resolution` between the last success and that failure (the scan
 /// guards against non-monotone survival that a bisection from `force_max` would skip over).
-pub fn sweep_onset(settings: &WpgSettings, situation: Situation, direction: Direction, onset: f64, cfg: &SweepConfig, mut on_trial: impl FnMut()) -> OnsetResult {
+pub fn sweep_onset(
+    settings: &WpgSettings,
+    situation: Situation,
+    direction: Direction,
+    onset: f64,
+    cfg: &SweepConfig,
+    mut on_trial: impl FnMut(),
+) -> OnsetResult {
     let u = direction.unit();
     let mut run = |f: f64| {
         on_trial();
@@ -369,7 +402,13 @@ pub fn sweep_onset(settings: &WpgSettings, situation: Situation, direction: Dire
     }
     let unbounded = bad.as_ref().filter(|(_, t)| matches!(t.failure, Some(Failure::Fallbacks { .. }))).map(|(f, _)| {
         on_trial();
-        trial(settings, situation, [u[0] * f, u[1] * f], onset, &SweepConfig { max_fallbacks: usize::MAX, ..cfg.clone() })
+        trial(
+            settings,
+            situation,
+            [u[0] * f, u[1] * f],
+            onset,
+            &SweepConfig { max_fallbacks: usize::MAX, ..cfg.clone() },
+        )
     });
     OnsetResult { situation, direction, onset, max_force: ok, limit: bad, survived: ok_trial, unbounded }
 }
@@ -405,10 +444,11 @@ pub fn cell(results: &[OnsetResult]) -> Option<Cell> {
     let first = results.first()?;
     let worst = results.iter().min_by(|a, b| a.max_force.total_cmp(&b.max_force))?;
     let best = results.iter().max_by(|a, b| a.max_force.total_cmp(&b.max_force))?;
-    let count = |kinds: &mut Vec<(&'static str, usize)>, kind: &'static str| match kinds.iter_mut().find(|(k, _)| *k == kind) {
-        Some(e) => e.1 += 1,
-        None => kinds.push((kind, 1)),
-    };
+    let count =
+        |kinds: &mut Vec<(&'static str, usize)>, kind: &'static str| match kinds.iter_mut().find(|(k, _)| *k == kind) {
+            Some(e) => e.1 += 1,
+            None => kinds.push((kind, 1)),
+        };
     let (mut limits, mut unbounded_limits) = (Vec::new(), Vec::new());
     for r in results {
         count(&mut limits, r.limit.as_ref().and_then(|(_, t)| t.failure.as_ref()).map(Failure::kind).unwrap_or("none"));
@@ -434,7 +474,10 @@ mod tests {
     use super::*;
 
     fn settings() -> WpgSettings {
-        WpgSettings::from_toml_str(&std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/hrp2.toml")).unwrap()).unwrap()
+        WpgSettings::from_toml_str(
+            &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/hrp2.toml")).unwrap(),
+        )
+        .unwrap()
     }
 
     #[test]

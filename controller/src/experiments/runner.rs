@@ -3,9 +3,9 @@
 
 use super::filtered::{zmp_error, FilteredRun};
 use super::scenario::Scenario;
-use crate::obstacles::Obstacle;
-use crate::geometry::{Pose2, Side};
 use crate::filter::online::{OnlineFilter, OnlineFilterError};
+use crate::geometry::{Pose2, Side};
+use crate::obstacles::Obstacle;
 use crate::settings::{ConfigError, WpgSettings};
 use crate::wpg::{Counters, Fall, InitialState, IterationReport, LandedStep, OutputSample, Wpg};
 
@@ -42,13 +42,21 @@ pub struct RunRecord {
 }
 
 /// Runs a scenario; `on_iteration` sees the controller after every iteration (progress, recording).
-pub fn run(settings: &WpgSettings, scenario: &Scenario, on_iteration: impl FnMut(&Wpg, &IterationRecord)) -> Result<RunRecord, ConfigError> {
+pub fn run(
+    settings: &WpgSettings,
+    scenario: &Scenario,
+    on_iteration: impl FnMut(&Wpg, &IterationRecord),
+) -> Result<RunRecord, ConfigError> {
     run_with(standing_wpg(settings, scenario)?, scenario, on_iteration)
 }
 
 /// Runs a scenario on a controller built by the caller (e.g. with another QP solver); the
 /// controller must stand at the scenario's initial stance.
-pub fn run_with(wpg: Wpg, scenario: &Scenario, on_iteration: impl FnMut(&Wpg, &IterationRecord)) -> Result<RunRecord, ConfigError> {
+pub fn run_with(
+    wpg: Wpg,
+    scenario: &Scenario,
+    on_iteration: impl FnMut(&Wpg, &IterationRecord),
+) -> Result<RunRecord, ConfigError> {
     run_loop(wpg, scenario, |_| Ok::<(), ConfigError>(()), on_iteration)
 }
 
@@ -87,7 +95,12 @@ pub enum RunError {
 }
 
 fn standing_wpg(settings: &WpgSettings, scenario: &Scenario) -> Result<Wpg, ConfigError> {
-    let initial = InitialState::standing(scenario.initial.x, scenario.initial.y, scenario.initial.yaw, settings.robot.feet_distance);
+    let initial = InitialState::standing(
+        scenario.initial.x,
+        scenario.initial.y,
+        scenario.initial.yaw,
+        settings.robot.feet_distance,
+    );
     Wpg::new(settings.clone(), initial)
 }
 

@@ -5,7 +5,6 @@ use crate::obstacles::Obstacle;
 use crate::settings::ConfigError;
 use serde::{Deserialize, Serialize};
 
-
 /// Standing pose at the start.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -86,7 +85,12 @@ impl Scenario {
             }
         }
         for (i, p) in self.push.iter().enumerate() {
-            if !(p.t.is_finite() && p.t >= 0.0 && p.duration.is_finite() && p.duration > 0.0 && p.force.iter().all(|f| f.is_finite())) {
+            if !(p.t.is_finite()
+                && p.t >= 0.0
+                && p.duration.is_finite()
+                && p.duration > 0.0
+                && p.force.iter().all(|f| f.is_finite()))
+            {
                 return bad(format!("push[{i}]"), "needs finite t >= 0, duration > 0 and force");
             }
         }
@@ -100,7 +104,11 @@ impl Scenario {
 
     /// Obstacles present at time `t`.
     pub fn obstacles_at(&self, t: f64) -> Vec<Obstacle> {
-        self.obstacle.iter().filter(|o| o.t <= t + 1e-9).map(|o| Obstacle { x: o.x, y: o.y, radius: o.radius }).collect()
+        self.obstacle
+            .iter()
+            .filter(|o| o.t <= t + 1e-9)
+            .map(|o| Obstacle { x: o.x, y: o.y, radius: o.radius })
+            .collect()
     }
 
     /// Command in force at time `t`.

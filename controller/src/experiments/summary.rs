@@ -100,15 +100,18 @@ impl Summary {
         s.max_yaw_violation = f64::NEG_INFINITY;
         for st in &rec.steps {
             let poly = if st.side == Side::Right { reach } else { reach.mirrored() };
-            s.max_reach_violation = s.max_reach_violation.max(poly.signed_violation(st.from.to_local([st.pose.x, st.pose.y])));
-            s.max_yaw_violation = s.max_yaw_violation.max((st.pose.yaw - st.from.yaw).abs() - settings.reachability.theta_max);
+            s.max_reach_violation =
+                s.max_reach_violation.max(poly.signed_violation(st.from.to_local([st.pose.x, st.pose.y])));
+            s.max_yaw_violation =
+                s.max_yaw_violation.max((st.pose.yaw - st.from.yaw).abs() - settings.reachability.theta_max);
         }
         let obstacles = &scenario.obstacle;
         if !obstacles.is_empty() {
             let mut clearance = f64::INFINITY;
             for st in &rec.steps {
                 for o in obstacles.iter().filter(|o| o.t <= st.t) {
-                    clearance = clearance.min(((st.pose.x - o.x).powi(2) + (st.pose.y - o.y).powi(2)).sqrt() - (o.radius + margin));
+                    clearance = clearance
+                        .min(((st.pose.x - o.x).powi(2) + (st.pose.y - o.y).powi(2)).sqrt() - (o.radius + margin));
                 }
             }
             s.min_obstacle_clearance = clearance.is_finite().then_some(clearance);
@@ -118,7 +121,8 @@ impl Summary {
             s.max_yaw_violation = 0.0;
         }
         let obstacle_violation = s.min_obstacle_clearance.map(|c| (-c).max(0.0)).unwrap_or(0.0);
-        s.max_constraint_violation = s.max_cop_violation.max(s.max_reach_violation).max(s.max_yaw_violation).max(obstacle_violation).max(0.0);
+        s.max_constraint_violation =
+            s.max_cop_violation.max(s.max_reach_violation).max(s.max_yaw_violation).max(obstacle_violation).max(0.0);
         s.iterations = rec.iterations.len();
         let mut reasons: Vec<(String, usize)> = Vec::new();
         let mut backends: Vec<(String, usize)> = Vec::new();

@@ -32,11 +32,11 @@ pub use super::error::FilterError;
 use super::preview::{PreviewController, PreviewState, PreviewTail};
 use nalgebra::{DVector, Vector3};
 
+use crate::multibody::hrp2::{self};
 use crate::multibody::ik::{IkSettings, IkStatus, IkTarget, LegConfig, WholeBodyIk};
 use crate::multibody::kinematics::{base_placement, Data};
 use crate::multibody::model::{Model, GRAVITY};
 use crate::multibody::spatial::log3;
-use crate::multibody::hrp2::{self};
 use crate::multibody::zmp_flat_ground;
 
 /// One 5 ms sample of the pattern generator's output.

@@ -10,6 +10,9 @@ pub mod plan_reference;
 pub mod preview;
 pub mod walk;
 
-pub use dynamic::{difference, differentiate, zmp_error, Continuation, DynamicFilter, FilterOutput, FilterSettings, IkFailure, ReferenceSample, ZmpErrorStats};
+pub use dynamic::{
+    difference, differentiate, zmp_error, Continuation, DynamicFilter, FilterOutput, FilterSettings, IkFailure,
+    ReferenceSample, ZmpErrorStats,
+};
 pub use error::FilterError;
 pub use preview::{PreviewController, PreviewState, PreviewTail};

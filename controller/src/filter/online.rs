@@ -12,8 +12,8 @@
 //! its support polygon from the first sample of every period.
 
 use super::dynamic::{Continuation, DynamicFilter, FilterError, FilterOutput, FilterSettings, ReferenceSample};
-use crate::multibody::Model;
 use super::plan_reference::{sample_plan, PlanReferenceError};
+use crate::multibody::Model;
 use crate::settings::WpgSettings;
 use crate::wpg::{InputError, OutputSample, Wpg};
 use thiserror::Error;
@@ -40,7 +40,11 @@ pub fn filter_settings(settings: &WpgSettings, base: FilterSettings) -> FilterSe
         gravity: settings.robot.gravity,
         preview_samples: window,
         horizon: window,
-        continuation: if settings.filter.reinitialise_nmpc { Continuation::Reinitialised } else { Continuation::Resume },
+        continuation: if settings.filter.reinitialise_nmpc {
+            Continuation::Reinitialised
+        } else {
+            Continuation::Resume
+        },
         ..base
     }
 }

@@ -12,7 +12,9 @@ use thiserror::Error;
 
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum PlanReferenceError {
-    #[error("{samples} samples asked; the plan gives a whole number of NMPC periods of {substeps} samples, at most {max}")]
+    #[error(
+        "{samples} samples asked; the plan gives a whole number of NMPC periods of {substeps} samples, at most {max}"
+    )]
     Length { samples: usize, substeps: usize, max: usize },
     #[error("the plan gives a non-finite reference at t = {t:.3} s")]
     NonFinite { t: f64 },

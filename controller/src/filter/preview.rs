@@ -29,7 +29,14 @@ pub struct PreviewController {
 }
 
 impl PreviewController {
-    pub fn new(period: f64, com_height: f64, gravity: f64, preview: usize, qe: f64, r: f64) -> Result<Self, FilterError> {
+    pub fn new(
+        period: f64,
+        com_height: f64,
+        gravity: f64,
+        preview: usize,
+        qe: f64,
+        r: f64,
+    ) -> Result<Self, FilterError> {
         let t = period;
         let a = Matrix3::new(1.0, t, t * t / 2.0, 0.0, 1.0, t, 0.0, 0.0, 1.0);
         let b = Vector3::new(t * t * t / 6.0, t * t / 2.0, t);

@@ -106,11 +106,7 @@ pub fn straight_walk(p: &WalkParams) -> Result<Vec<ReferenceSample>, FilterError
                 } else {
                     pos[swing] = to;
                     let s = (ts - single) / p.double_support;
-                    let next = if i + 1 == p.steps {
-                        [to, 0.0]
-                    } else {
-                        [to, if swing == 0 { half } else { -half }]
-                    };
+                    let next = if i + 1 == p.steps { [to, 0.0] } else { [to, if swing == 0 { half } else { -half }] };
                     z = [sup[0] + (next[0] - sup[0]) * s, sup[1] + (next[1] - sup[1]) * s];
                 }
             } else {

@@ -62,7 +62,13 @@ pub struct MultibodyZmp {
 /// `p` on `z = 0` where `n_O - p x f` has no horizontal part, `p_x = -n_y / f_z`, `p_y = n_x / f_z`.
 /// With `f = m (c'' + g)` and `n_O = c x f + L'` this is the usual
 /// `p_x = c_x - (c_z m c''_x + L'_y) / f_z` (and likewise for `y`).
-pub fn zmp_flat_ground(model: &Model, data: &mut Data, q: &DVector<f64>, v: &DVector<f64>, a: &DVector<f64>) -> MultibodyZmp {
+pub fn zmp_flat_ground(
+    model: &Model,
+    data: &mut Data,
+    q: &DVector<f64>,
+    v: &DVector<f64>,
+    a: &DVector<f64>,
+) -> MultibodyZmp {
     let w = rnea(model, data, q, v, a);
     let base = data.world_m_body[0];
     let world = base.act_force(&w);

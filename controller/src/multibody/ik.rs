@@ -80,12 +80,21 @@ impl IkTarget {
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum IkStatus {
-    Converged { iterations: usize, residual: f64 },
+    Converged {
+        iterations: usize,
+        residual: f64,
+    },
     /// Iteration limit reached with no joint at a limit (target out of reach or singular).
-    NotConverged { iterations: usize, residual: f64 },
+    NotConverged {
+        iterations: usize,
+        residual: f64,
+    },
     /// Iteration limit reached while the joint of `model.bodies[body]` was held at one of its
     /// limits (an index, so that a failure does not allocate in the real-time loop).
-    JointLimit { body: usize, residual: f64 },
+    JointLimit {
+        body: usize,
+        residual: f64,
+    },
 }
 
 impl IkStatus {
@@ -238,9 +247,10 @@ impl WholeBodyIk {
 
     /// First moment of the non-leg bodies in the base frame, recomputed when their joints change.
     fn update_upper_body(&mut self, model: &Model, q: &DVector<f64>) {
-        let same = self.upper_q.as_ref().is_some_and(|u| {
-            (1..model.bodies.len()).all(|i| self.is_leg[i] || u[6 + i] == q[6 + i])
-        });
+        let same = self
+            .upper_q
+            .as_ref()
+            .is_some_and(|u| (1..model.bodies.len()).all(|i| self.is_leg[i] || u[6 + i] == q[6 + i]));
         if same {
             return;
         }

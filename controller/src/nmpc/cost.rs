@@ -69,7 +69,7 @@ impl CostTerms {
         qp.g += &self.gradient;
     }
 
-    fn velocity_map<'a>(pb: &'a Problem, instantaneous: bool) -> &'a LinearMap {
+    fn velocity_map(pb: &Problem, instantaneous: bool) -> &LinearMap {
         if instantaneous {
             &pb.preview.velocity
         } else {
@@ -221,11 +221,11 @@ impl CostTerms {
             *nom = pb.nominal_step(data, u0, j);
         }
         let ts_w = data.command[2] * pb.settings.timing.step_period();
-        for j in 0..l.nf {
+        for (j, nom) in nominal.iter().enumerate().take(l.nf) {
             let nj = sched.samples_in_step(j).max(1) as f64;
             let w = Self::pull_weight(pb, data, j);
-            self.gradient[l.step_x(j)] -= w * nominal[j].x;
-            self.gradient[l.step_y(j)] -= w * nominal[j].y;
+            self.gradient[l.step_x(j)] -= w * nom.x;
+            self.gradient[l.step_y(j)] -= w * nom.y;
             let wz_step = if sched.all_double() { 0.0 } else { ts_w };
             let theta_ref = data.support.yaw + (j + 1) as f64 * wz_step;
             self.gradient[l.step_yaw(j)] -= pb.settings.gains.alpha * nj * theta_ref;

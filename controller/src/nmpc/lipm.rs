@@ -182,16 +182,20 @@ mod tests {
         let jerks: Vec<f64> = (0..16).map(|i| (i as f64 * 0.7).sin()).collect();
         let u = DVector::from_vec(jerks.clone());
         let mut c = c0;
-        for i in 0..16 {
+        for (i, &jerk) in jerks.iter().enumerate() {
             // Inner Bézier points against the cubic evaluated at 1/3 and 2/3 of the period.
-            let z = |s: f64| cop(integrate(c, jerks[i], s * 0.1), p.h_over_g);
+            let z = |s: f64| cop(integrate(c, jerk, s * 0.1), p.h_over_g);
             let (b0, b3) = (z(0.0), z(1.0));
-            let (b1, b2) = (p.cop_points.eval(3 * i, &c0, u.as_slice()), p.cop_points.eval(3 * i + 1, &c0, u.as_slice()));
+            let (b1, b2) =
+                (p.cop_points.eval(3 * i, &c0, u.as_slice()), p.cop_points.eval(3 * i + 1, &c0, u.as_slice()));
             for s in [0.25f64, 0.5, 0.8] {
-                let bez = (1.0 - s).powi(3) * b0 + 3.0 * s * (1.0 - s).powi(2) * b1 + 3.0 * s * s * (1.0 - s) * b2 + s.powi(3) * b3;
+                let bez = (1.0 - s).powi(3) * b0
+                    + 3.0 * s * (1.0 - s).powi(2) * b1
+                    + 3.0 * s * s * (1.0 - s) * b2
+                    + s.powi(3) * b3;
                 assert!((bez - z(s)).abs() < 1e-12, "period {i} s {s}");
             }
-            c = integrate(c, jerks[i], 0.1);
+            c = integrate(c, jerk, 0.1);
             assert!((p.position.eval(i, &c0, u.as_slice()) - c[0]).abs() < 1e-12);
             assert!((p.velocity.eval(i, &c0, u.as_slice()) - c[1]).abs() < 1e-12);
             assert!((p.cop.eval(i, &c0, u.as_slice()) - cop(c, p.h_over_g)).abs() < 1e-12);

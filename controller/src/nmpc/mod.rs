@@ -15,6 +15,6 @@ pub mod recovery;
 pub mod schedule;
 
 pub use formulation::Formulation;
-pub use problem::{IterationData, Problem};
 pub use layout::{Layout, RowLayout};
+pub use problem::{IterationData, Problem};
 pub use recovery::Recovery;

@@ -147,4 +147,3 @@ impl Problem {
         QpProblem::new(self.layout.variables(), self.rows.total)
     }
 }
-

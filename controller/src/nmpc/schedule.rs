@@ -26,6 +26,9 @@ pub struct Schedule {
     pub previewed_steps: usize,
     pub double_support: usize,
     pub remaining: usize,
+    /// Samples of previewed step 0 (`samples_per_step` unless step timing adaptation shortened
+    /// the next step); the later steps have `samples_per_step`.
+    pub first_step: usize,
     /// Support at the current instant (the start of period 0).
     pub start: Support,
 }
@@ -38,7 +41,8 @@ impl Schedule {
         } else if i < self.double_support + self.remaining {
             Support::Current
         } else {
-            let j = (i - self.double_support - self.remaining) / self.samples_per_step;
+            let k = i - self.double_support - self.remaining;
+            let j = if k < self.first_step { 0 } else { 1 + (k - self.first_step) / self.samples_per_step };
             Support::Step(j.min(self.previewed_steps - 1))
         }
     }
@@ -66,7 +70,7 @@ impl Schedule {
     pub fn hessian_key(&self) -> u64 {
         let ds = self.double_support.min(self.horizon) as u64;
         let rem = if self.all_double() { 0 } else { self.remaining as u64 };
-        1 + ds * 1000 + rem
+        1 + ds * 1000 + rem + 1_000_000 * self.first_step as u64
     }
 }
 
@@ -76,7 +80,15 @@ mod tests {
 
     #[test]
     fn walking_schedule_follows_the_convention() {
-        let s = Schedule { horizon: 16, samples_per_step: 8, previewed_steps: 2, double_support: 0, remaining: 3, start: Support::Current };
+        let s = Schedule {
+            horizon: 16,
+            samples_per_step: 8,
+            previewed_steps: 2,
+            double_support: 0,
+            remaining: 3,
+            first_step: 8,
+            start: Support::Current,
+        };
         assert_eq!(s.sample(0), Support::Current);
         assert_eq!(s.sample(2), Support::Current);
         assert_eq!(s.sample(3), Support::Step(0));
@@ -91,5 +103,10 @@ mod tests {
         assert_eq!(start.sample(2), Support::Current);
         assert_eq!(start.sample(10), Support::Step(0));
         assert_eq!(start.period_start(2), Support::Double);
+        let short = Schedule { first_step: 5, ..full };
+        assert_eq!(short.sample(12), Support::Step(0));
+        assert_eq!(short.sample(13), Support::Step(1));
+        assert_eq!(short.samples_in_step(0), 5);
+        assert_eq!(short.samples_in_step(1), 3);
     }
 }

@@ -176,7 +176,8 @@ impl Controller {
     fn refresh_obstacles(&mut self, map_changed: bool) {
         let Some(map) = &self.map.value else { return };
         let r = self.robot();
-        let wanted = nmpc_obstacles(map, [r.x, r.y], self.settings.obstacle_reach, self.wpg.settings().obstacles.max_obstacles);
+        let wanted =
+            nmpc_obstacles(map, [r.x, r.y], self.settings.obstacle_reach, self.wpg.settings().obstacles.max_obstacles);
         if wanted.as_slice() == self.wpg.obstacles() {
             return;
         }
@@ -229,9 +230,15 @@ mod tests {
     use footfall_link::Topic;
 
     fn controller(timeout: f64) -> (Controller, Inputs) {
-        let s = WpgSettings::from_toml_str(&std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/hrp2.toml")).unwrap()).unwrap();
+        let s = WpgSettings::from_toml_str(
+            &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/hrp2.toml")).unwrap(),
+        )
+        .unwrap();
         let wpg = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
-        let c = Controller::new(wpg, ControlSettings { command_timeout: timeout, obstacle_reach: 3.0, gains: Gains::default() });
+        let c = Controller::new(
+            wpg,
+            ControlSettings { command_timeout: timeout, obstacle_reach: 3.0, gains: Gains::default() },
+        );
         let lim = c.limits();
         (c, Inputs::new(lim, None))
     }

@@ -301,7 +301,11 @@ mod tests {
         assert!(check_goal(&goal(4.0)).is_ok());
         assert!(check_goal(&goal(1e9)).unwrap_err().contains("beyond"));
         assert!(check_map(&map(vec![footfall_link::Circle { x: 0.0, y: 0.0, radius: 1e6 }], vec![])).is_err());
-        assert!(check_map(&map(vec![], vec![footfall_link::Polygon { points: vec![[0.0, 0.0], [500.0, 0.0], [0.0, 500.0]] }])).is_err());
+        assert!(check_map(&map(
+            vec![],
+            vec![footfall_link::Polygon { points: vec![[0.0, 0.0], [500.0, 0.0], [0.0, 500.0]] }]
+        ))
+        .is_err());
     }
 
     #[test]

@@ -144,7 +144,8 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         subscribers.push(sub);
     }
     let alive = format!("{}/{}/alive/controller", footfall_link::KEY_PREFIX, zenoh.robot);
-    let token = session.liveliness().declare_token(alive.clone()).wait().map_err(|e| format!("cannot declare {alive}: {e}"))?;
+    let token =
+        session.liveliness().declare_token(alive.clone()).wait().map_err(|e| format!("cannot declare {alive}: {e}"))?;
     let mut out = Outbox::start(&session, &zenoh.robot)?;
     eprintln!(
         "controller: robot {} at ({x}, {y}, {yaw}), {} mode, command timeout {command_timeout} s, liveliness {alive}",
@@ -227,6 +228,13 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         out.failed.load(Ordering::Relaxed)
     );
     let goal = ctl.goal().map(|g| format!(", goal ({:.3}, {:.3}, {:.3})", g.x, g.y, g.yaw)).unwrap_or_default();
-    println!("  final pose ({:.3}, {:.3}, {:.3}), mode {}, last command source {}{goal}", r.x, r.y, r.yaw, ctl.wpg.mode().as_str(), ctl.source.as_str());
+    println!(
+        "  final pose ({:.3}, {:.3}, {:.3}), mode {}, last command source {}{goal}",
+        r.x,
+        r.y,
+        r.yaw,
+        ctl.wpg.mode().as_str(),
+        ctl.source.as_str()
+    );
     Ok(())
 }

@@ -5,8 +5,8 @@
 use footfall::geometry::Side as WpgSide;
 use footfall::wpg::{IterationReport, OutputSample, SupportLabel, Wpg};
 use footfall_link::{
-    encode, ComState, Diagnostics, FootPose, Footstep, FootstepPlan, Header, Message, Point3, RobotState, Side, Support,
-    SupportFoot, Topic, Trajectory, TrajectorySample, Vec2,
+    encode, ComState, Diagnostics, FootPose, Footstep, FootstepPlan, Header, Message, Point3, RobotState, Side,
+    Support, SupportFoot, Topic, Trajectory, TrajectorySample, Vec2,
 };
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
@@ -58,7 +58,14 @@ impl Outbox {
                 .spawn(move || publish_loop(publishers, rx, &failed))
                 .map_err(|e| format!("cannot start the publisher thread: {e}"))?
         };
-        Ok(Self { tx: Some(tx), seq: [0; OUTPUTS.len()], dropped: Arc::new(AtomicU64::new(0)), refused: 0, failed, thread: Some(thread) })
+        Ok(Self {
+            tx: Some(tx),
+            seq: [0; OUTPUTS.len()],
+            dropped: Arc::new(AtomicU64::new(0)),
+            refused: 0,
+            failed,
+            thread: Some(thread),
+        })
     }
 
     /// The next sequence number of `topic`.
@@ -107,7 +114,11 @@ fn index(topic: Topic) -> usize {
     OUTPUTS.iter().position(|t| *t == topic).expect("an output topic")
 }
 
-fn publish_loop(publishers: Vec<zenoh::pubsub::Publisher<'static>>, rx: Receiver<(usize, Vec<u8>)>, failed: &AtomicU64) {
+fn publish_loop(
+    publishers: Vec<zenoh::pubsub::Publisher<'static>>,
+    rx: Receiver<(usize, Vec<u8>)>,
+    failed: &AtomicU64,
+) {
     while let Ok((i, bytes)) = rx.recv() {
         if publishers[i].put(bytes).wait().is_err() {
             failed.fetch_add(1, Ordering::Relaxed);
@@ -134,7 +145,15 @@ pub fn state(s: &OutputSample, mode: &str, seq: u64) -> RobotState {
     RobotState {
         header: Header::new(s.t.max(0.0), FRAME, seq),
         t: s.t,
-        com: ComState { x: s.com[0], y: s.com[1], z: s.com[2], vx: s.com_vel[0], vy: s.com_vel[1], ax: s.com_acc[0], ay: s.com_acc[1] },
+        com: ComState {
+            x: s.com[0],
+            y: s.com[1],
+            z: s.com[2],
+            vx: s.com_vel[0],
+            vy: s.com_vel[1],
+            ax: s.com_acc[0],
+            ay: s.com_acc[1],
+        },
         cop: Vec2 { x: s.cop[0], y: s.cop[1] },
         left_foot: foot(s.left),
         right_foot: foot(s.right),

@@ -6,7 +6,6 @@
 //! yaw, slowing down in proportion to the remaining error, and stops when both errors are within
 //! tolerance. [`Follower`] walks a waypoint list with it.
 
-
 /// A planar pose in the world frame: m, m, rad.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pose {
@@ -207,7 +206,8 @@ mod tests {
 
     #[test]
     fn far_target_ahead_walks_forward_at_full_speed() {
-        let (c, arrived) = command_towards(Pose::new(0.0, 0.0, 0.0), Pose::new(5.0, 0.0, 0.0), true, &LIM, &Gains::default());
+        let (c, arrived) =
+            command_towards(Pose::new(0.0, 0.0, 0.0), Pose::new(5.0, 0.0, 0.0), true, &LIM, &Gains::default());
         assert!(!arrived);
         assert!((c[0] - LIM.vx).abs() < 1e-12 && c[1].abs() < 1e-12 && c[2].abs() < 1e-12, "{c:?}");
     }
@@ -215,10 +215,12 @@ mod tests {
     #[test]
     fn target_in_robot_frame() {
         // Facing +y, the target at +x is to the right: turn right (negative yaw rate).
-        let (c, _) = command_towards(Pose::new(0.0, 0.0, PI / 2.0), Pose::new(3.0, 0.5, 0.0), false, &LIM, &Gains::default());
+        let (c, _) =
+            command_towards(Pose::new(0.0, 0.0, PI / 2.0), Pose::new(3.0, 0.5, 0.0), false, &LIM, &Gains::default());
         assert!(c[2] < 0.0 && c[1] <= 0.0, "{c:?}");
         // A target behind: turn on the spot, no walking backwards.
-        let (c, _) = command_towards(Pose::new(0.0, 0.0, 0.0), Pose::new(-3.0, 0.01, 0.0), false, &LIM, &Gains::default());
+        let (c, _) =
+            command_towards(Pose::new(0.0, 0.0, 0.0), Pose::new(-3.0, 0.01, 0.0), false, &LIM, &Gains::default());
         assert!(c[0].abs() < 1e-9 && c[2].abs() == LIM.wz, "{c:?}");
     }
 
@@ -261,7 +263,11 @@ mod tests {
             arrived = r.arrived;
             let (s, c) = p.yaw.sin_cos();
             let dt = 0.1;
-            p = Pose::new(p.x + (c * r.command[0] - s * r.command[1]) * dt, p.y + (s * r.command[0] + c * r.command[1]) * dt, p.yaw + r.command[2] * dt);
+            p = Pose::new(
+                p.x + (c * r.command[0] - s * r.command[1]) * dt,
+                p.y + (s * r.command[0] + c * r.command[1]) * dt,
+                p.yaw + r.command[2] * dt,
+            );
         }
         (p, targets, arrived)
     }

@@ -8,7 +8,9 @@
 
 use super::{data_is_valid, QpProblem, QpSizes, QpSolution, QpSolver, QpStatus};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
 
 /// Bounds at or beyond this magnitude are treated as infinite.
 pub const INFINITE_BOUND: f64 = 1e6;
@@ -25,7 +27,11 @@ impl Side {
     /// if that side is infinite in this QP).
     pub(super) fn rhs(&self, qp: &QpProblem) -> f64 {
         let m = qp.m();
-        let (lo, hi) = if self.row < m { (qp.lb[self.row], qp.ub[self.row]) } else { (qp.xlb[self.row - m], qp.xub[self.row - m]) };
+        let (lo, hi) = if self.row < m {
+            (qp.lb[self.row], qp.ub[self.row])
+        } else {
+            (qp.xlb[self.row - m], qp.xub[self.row - m])
+        };
         match (self.upper, finite(hi), finite(lo)) {
             (true, true, _) => hi,
             (false, _, true) => -lo,
@@ -36,7 +42,12 @@ impl Side {
 
 /// Runs `inner` when `qp` is valid, `out` has its sizes and `ok` holds, and records the status in
 /// `out`; a panic inside Clarabel becomes `NumericalFailure` with `true` (rebuild the solver).
-pub(super) fn guarded_solve(qp: &QpProblem, out: &mut QpSolution, ok: bool, inner: impl FnOnce(&mut QpSolution) -> QpStatus) -> (QpStatus, bool) {
+pub(super) fn guarded_solve(
+    qp: &QpProblem,
+    out: &mut QpSolution,
+    ok: bool,
+    inner: impl FnOnce(&mut QpSolution) -> QpStatus,
+) -> (QpStatus, bool) {
     let sizes = out.x.len() == qp.n() && out.y.len() == qp.m() && out.z.len() == qp.n();
     let (status, panicked) = if !ok || !sizes || !data_is_valid(qp) {
         (QpStatus::NumericalFailure, false)
@@ -125,7 +136,17 @@ impl ClarabelSolver {
     /// Gap and feasibility tolerances `tol` (e.g. 1e-12 for a reference solution in tests).
     pub fn with_tolerance(tol: f64) -> Self {
         let settings = settings(tol);
-        Self { settings, solver: None, dims: (0, 0), present: vec![], sides: vec![], p_vals: vec![], a_vals: vec![], q: vec![], b: vec![] }
+        Self {
+            settings,
+            solver: None,
+            dims: (0, 0),
+            present: vec![],
+            sides: vec![],
+            p_vals: vec![],
+            a_vals: vec![],
+            q: vec![],
+            b: vec![],
+        }
     }
 
     /// Sizes of the current pattern (`None` before the first solve).
@@ -134,7 +155,14 @@ impl ClarabelSolver {
         let n = self.dims.0;
         let (p_nnz, a_nnz) = (self.p_vals.len(), self.a_vals.len());
         let rows = self.sides.len();
-        Some(QpSizes { variables: n, equality_rows: 0, inequality_rows: rows, p_nnz, a_nnz, kkt_nnz: p_nnz + a_nnz + rows })
+        Some(QpSizes {
+            variables: n,
+            equality_rows: 0,
+            inequality_rows: rows,
+            p_nnz,
+            a_nnz,
+            kkt_nnz: p_nnz + a_nnz + rows,
+        })
     }
 
     /// Adds the sides `qp` needs to the pattern; true if the pattern changed.
@@ -162,7 +190,8 @@ impl ClarabelSolver {
         self.a_vals.clear();
         for j in 0..n {
             for s in &self.sides {
-                let (lo, hi) = if s.row < m { (qp.lb[s.row], qp.ub[s.row]) } else { (qp.xlb[s.row - m], qp.xub[s.row - m]) };
+                let (lo, hi) =
+                    if s.row < m { (qp.lb[s.row], qp.ub[s.row]) } else { (qp.xlb[s.row - m], qp.xub[s.row - m]) };
                 let active = if s.upper { finite(hi) } else { finite(lo) };
                 let sign = if s.upper { 1.0 } else { -1.0 };
                 if s.row < m {
@@ -212,7 +241,10 @@ impl ClarabelSolver {
         self.fill(qp);
         if self.solver.is_some() {
             let s = self.solver.as_mut().expect("built");
-            let ok = s.update_P(&self.p_vals).is_ok() && s.update_A(&self.a_vals).is_ok() && s.update_q(&self.q).is_ok() && s.update_b(&self.b).is_ok();
+            let ok = s.update_P(&self.p_vals).is_ok()
+                && s.update_A(&self.a_vals).is_ok()
+                && s.update_q(&self.q).is_ok()
+                && s.update_b(&self.b).is_ok();
             if !ok {
                 self.solver = None;
             }
@@ -232,7 +264,14 @@ impl ClarabelSolver {
 
 /// Clarabel's answer in `out`: the status, `x` (its first `qp.n()` entries) and the multipliers
 /// of `sides` from `z` (the cone's last `sides.len()` entries), a `Solved` one checked against `qp`.
-pub(super) fn unpack(qp: &QpProblem, sides: &[Side], status: SolverStatus, x: &[f64], z: &[f64], out: &mut QpSolution) -> QpStatus {
+pub(super) fn unpack(
+    qp: &QpProblem,
+    sides: &[Side],
+    status: SolverStatus,
+    x: &[f64],
+    z: &[f64],
+    out: &mut QpSolution,
+) -> QpStatus {
     let (n, m) = (qp.n(), qp.m());
     let status = match status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,

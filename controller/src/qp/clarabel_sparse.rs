@@ -15,7 +15,7 @@
 //! `H`), so after the first iterations each solve is an in-place update of a fixed pattern.
 
 use super::clarabel_backend::{grow_sides, guarded_solve, settings, unpack, Side, INFINITE_BOUND};
-use super::{QpProblem, QpSolution, QpSolver, QpSizes, QpStatus};
+use super::{QpProblem, QpSizes, QpSolution, QpSolver, QpStatus};
 use crate::nmpc::lipm::{integrate, AxisState};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT};
@@ -252,7 +252,8 @@ impl ClarabelSparseSolver {
                 if !in_pattern {
                     continue;
                 }
-                let (lo, hi) = if s.row < m { (qp.lb[s.row], qp.ub[s.row]) } else { (qp.xlb[s.row - m], qp.xub[s.row - m]) };
+                let (lo, hi) =
+                    if s.row < m { (qp.lb[s.row], qp.ub[s.row]) } else { (qp.xlb[s.row - m], qp.xub[s.row - m]) };
                 let active = if s.upper { finite(hi) } else { finite(lo) };
                 let sign = if s.upper { 1.0 } else { -1.0 };
                 let v = if s.row < m { self.rows[(s.row, j)] } else { 1.0 };
@@ -296,7 +297,8 @@ impl ClarabelSparseSolver {
         }
         let p = CscMatrix::new(nz, nz, colptr, rowval, self.p_vals.clone());
         self.builds += 1;
-        let cones = [SupportedConeT::ZeroConeT(self.dynamics_rows()), SupportedConeT::NonnegativeConeT(self.sides.len())];
+        let cones =
+            [SupportedConeT::ZeroConeT(self.dynamics_rows()), SupportedConeT::NonnegativeConeT(self.sides.len())];
         DefaultSolver::new(&p, &self.q, &a, &self.b, &cones, self.settings.clone()).ok()
     }
 
@@ -306,7 +308,10 @@ impl ClarabelSparseSolver {
         } else {
             self.fill(qp, None);
             let s = self.solver.as_mut().expect("built");
-            let ok = s.update_P(&self.p_vals).is_ok() && s.update_A(&self.a_vals).is_ok() && s.update_q(&self.q).is_ok() && s.update_b(&self.b).is_ok();
+            let ok = s.update_P(&self.p_vals).is_ok()
+                && s.update_A(&self.a_vals).is_ok()
+                && s.update_q(&self.q).is_ok()
+                && s.update_b(&self.b).is_ok();
             if !ok {
                 self.solver = self.build(qp);
             }

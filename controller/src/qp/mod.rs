@@ -10,9 +10,9 @@
 //! and is updated in place; `hessian_version` changes whenever `h` does, so that a backend may keep
 //! a factorisation of `H` across iterations.
 
+pub mod active_set;
 mod clarabel_backend;
 mod clarabel_sparse;
-pub mod active_set;
 pub mod kkt;
 
 pub use clarabel_backend::ClarabelSolver;

@@ -8,11 +8,12 @@
 //! `e^(omega T1) xi ⊕ (e^(omega T1) - 1) B` about the support ankle. From there, steps of at most
 //! `r` (the farthest vertex of the reachable polygon) every `Ts` seconds (the shortest step) can
 //! capture a DCM at most `d_inf = b + r e^(-omega Ts) / (1 - e^(-omega Ts))` from the first new
-//! foot (`b` the box's half diagonal). The state is lost when that box is farther than `d_inf`
-//! from every place the next foot can land.
+//! foot (`b` the box's half diagonal). After touchdown both feet are down, so the region that can
+//! catch the DCM is the hull of the support box and the reachable polygon; the state is lost when
+//! that box is farther than `d_inf` from it for every touchdown time still allowed.
 
 use super::gait::{GaitState, Mode};
-use crate::geometry::{ConvexPolygon, Pose2};
+use crate::geometry::{ConvexPolygon, Pose2, MAX_EDGES};
 use crate::settings::WpgSettings;
 
 /// Why the walk is lost.
@@ -29,7 +30,9 @@ pub enum FallReason {
 impl FallReason {
     pub fn describe(&self) -> String {
         match self {
-            FallReason::ComOutOfBounds { distance } => format!("com_out_of_bounds ({distance:.3} m from the nearer foot)"),
+            FallReason::ComOutOfBounds { distance } => {
+                format!("com_out_of_bounds ({distance:.3} m from the nearer foot)")
+            }
             FallReason::NotCapturable { gap } => format!("not_capturable (DCM {gap:.3} m beyond the reachable steps)"),
         }
     }
@@ -59,7 +62,8 @@ fn distance_to(poly: &ConvexPolygon, p: [f64; 2]) -> f64 {
         .map(|i| {
             let (a, b) = (v[i], v[(i + 1) % v.len()]);
             let e = [b[0] - a[0], b[1] - a[1]];
-            let t = (((p[0] - a[0]) * e[0] + (p[1] - a[1]) * e[1]) / (e[0] * e[0] + e[1] * e[1]).max(1e-18)).clamp(0.0, 1.0);
+            let t = (((p[0] - a[0]) * e[0] + (p[1] - a[1]) * e[1]) / (e[0] * e[0] + e[1] * e[1]).max(1e-18))
+                .clamp(0.0, 1.0);
             (p[0] - a[0] - t * e[0]).hypot(p[1] - a[1] - t * e[1])
         })
         .fold(f64::INFINITY, f64::min)
@@ -79,7 +83,7 @@ pub fn check(
     let f = &settings.fall;
     let [cx, cy] = gait.com;
     let near = gait.feet.iter().map(|p| (cx[0] - p.x).hypot(cy[0] - p.y)).fold(f64::INFINITY, f64::min);
-    if !(near <= f.com_bound) {
+    if near.is_nan() || near > f.com_bound {
         return Some(FallReason::ComOutOfBounds { distance: near });
     }
     // In single support only: during a step's first sample (double support) the CoP may be
@@ -92,6 +96,15 @@ pub fn check(
     let support: Pose2 = gait.support_pose();
     let xi = support.to_local([cx[0] + cx[1] / omega, cy[0] + cy[1] / omega]);
     let (hx, hy) = (settings.support_polygon.half_length, settings.support_polygon.half_width);
+    // After touchdown both feet are down: the CoP may be anywhere between the support box and the
+    // new foot, which lands anywhere in the reachable polygon.
+    let mut corners = [[0.0; 2]; 4 + MAX_EDGES];
+    for (k, c) in [[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]].into_iter().enumerate() {
+        corners[k] = c;
+    }
+    let nr = reach.vertices().len();
+    corners[4..4 + nr].copy_from_slice(reach.vertices());
+    let Some(landing) = ConvexPolygon::hull_of(&corners[..4 + nr]) else { return None };
     let r = reach.vertices().iter().map(|v| v[0].hypot(v[1])).fold(0.0, f64::max);
     let shrink = (-omega * shortest_step).exp();
     let d_inf = hx.hypot(hy) + r * shrink / (1.0 - shrink);
@@ -99,7 +112,7 @@ pub fn check(
         .map(|t1| {
             let grow = (omega * t1).exp();
             let centre = [grow * xi[0], grow * xi[1]];
-            distance_to(reach, centre) - (grow - 1.0) * hx.hypot(hy) - d_inf
+            distance_to(&landing, centre) - (grow - 1.0) * hx.hypot(hy) - d_inf
         })
         .fold(f64::INFINITY, f64::min);
     (gap > 0.0).then_some(FallReason::NotCapturable { gap })

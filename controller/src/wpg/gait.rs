@@ -96,6 +96,9 @@ pub struct GaitState {
     /// Samples of the current step, double support included (nominal `timing.samples_per_step`;
     /// step timing adaptation moves it with `remaining`).
     pub step_samples: usize,
+    /// Samples of the next step (previewed step 0 once it has landed), nominal unless step
+    /// timing adaptation shortened it.
+    pub next_step_samples: usize,
     /// Support at the current instant (the start of period 0 of the preview).
     pub start: Support,
     pub support: Side,
@@ -112,13 +115,15 @@ pub struct GaitState {
 impl GaitState {
     /// At rest on both feet with the right foot as the nominal support.
     pub fn standing(initial: &InitialState, timing: &TimingSettings) -> Self {
-        let com = initial.com.unwrap_or([(initial.left.x + initial.right.x) / 2.0, (initial.left.y + initial.right.y) / 2.0]);
+        let com =
+            initial.com.unwrap_or([(initial.left.x + initial.right.x) / 2.0, (initial.left.y + initial.right.y) / 2.0]);
         Self {
             t: 0.0,
             mode: Mode::Standing,
             double_support: timing.horizon,
             remaining: timing.samples_per_step,
             step_samples: timing.samples_per_step,
+            next_step_samples: timing.samples_per_step,
             start: Support::Double,
             support: Side::Right,
             feet: [initial.left, initial.right],
@@ -173,6 +178,7 @@ impl GaitState {
             previewed_steps,
             double_support: self.double_support.min(timing.horizon),
             remaining: self.remaining,
+            first_step: self.next_step_samples,
             start: self.start,
         }
     }
@@ -184,6 +190,7 @@ impl GaitState {
         self.double_support = timing.start_double_support_samples;
         self.remaining = timing.samples_per_step;
         self.step_samples = timing.samples_per_step;
+        self.next_step_samples = timing.samples_per_step;
         self.start = Support::Double;
         self.steps_since_stop_request = 0;
     }
@@ -219,8 +226,9 @@ impl GaitState {
         let from = self.support_pose();
         self.feet[side_index(side)] = pose;
         self.support = side;
-        self.remaining = timing.samples_per_step;
-        self.step_samples = timing.samples_per_step;
+        self.remaining = self.next_step_samples;
+        self.step_samples = self.next_step_samples;
+        self.next_step_samples = timing.samples_per_step;
         self.start = Support::Previous;
         LandedStep { t: self.t, side, pose, from }
     }

@@ -22,17 +22,19 @@ pub use output::{OutputSample, SupportLabel};
 pub use report::{Counters, FallbackReason, IterationReport};
 
 use crate::geometry::{mean_angle, Pose2, Side};
-use swing::landing_interval;
 use crate::input::{check_command, check_obstacles};
 use crate::nmpc::lipm::AxisState;
 use crate::nmpc::recovery::{MARGIN_PENALTY, SOFT_PENALTY};
 use crate::nmpc::{Formulation, IterationData, Layout, Recovery};
 use crate::obstacles::Obstacle;
-use crate::qp::{active_set::ActiveSetSolver, ClarabelSolver, ClarabelSparseSolver, QpProblem, QpSolution, QpSolver, QpStatus};
-use crate::settings::{Backend, ConfigError, WpgSettings};
+use crate::qp::{
+    active_set::ActiveSetSolver, ClarabelSolver, ClarabelSparseSolver, QpProblem, QpSolution, QpSolver, QpStatus,
+};
+use crate::settings::{Backend, ConfigError, StepTimingSettings, TimingSettings, WpgSettings};
 use gait::side_index;
 use nalgebra::DVector;
 use std::time::Instant;
+use swing::landing_interval;
 use velocity_bias::VelocityBias;
 
 /// Recovered after this many consecutive successful solves in safe mode.
@@ -85,7 +87,11 @@ impl Wpg {
         settings.validate()?;
         let backend = settings.solver.backend;
         let sparse = |s: &WpgSettings| -> Box<dyn QpSolver> {
-            Box::new(ClarabelSparseSolver::new(s.timing.horizon, s.timing.sample_period, [0, s.timing.horizon + s.timing.previewed_steps()]))
+            Box::new(ClarabelSparseSolver::new(
+                s.timing.horizon,
+                s.timing.sample_period,
+                [0, s.timing.horizon + s.timing.previewed_steps()],
+            ))
         };
         let (primary, secondary): (Box<dyn QpSolver>, Option<Box<dyn QpSolver>>) = match backend {
             Backend::Clarabel => (Box::new(ClarabelSolver::new()), None),
@@ -104,7 +110,11 @@ impl Wpg {
     }
 
     /// A controller whose every QP (primary and recovery) is solved by `solver` (no secondary).
-    pub fn with_solver(settings: WpgSettings, initial: InitialState, solver: impl Fn() -> Box<dyn QpSolver>) -> Result<Self, ConfigError> {
+    pub fn with_solver(
+        settings: WpgSettings,
+        initial: InitialState,
+        solver: impl Fn() -> Box<dyn QpSolver>,
+    ) -> Result<Self, ConfigError> {
         Self::build(settings, initial, [solver(), solver(), solver()], None)
     }
 
@@ -252,8 +262,9 @@ impl Wpg {
         let walking = matches!(self.gait.mode, Mode::Walking | Mode::Starting);
         let first = self.gait.double_support + self.gait.remaining;
         // A step that lands past the preview is only the shift's guess: the QP has not placed it.
-        (0..self.layout.nf).filter(move |&j| walking && first + j * sps + 1 < n).map(move |j| {
-            let land = (first + j * sps) as f64 * period;
+        let at = move |j: usize| first + if j == 0 { 0 } else { self.gait.next_step_samples + (j - 1) * sps };
+        (0..self.layout.nf).filter(move |&j| walking && at(j) + 1 < n).map(move |j| {
+            let land = at(j) as f64 * period;
             (self.gait.step_side(j), self.layout.step(&self.u0, j), self.gait.t + land)
         })
     }
@@ -294,7 +305,8 @@ impl Wpg {
                 // At rest, swing first the foot on the side of the motion; still moving (a restart
                 // while stopping), support on the foot nearer the capture point, where the CoM goes.
                 let [_, vy, wz] = self.command;
-                let mut first_swing = if vy > 1e-9 || (vy.abs() <= 1e-9 && wz > 1e-9) { Side::Left } else { Side::Right };
+                let mut first_swing =
+                    if vy > 1e-9 || (vy.abs() <= 1e-9 && wz > 1e-9) { Side::Left } else { Side::Right };
                 let w_inv = self.formulation.problem().preview.h_over_g.sqrt();
                 let [cx, cy] = g.com;
                 let (xi_x, xi_y) = (cx[0] + w_inv * cx[1], cy[0] + w_inv * cy[1]);
@@ -323,7 +335,13 @@ impl Wpg {
     fn update_velocity_bias(&mut self) {
         let s = &self.formulation.problem().settings;
         let active = self.gait.mode == Mode::Walking && !self.safe_mode && self.consecutive_failures == 0;
-        self.velocity_bias.update(self.command, s.gains.velocity_integral, s.timing.sample_period, &self.com_history, active);
+        self.velocity_bias.update(
+            self.command,
+            s.gains.velocity_integral,
+            s.timing.sample_period,
+            &self.com_history,
+            active,
+        );
     }
 
     /// Refreshes the iteration data from the gait state, the command and the obstacles.
@@ -409,7 +427,11 @@ impl Wpg {
             }
         }
         self.u.copy_from(&self.u0);
-        let reason = if status == QpStatus::Solved { FallbackReason::NonFiniteSolution } else { FallbackReason::QpFailed(status) };
+        let reason = if status == QpStatus::Solved {
+            FallbackReason::NonFiniteSolution
+        } else {
+            FallbackReason::QpFailed(status)
+        };
         (status, backend, Some(reason))
     }
 
@@ -489,52 +511,90 @@ impl Wpg {
         self.obstacles.iter().all(|o| (f.x - o.x).hypot(f.y - o.y) > o.radius + keep_out)
     }
 
-    /// The current step's duration as a decision (`docs/formulation.md`, "Step timing"): the QP
-    /// of every allowed touchdown (up to `step_timing.max_advance` samples earlier, nominal, one
-    /// later, within the step duration bounds) is solved from the same guess, and the one with
-    /// the lowest cost plus `deviation_weight` times the squared change of the step's duration
-    /// wins; one that solves wins over one that does not. The winner is then solved again as
-    /// the iteration's QP (with the recovery if need be).
+    /// The step timing as a decision (`docs/formulation.md`, "Step timing"): first the current
+    /// step's touchdown (up to `step_timing.max_advance` samples earlier, as planned, one later),
+    /// then, for the best of those, the next step's duration (as planned, nominal, the shortest,
+    /// half-way), all within the step duration bounds. Each candidate's QP is solved from the same
+    /// guess; the lowest cost plus `deviation_weight` times the squared changes of the two
+    /// durations wins, and one that solves wins over one that does not. The winner is then solved
+    /// again as the iteration's QP (with the recovery if need be).
     fn choose_step_timing(&mut self) {
         let (st, tm) = {
             let s = &self.formulation.problem().settings;
             (s.step_timing.clone(), s.timing.clone())
         };
-        let (remaining, steps) = (self.gait.remaining, self.gait.step_samples);
+        let (remaining, steps, next) = (self.gait.remaining, self.gait.step_samples, self.gait.next_step_samples);
         self.u0_saved.copy_from(&self.u0);
-        let mut best: Option<(i64, f64)> = None;
-        for d in -(st.max_advance as i64)..=1 {
-            let (r, total) = (remaining as i64 + d, steps as i64 + d);
-            if r < 1 || total < st.min_step_samples as i64 || total > st.max_step_samples as i64 {
-                continue;
+        let mut best: Option<(i64, usize, f64)> = None;
+        // If no touchdown works with the next step as planned, try them with the shortest one.
+        for n in [next, st.min_step_samples] {
+            for d in -(st.max_advance as i64)..=1 {
+                if let Some(cost) = self.timing_candidate(&st, &tm, remaining as i64 + d, steps as i64 + d, n) {
+                    if best.is_none_or(|(_, _, c)| cost < c) {
+                        best = Some((d, n, cost));
+                    }
+                }
             }
-            self.gait.remaining = r as usize;
-            self.gait.step_samples = total as usize;
-            self.u0.copy_from(&self.u0_saved);
-            self.prepare();
-            self.formulation.build_qp(&self.data, &self.u0, &mut self.qp);
-            if !self.bound_landing() {
-                continue;
-            }
-            let status = self.timing_solver.solve(&self.qp, &mut self.solution);
-            if status != QpStatus::Solved || !self.solution.x.iter().all(|v| v.is_finite()) {
-                continue;
-            }
-            self.u_trial.copy_from(&self.u0);
-            self.u_trial += &self.solution.x;
-            let change = (total - tm.samples_per_step as i64) as f64 * tm.sample_period;
-            let cost = self.formulation.cost_value(&self.data, &self.u_trial) + st.deviation_weight * change * change;
-            if best.is_none_or(|(_, c)| cost < c) {
-                best = Some((d, cost));
+            if best.is_some() || n == st.min_step_samples {
+                break;
             }
         }
-        let d = best.map_or(0, |(d, _)| d);
+        if let Some((d, chosen, _)) = best {
+            let half = (st.min_step_samples + tm.samples_per_step) / 2;
+            for n in [next, tm.samples_per_step, st.min_step_samples, half] {
+                if n == chosen {
+                    continue;
+                }
+                if let Some(cost) = self.timing_candidate(&st, &tm, remaining as i64 + d, steps as i64 + d, n) {
+                    if best.is_none_or(|(_, _, c)| cost < c) {
+                        best = Some((d, n, cost));
+                    }
+                }
+            }
+        }
+        let (d, n) = best.map_or((0, next), |(d, n, _)| (d, n));
         self.gait.remaining = (remaining as i64 + d) as usize;
         self.gait.step_samples = (steps as i64 + d) as usize;
+        self.gait.next_step_samples = n;
         self.u0.copy_from(&self.u0_saved);
-        if d != 0 {
+        if d != 0 || n != next {
             self.counters.timing_changes += 1;
         }
+    }
+
+    /// The cost of one timing candidate (touchdown in `r` samples, the current step `total`
+    /// samples long, the next `next`), or `None` if it is out of bounds or its QP does not solve.
+    fn timing_candidate(
+        &mut self,
+        st: &StepTimingSettings,
+        tm: &TimingSettings,
+        r: i64,
+        total: i64,
+        next: usize,
+    ) -> Option<f64> {
+        let (lo, hi) = (st.min_step_samples as i64, st.max_step_samples as i64);
+        if r < 1 || total < lo || total > hi {
+            return None;
+        }
+        self.gait.remaining = r as usize;
+        self.gait.step_samples = total as usize;
+        self.gait.next_step_samples = next;
+        self.u0.copy_from(&self.u0_saved);
+        self.prepare();
+        self.formulation.build_qp(&self.data, &self.u0, &mut self.qp);
+        if !self.bound_landing() {
+            return None;
+        }
+        let status = self.timing_solver.solve(&self.qp, &mut self.solution);
+        if status != QpStatus::Solved || !self.solution.x.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        self.u_trial.copy_from(&self.u0);
+        self.u_trial += &self.solution.x;
+        let nominal = tm.samples_per_step as i64;
+        let change = |k: i64| (k - nominal) as f64 * tm.sample_period;
+        let deviation = change(total).powi(2) + change(next as i64).powi(2);
+        Some(self.formulation.cost_value(&self.data, &self.u_trial) + st.deviation_weight * deviation)
     }
 
     /// Late landing adjustment: while the swing foot can still be redirected (step 0 not pinned),
@@ -652,7 +712,8 @@ impl Wpg {
             self.gait.steps_since_stop_request += 1;
             let (from, d) = (landed.from, self.settings().robot.feet_distance);
             let rel = from.to_local([pose.x, pose.y]);
-            let side_by_side = rel[0].abs() < 0.06 && (rel[1].abs() - d).abs() < 0.05 && (pose.yaw - from.yaw).abs() < 0.05;
+            let side_by_side =
+                rel[0].abs() < 0.06 && (rel[1].abs() - d).abs() < 0.05 && (pose.yaw - from.yaw).abs() < 0.05;
             // Slow on average over the velocity window (the sway at touchdown is not motion).
             let (first, last) = (self.com_history[1], self.com_history[h - 1]);
             let window = (h - 1) as f64 * timing.sample_period;
@@ -686,7 +747,11 @@ impl Wpg {
                 let p = l.step(&self.u, j + 1);
                 l.set_step(&mut self.u0, j, p);
             }
-            let (a, b) = if nf >= 2 { (l.step(&self.u, nf - 2), l.step(&self.u, nf - 1)) } else { (self.gait.other_pose(), l.step(&self.u, 0)) };
+            let (a, b) = if nf >= 2 {
+                (l.step(&self.u, nf - 2), l.step(&self.u, nf - 1))
+            } else {
+                (self.gait.other_pose(), l.step(&self.u, 0))
+            };
             let rel = b.to_local([a.x, a.y]);
             let c = b.to_world([-rel[0], rel[1]]);
             l.set_step(&mut self.u0, nf - 1, Pose2::new(c[0], c[1], 2.0 * b.yaw - a.yaw));

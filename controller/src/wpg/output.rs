@@ -45,7 +45,14 @@ pub struct OutputSample {
 
 impl OutputSample {
     pub fn is_finite(&self) -> bool {
-        self.com.iter().chain(&self.com_vel).chain(&self.com_acc).chain(&self.cop).chain(&self.left).chain(&self.right).all(|v| v.is_finite())
+        self.com
+            .iter()
+            .chain(&self.com_vel)
+            .chain(&self.com_acc)
+            .chain(&self.cop)
+            .chain(&self.left)
+            .chain(&self.right)
+            .all(|v| v.is_finite())
     }
 }
 

@@ -41,7 +41,14 @@ impl Quintic {
 /// instants): an interval, or `None` when even the current motion breaks the limits. The
 /// trajectory is linear in `p1`, `x(t) = x_0(t) + (p1 - p0) x_1(t)`, so each instant bounds `p1`
 /// by a half-line or an interval.
-pub fn landing_interval(p0: f64, v0: f64, a0: f64, duration: f64, max_speed: f64, max_acceleration: f64) -> Option<(f64, f64)> {
+pub fn landing_interval(
+    p0: f64,
+    v0: f64,
+    a0: f64,
+    duration: f64,
+    max_speed: f64,
+    max_acceleration: f64,
+) -> Option<(f64, f64)> {
     let free = Quintic::new(p0, v0, a0, p0, duration);
     let unit = Quintic::new(0.0, 0.0, 0.0, 1.0, duration);
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
@@ -87,7 +94,9 @@ mod tests {
     /// Peak speed and acceleration of the quintic to `p1`, on a fine grid.
     fn peaks(p0: f64, v0: f64, a0: f64, p1: f64, d: f64) -> (f64, f64) {
         let q = Quintic::new(p0, v0, a0, p1, d);
-        (0..=1000).map(|k| q.eval(d * k as f64 / 1000.0)).fold((0.0, 0.0), |(v, a), s| (v.max(s[1].abs()), a.max(s[2].abs())))
+        (0..=1000)
+            .map(|k| q.eval(d * k as f64 / 1000.0))
+            .fold((0.0, 0.0), |(v, a), s| (v.max(s[1].abs()), a.max(s[2].abs())))
     }
 
     #[test]

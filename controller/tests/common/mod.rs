@@ -12,8 +12,8 @@ pub use rng::Rng;
 use footfall::experiments::{run, RunRecord, Scenario};
 use footfall::settings::WpgSettings;
 use footfall::wpg::{OutputSample, SupportLabel};
-use std::path::PathBuf;
 use std::collections::HashMap;
+use std::path::PathBuf;
 use std::sync::{Mutex, OnceLock};
 
 pub fn repo() -> PathBuf {
@@ -45,7 +45,12 @@ pub fn scenario_names() -> Vec<String> {
 /// The run of a shipped scenario with the shipped settings, computed once per test binary.
 pub fn shipped_run(name: &str) -> &'static RunRecord {
     static RUNS: OnceLock<Mutex<HashMap<String, &'static OnceLock<RunRecord>>>> = OnceLock::new();
-    let cell: &'static OnceLock<RunRecord> = RUNS.get_or_init(Default::default).lock().unwrap().entry(name.to_string()).or_insert_with(|| Box::leak(Box::new(OnceLock::new())));
+    let cell: &'static OnceLock<RunRecord> = RUNS
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap()
+        .entry(name.to_string())
+        .or_insert_with(|| Box::leak(Box::new(OnceLock::new())));
     cell.get_or_init(|| run(&settings(), &scenario(name), |_, _| {}).unwrap())
 }
 
@@ -103,7 +108,11 @@ pub fn cop_violation(s: &WpgSettings, o: &OutputSample) -> f64 {
             outside_box(s, &o.right, o.cop)
         }
         SupportLabel::Double => {
-            assert!(o.left[2].abs() < 1e-12 && o.right[2].abs() < 1e-12, "a foot in the air in double support at t = {}", o.t);
+            assert!(
+                o.left[2].abs() < 1e-12 && o.right[2].abs() < 1e-12,
+                "a foot in the air in double support at t = {}",
+                o.t
+            );
             let mut pts = box_corners(s, o.left[0], o.left[1], o.left[3]).to_vec();
             pts.extend(box_corners(s, o.right[0], o.right[1], o.right[3]));
             outside_hull(&pts, o.cop)
@@ -138,7 +147,12 @@ pub struct Achieved {
 }
 
 /// CoM, feet and waist errors of `q` against `target`, by forward kinematics.
-pub fn achieved(model: &footfall::multibody::Model, legs: &footfall::multibody::LegConfig, target: &footfall::multibody::IkTarget, q: &nalgebra::DVector<f64>) -> Achieved {
+pub fn achieved(
+    model: &footfall::multibody::Model,
+    legs: &footfall::multibody::LegConfig,
+    target: &footfall::multibody::IkTarget,
+    q: &nalgebra::DVector<f64>,
+) -> Achieved {
     let mut d = footfall::multibody::kinematics::Data::new(model);
     footfall::multibody::kinematics::forward_kinematics(model, &mut d, q);
     let c = footfall::multibody::kinematics::center_of_mass(model, &mut d);
@@ -146,12 +160,17 @@ pub fn achieved(model: &footfall::multibody::Model, legs: &footfall::multibody::
         com: (c - nalgebra::Vector3::from(target.com)).amax(),
         feet_pos: 0.0,
         feet_rot: 0.0,
-        waist: footfall::multibody::spatial::log3(&(footfall::multibody::spatial::rot_z(target.waist_yaw) * d.world_m_body[0].r.transpose())).amax(),
+        waist: footfall::multibody::spatial::log3(
+            &(footfall::multibody::spatial::rot_z(target.waist_yaw) * d.world_m_body[0].r.transpose()),
+        )
+        .amax(),
     };
     for (name, f) in [(&legs.left_foot, target.left_foot), (&legs.right_foot, target.right_foot)] {
         let x = footfall::multibody::kinematics::frame_placement(model, &d, model.frame_index(name).unwrap());
         a.feet_pos = a.feet_pos.max((x.p - nalgebra::Vector3::new(f[0], f[1], f[2])).amax());
-        a.feet_rot = a.feet_rot.max(footfall::multibody::spatial::log3(&(footfall::multibody::spatial::rot_z(f[3]) * x.r.transpose())).amax());
+        a.feet_rot = a.feet_rot.max(
+            footfall::multibody::spatial::log3(&(footfall::multibody::spatial::rot_z(f[3]) * x.r.transpose())).amax(),
+        );
     }
     a
 }
@@ -200,7 +219,10 @@ pub fn talos_half_sitting(model: &footfall::multibody::Model) -> nalgebra::DVect
 
 /// Talos standing in half-sitting with the left sole exactly on z = 0: the configuration, the
 /// CoM height above the sole and the distance between the feet (left minus right, along y).
-pub fn talos_standing(model: &footfall::multibody::Model, legs: &footfall::multibody::LegConfig) -> (nalgebra::DVector<f64>, f64, f64) {
+pub fn talos_standing(
+    model: &footfall::multibody::Model,
+    legs: &footfall::multibody::LegConfig,
+) -> (nalgebra::DVector<f64>, f64, f64) {
     use footfall::multibody::kinematics::{center_of_mass, forward_kinematics, frame_placement, Data};
     let mut q = talos_half_sitting(model);
     let mut d = Data::new(model);

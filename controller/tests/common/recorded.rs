@@ -1,8 +1,8 @@
 //! QPs the shipped scenarios produce, recorded during simulation, and random perturbations of them.
 
 use super::{scenario, scenario_names, settings, Rng};
-use footfall::qp::QpProblem;
 use footfall::experiments::run;
+use footfall::qp::QpProblem;
 
 /// Every primary QP of every shipped scenario, in order.
 pub fn recorded_qps() -> Vec<QpProblem> {

@@ -9,8 +9,8 @@
 
 use super::rows::{jerk_columns, step_columns, ConstraintRows};
 use crate::geometry::{rotate_to_local_derivative, rotate_to_world, ConvexPolygon};
-use crate::nmpc::problem::{IterationData, Problem};
 use crate::nmpc::layout::TRANSFER_EDGES;
+use crate::nmpc::problem::{IterationData, Problem};
 use crate::nmpc::schedule::Support;
 use nalgebra::{DMatrix, DVector};
 

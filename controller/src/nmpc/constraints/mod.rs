@@ -11,9 +11,9 @@
 //! jerk and step columns.
 
 pub mod cop;
-pub mod rows;
 pub mod obstacle;
 pub mod reach;
+pub mod rows;
 pub mod terminal;
 pub mod yaw;
 
@@ -23,7 +23,13 @@ use crate::nmpc::problem::{IterationData, Problem};
 use nalgebra::{DMatrix, DVector};
 
 /// Every row's value and bounds at `u`, and (if asked) `J(u)`.
-pub fn evaluate(c: &mut ConstraintRows, pb: &Problem, data: &IterationData, u: &DVector<f64>, mut jac: Option<&mut DMatrix<f64>>) {
+pub fn evaluate(
+    c: &mut ConstraintRows,
+    pb: &Problem,
+    data: &IterationData,
+    u: &DVector<f64>,
+    mut jac: Option<&mut DMatrix<f64>>,
+) {
     if let Some(j) = jac.as_deref_mut() {
         j.fill(0.0);
     }
@@ -34,5 +40,5 @@ pub fn evaluate(c: &mut ConstraintRows, pb: &Problem, data: &IterationData, u: &
         reach::rows(c, pb, data, u, j, jac.as_deref_mut());
         yaw::row(c, pb, data, u, j, jac.as_deref_mut());
     }
-    obstacle::rows(c, pb, data, u, jac.as_deref_mut());
+    obstacle::rows(c, pb, data, u, jac);
 }

@@ -8,7 +8,13 @@ use super::rows::{step_columns, ConstraintRows};
 use crate::nmpc::problem::{IterationData, Problem};
 use nalgebra::{DMatrix, DVector};
 
-pub fn rows(c: &mut ConstraintRows, pb: &Problem, data: &IterationData, u: &DVector<f64>, mut jac: Option<&mut DMatrix<f64>>) {
+pub fn rows(
+    c: &mut ConstraintRows,
+    pb: &Problem,
+    data: &IterationData,
+    u: &DVector<f64>,
+    mut jac: Option<&mut DMatrix<f64>>,
+) {
     let (l, rows) = (pb.layout, pb.rows);
     let margin = pb.settings.obstacles.security_margin;
     for k in 0..pb.settings.obstacles.max_obstacles {

@@ -8,7 +8,14 @@ use crate::geometry::{rotate_to_local_derivative, rotate_to_world};
 use crate::nmpc::problem::{IterationData, Problem};
 use nalgebra::{DMatrix, DVector};
 
-pub fn rows(c: &mut ConstraintRows, pb: &Problem, data: &IterationData, u: &DVector<f64>, j: usize, mut jac: Option<&mut DMatrix<f64>>) {
+pub fn rows(
+    c: &mut ConstraintRows,
+    pb: &Problem,
+    data: &IterationData,
+    u: &DVector<f64>,
+    j: usize,
+    mut jac: Option<&mut DMatrix<f64>>,
+) {
     let (l, rows) = (pb.layout, pb.rows);
     let active = !data.schedule.all_double();
     let prev = if j == 0 { data.support } else { l.step(u, j - 1) };

@@ -19,7 +19,9 @@ impl ConstraintRows {
 
     /// Largest violation over the rows last evaluated (0 when feasible).
     pub fn max_violation(&self) -> f64 {
-        (0..self.values.len()).map(|r| (self.lower[r] - self.values[r]).max(self.values[r] - self.upper[r])).fold(0.0, f64::max)
+        (0..self.values.len())
+            .map(|r| (self.lower[r] - self.values[r]).max(self.values[r] - self.upper[r]))
+            .fold(0.0, f64::max)
     }
 
     /// An unused row: no bound.

@@ -6,8 +6,8 @@
 
 use super::rows::{jerk_columns, step_columns, ConstraintRows};
 use crate::geometry::{rotate_to_local_derivative, rotate_to_world, ConvexPolygon, Pose2};
-use crate::nmpc::problem::{IterationData, Problem};
 use crate::nmpc::layout::TERMINAL_EDGES;
+use crate::nmpc::problem::{IterationData, Problem};
 use crate::nmpc::schedule::Support;
 use crate::settings::TerminalCapture;
 use nalgebra::{DMatrix, DVector};

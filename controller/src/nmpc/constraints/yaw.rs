@@ -5,7 +5,14 @@ use super::rows::ConstraintRows;
 use crate::nmpc::problem::{IterationData, Problem};
 use nalgebra::{DMatrix, DVector};
 
-pub fn row(c: &mut ConstraintRows, pb: &Problem, data: &IterationData, u: &DVector<f64>, j: usize, jac: Option<&mut DMatrix<f64>>) {
+pub fn row(
+    c: &mut ConstraintRows,
+    pb: &Problem,
+    data: &IterationData,
+    u: &DVector<f64>,
+    j: usize,
+    jac: Option<&mut DMatrix<f64>>,
+) {
     let l = pb.layout;
     let active = !data.schedule.all_double();
     let prev = if j == 0 { data.support } else { l.step(u, j - 1) };
