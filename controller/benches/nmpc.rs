@@ -1,5 +1,6 @@
 //! One NMPC iteration (linearise, assemble, solve, update, 5 ms output) at the states of
-//! experiments A and B, for each QP backend in the same run.
+//! experiments A and B and of a forward walk pushed every 1.3 s, for each QP backend, and for the
+//! default active set with the paper's fixed step timing as the baseline, in the same run.
 //!
 //! `cargo bench -p controller --bench nmpc`. Criterion gives the median of batch means; the
 //! per-iteration median and p99 over whole runs are printed too, and the size of the problem each
@@ -38,17 +39,23 @@ impl Walker {
         w
     }
 
-    /// One NMPC iteration; returns its duration in microseconds.
+    /// One NMPC iteration (with the scenario's pushes); returns its duration in microseconds.
     fn step(&mut self) -> f64 {
         let period = self.settings.timing.sample_period;
         if self.k as f64 * period >= self.scenario.duration {
             self.wpg = Self::fresh(&self.settings, &self.scenario);
             self.k = 0;
         }
-        let _ = self.wpg.set_command(self.scenario.command_at(self.k as f64 * period));
+        let t0 = self.k as f64 * period;
+        let _ = self.wpg.set_command(self.scenario.command_at(t0));
+        let sub = self.settings.timing.substeps();
+        let mut forces = [[0.0; 2]; 64];
+        for (s, f) in forces.iter_mut().enumerate().take(sub) {
+            *f = self.scenario.force_at(t0 + (s + 1) as f64 * period / sub as f64);
+        }
         self.k += 1;
         let t = Instant::now();
-        std::hint::black_box(self.wpg.step(&[]));
+        std::hint::black_box(self.wpg.step(&forces[..sub]));
         t.elapsed().as_secs_f64() * 1e6
     }
 }
@@ -76,8 +83,17 @@ fn print_sizes(settings: &WpgSettings, sc: &Scenario, f: &footfall::nmpc::Proble
 
 fn bench(c: &mut Criterion) {
     let base = WpgSettings::from_toml_str(&load("config/hrp2.toml")).unwrap();
-    let scenarios = ["experiment_a", "experiment_b"]
-        .map(|n| Scenario::from_toml_str(&load(&format!("config/scenarios/{n}.toml"))).unwrap());
+    let mut pushed =
+        String::from("name = \"forward_pushed\"\nduration = 16.0\n[[command]]\nt = 0.0\nvelocity = [0.2, 0.0, 0.0]\n");
+    for k in 0..9 {
+        let f = [[50.0, 0.0], [0.0, 30.0], [-80.0, 0.0], [0.0, -30.0]][k % 4];
+        pushed += &format!("[[push]]\nt = {}\nduration = 0.1\nforce = {f:?}\n", 3.0 + 1.3 * k as f64);
+    }
+    let scenarios = [
+        Scenario::from_toml_str(&load("config/scenarios/experiment_a.toml")).unwrap(),
+        Scenario::from_toml_str(&load("config/scenarios/experiment_b.toml")).unwrap(),
+        Scenario::from_toml_str(&pushed).unwrap(),
+    ];
     let f = footfall::nmpc::Problem::new(&base);
     println!(
         "QP: {} variables, {} rows (condensed: jerks, step positions and yaws)",
@@ -85,26 +101,47 @@ fn bench(c: &mut Criterion) {
         f.rows.total
     );
     print_sizes(&base, &scenarios[0], &f);
-    for backend in [Backend::ActiveSet, Backend::Clarabel, Backend::ClarabelSparse] {
+    let variants = [
+        (Backend::ActiveSet, false),
+        (Backend::ActiveSet, true),
+        (Backend::Clarabel, true),
+        (Backend::ClarabelSparse, true),
+    ];
+    for (backend, adapt) in variants {
         let mut settings = base.clone();
         settings.solver.backend = backend;
-        let name = format!("{backend:?}").to_lowercase();
+        settings.step_timing.adapt = adapt;
+        let suffix = if adapt { "" } else { "_fixed_timing" };
+        let name = format!("{backend:?}{suffix}").to_lowercase();
         // Per-iteration figures over whole runs of both experiments.
         let mut times = Vec::new();
+        let mut per_scenario = Vec::new();
         for sc in &scenarios {
             let mut w = Walker::new(&settings, sc);
             let n = (sc.duration / settings.timing.sample_period) as usize;
+            let mut per = Vec::new();
             for _ in 0..n * if backend == Backend::ActiveSet { 5 } else { 1 } {
-                times.push(w.step());
+                per.push(w.step());
             }
+            times.extend_from_slice(&per);
+            per_scenario.push(per);
         }
         println!(
-            "nmpc_iteration/{name}: {} iterations over experiments A and B: median {:.1} us, p99 {:.1} us, max {:.1} us",
+            "nmpc_iteration/{name}: {} iterations over experiments A, B and the pushed walk: median {:.1} us, p99 {:.1} us, max {:.1} us",
             times.len(),
             percentile(&times, 0.5),
             percentile(&times, 0.99),
             times.iter().copied().fold(0.0, f64::max)
         );
+        for (sc, per) in scenarios.iter().zip(per_scenario.iter()) {
+            println!(
+                "  {}: median {:.1} us, p99 {:.1} us, max {:.1} us",
+                sc.name,
+                percentile(per, 0.5),
+                percentile(per, 0.99),
+                per.iter().copied().fold(0.0, f64::max)
+            );
+        }
         let mut group = c.benchmark_group(format!("nmpc_iteration/{name}"));
         if backend != Backend::ActiveSet {
             group.sample_size(10);

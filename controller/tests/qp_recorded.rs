@@ -96,19 +96,7 @@ fn whole_runs_match_between_backends() {
         let wpg = Wpg::with_solver(s.clone(), init, || Box::new(ClarabelSolver::with_tolerance(1e-11))).unwrap();
         let clarabel = run_with(wpg, &sc, |_, _| {}).unwrap();
         assert!(clarabel.iterations.iter().all(|i| i.report.backend == "clarabel"));
-        let mut worst: f64 = 0.0;
-        for (a, b) in active.samples.iter().zip(&clarabel.samples) {
-            for (x, y) in a
-                .com
-                .iter()
-                .chain(&a.cop)
-                .chain(&a.left)
-                .chain(&a.right)
-                .zip(b.com.iter().chain(&b.cop).chain(&b.left).chain(&b.right))
-            {
-                worst = worst.max((x - y).abs());
-            }
-        }
+        let worst = largest_difference(active, &clarabel);
         println!("{name}: largest difference between the active-set and Clarabel runs {worst:.2e} m");
         assert!(worst < 1e-6, "{name}: runs differ by {worst:.2e} m");
     }

@@ -120,19 +120,7 @@ fn experiments_walk_the_same_with_the_sparse_form() {
         let sparse = run_with(wpg, &sc, |_, _| {}).unwrap();
         assert!(sparse.iterations.iter().all(|i| i.report.backend == "clarabel_sparse"));
         let active = shipped_run(name);
-        let mut worst: f64 = 0.0;
-        for (a, b) in active.samples.iter().zip(&sparse.samples) {
-            for (x, y) in a
-                .com
-                .iter()
-                .chain(&a.cop)
-                .chain(&a.left)
-                .chain(&a.right)
-                .zip(b.com.iter().chain(&b.cop).chain(&b.left).chain(&b.right))
-            {
-                worst = worst.max((x - y).abs());
-            }
-        }
+        let worst = largest_difference(active, &sparse);
         println!("{name}: largest difference between the active-set and sparse Clarabel runs {worst:.2e} m");
         assert_eq!(active.samples.len(), sparse.samples.len());
         assert!(worst < 1e-6, "{name}: runs differ by {worst:.2e} m");

@@ -13,7 +13,10 @@
 //! that box is farther than `d_inf` from it for every touchdown time still allowed.
 
 use super::gait::{GaitState, Mode};
+use super::report::IterationReport;
+use super::{OutputSample, Wpg};
 use crate::geometry::{ConvexPolygon, Pose2, MAX_EDGES};
+use crate::qp::QpStatus;
 use crate::settings::WpgSettings;
 
 /// Why the walk is lost.
@@ -116,4 +119,53 @@ pub fn check(
         })
         .fold(f64::INFINITY, f64::min);
     (gap > 0.0).then_some(FallReason::NotCapturable { gap })
+}
+
+impl Wpg {
+    /// After a period: the fall test on the new state, over every touchdown time still allowed.
+    pub(super) fn detect_fall(&mut self) {
+        let pb = self.formulation.problem();
+        let (s, tm) = (&pb.settings, &pb.settings.timing);
+        let elapsed = self.gait.step_samples - self.gait.remaining;
+        let st = &s.step_timing;
+        let (earliest, latest, shortest) = if st.adapt {
+            let earliest = st.min_step_samples.saturating_sub(elapsed).max(1).min(self.gait.remaining);
+            (earliest, st.max_step_samples.saturating_sub(elapsed).max(self.gait.remaining), st.min_step_samples)
+        } else {
+            (self.gait.remaining, self.gait.remaining, tm.samples_per_step)
+        };
+        let reach = pb.reach_polygon(self.gait.support);
+        let touchdowns = (earliest..=latest).map(|k| k as f64 * tm.sample_period);
+        if let Some(reason) = check(&self.gait, s, reach, touchdowns, shortest as f64 * tm.sample_period) {
+            self.fall = Some(Fall { t: self.gait.t, reason });
+            self.gait.mode = Mode::Fallen;
+            self.counters.falls += 1;
+        }
+    }
+
+    /// A period once fallen: no planning, the last output sample held (time goes on).
+    pub(super) fn hold(&mut self) -> IterationReport {
+        let tm = self.formulation.problem().settings.timing.clone();
+        let last = self.output.last().copied().unwrap_or_default();
+        let dt = tm.sample_period / self.output.len().max(1) as f64;
+        let t0 = self.gait.t;
+        for (k, o) in self.output.iter_mut().enumerate() {
+            *o = OutputSample { t: t0 + (k + 1) as f64 * dt, ..last };
+        }
+        self.plan_start = self.gait;
+        self.gait.t += tm.sample_period;
+        self.counters.iterations += 1;
+        IterationReport {
+            t: t0,
+            mode: Mode::Fallen,
+            backend: "none",
+            qp_status: QpStatus::Skipped,
+            qp_iterations: 0,
+            solve_us: 0.0,
+            fallback: None,
+            safe_mode: self.safe_mode,
+            remaining: self.gait.remaining,
+            landed: None,
+        }
+    }
 }

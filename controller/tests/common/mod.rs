@@ -54,6 +54,18 @@ pub fn shipped_run(name: &str) -> &'static RunRecord {
     cell.get_or_init(|| run(&settings(), &scenario(name), |_, _| {}).unwrap())
 }
 
+/// Largest difference between two runs' CoM, CoP and feet over their common samples (m).
+pub fn largest_difference(a: &RunRecord, b: &RunRecord) -> f64 {
+    let values = |o: &footfall::wpg::OutputSample| -> Vec<f64> {
+        o.com.iter().chain(&o.cop).chain(&o.left).chain(&o.right).copied().collect()
+    };
+    a.samples
+        .iter()
+        .zip(&b.samples)
+        .flat_map(|(x, y)| values(x).into_iter().zip(values(y)).map(|(p, q)| (p - q).abs()))
+        .fold(0.0, f64::max)
+}
+
 /// World-frame corners of a foot's CoP box.
 pub fn box_corners(s: &WpgSettings, x: f64, y: f64, yaw: f64) -> [[f64; 2]; 4] {
     let (hx, hy) = (s.support_polygon.half_length, s.support_polygon.half_width);

@@ -1,0 +1,138 @@
+//! Step timing as a decision and the late landing adjustment (`docs/formulation.md`, "Step
+//! timing"): the candidate timings of an iteration and the bounds on the swing foot's landing.
+
+use super::swing::landing_interval;
+use super::Wpg;
+use crate::qp::QpStatus;
+use crate::settings::{StepTimingSettings, TimingSettings};
+
+impl Wpg {
+    /// No obstacle's keep-out circle within `step_timing.obstacle_clearance` of the support foot.
+    pub(super) fn clear_of_obstacles(&self) -> bool {
+        let s = self.settings();
+        let f = self.gait.support_pose();
+        let keep_out = s.obstacles.security_margin + s.step_timing.obstacle_clearance;
+        self.obstacles.iter().all(|o| (f.x - o.x).hypot(f.y - o.y) > o.radius + keep_out)
+    }
+
+    /// The step timing as a decision (`docs/formulation.md`, "Step timing"): first the current
+    /// step's touchdown (up to `step_timing.max_advance` samples earlier, as planned, one later),
+    /// then, for the best of those, the next step's duration (as planned, nominal, the shortest,
+    /// half-way), all within the step duration bounds. Each candidate's QP is solved from the same
+    /// guess; the lowest cost plus `deviation_weight` times the squared changes of the two
+    /// durations wins, and one that solves wins over one that does not. The winner is then solved
+    /// again as the iteration's QP (with the recovery if need be).
+    pub(super) fn choose_step_timing(&mut self) {
+        let (st, tm) = {
+            let s = &self.formulation.problem().settings;
+            (s.step_timing.clone(), s.timing.clone())
+        };
+        let (remaining, steps, next) = (self.gait.remaining, self.gait.step_samples, self.gait.next_step_samples);
+        self.u0_saved.copy_from(&self.u0);
+        let mut best: Option<(i64, usize, f64)> = None;
+        // If no touchdown works with the next step as planned, try them with the shortest one.
+        for n in [next, st.min_step_samples] {
+            for d in -(st.max_advance as i64)..=1 {
+                if let Some(cost) = self.timing_candidate(&st, &tm, remaining as i64 + d, steps as i64 + d, n) {
+                    if best.is_none_or(|(_, _, c)| cost < c) {
+                        best = Some((d, n, cost));
+                    }
+                }
+            }
+            if best.is_some() || n == st.min_step_samples {
+                break;
+            }
+        }
+        if let Some((d, chosen, _)) = best {
+            let half = (st.min_step_samples + tm.samples_per_step) / 2;
+            for n in [next, tm.samples_per_step, st.min_step_samples, half] {
+                if n == chosen {
+                    continue;
+                }
+                if let Some(cost) = self.timing_candidate(&st, &tm, remaining as i64 + d, steps as i64 + d, n) {
+                    if best.is_none_or(|(_, _, c)| cost < c) {
+                        best = Some((d, n, cost));
+                    }
+                }
+            }
+        }
+        let (d, n) = best.map_or((0, next), |(d, n, _)| (d, n));
+        self.gait.remaining = (remaining as i64 + d) as usize;
+        self.gait.step_samples = (steps as i64 + d) as usize;
+        self.gait.next_step_samples = n;
+        self.u0.copy_from(&self.u0_saved);
+        if d != 0 || n != next {
+            self.counters.timing_changes += 1;
+        }
+    }
+
+    /// The cost of one timing candidate (touchdown in `r` samples, the current step `total`
+    /// samples long, the next `next`), or `None` if it is out of bounds or its QP does not solve.
+    fn timing_candidate(
+        &mut self,
+        st: &StepTimingSettings,
+        tm: &TimingSettings,
+        r: i64,
+        total: i64,
+        next: usize,
+    ) -> Option<f64> {
+        let (lo, hi) = (st.min_step_samples as i64, st.max_step_samples as i64);
+        if r < 1 || total < lo || total > hi {
+            return None;
+        }
+        self.gait.remaining = r as usize;
+        self.gait.step_samples = total as usize;
+        self.gait.next_step_samples = next;
+        self.u0.copy_from(&self.u0_saved);
+        self.prepare();
+        self.formulation.build_qp(&self.data, &self.u0, &mut self.qp);
+        if !self.bound_landing() {
+            return None;
+        }
+        let status = self.timing_solver.solve(&self.qp, &mut self.solution);
+        if status != QpStatus::Solved || !self.solution.x.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        self.u_trial.copy_from(&self.u0);
+        self.u_trial += &self.solution.x;
+        let nominal = tm.samples_per_step as i64;
+        let change = |k: i64| (k - nominal) as f64 * tm.sample_period;
+        let deviation = change(total).powi(2) + change(next as i64).powi(2);
+        Some(self.formulation.cost_value(&self.data, &self.u_trial) + st.deviation_weight * deviation)
+    }
+
+    /// Late landing adjustment: while the swing foot can still be redirected (step 0 not pinned),
+    /// its landing is bounded, per axis, to what a quintic from the foot's current state can reach
+    /// by touchdown within `swing.max_speed` and `swing.max_acceleration`. False when the foot's
+    /// current motion alone breaks them by then (a touchdown too early for it): the landing then
+    /// keeps the previous plan's.
+    pub(super) fn bound_landing(&mut self) -> bool {
+        let s = &self.formulation.problem().settings;
+        let Some(phase) = self.gait.step_time(&s.timing) else { return true };
+        if self.data.pin_first_step {
+            return true;
+        }
+        let ds = s.timing.sample_period;
+        let (start, left) = if phase.elapsed < ds {
+            let f = self.gait.other_pose();
+            ([[f.x, 0.0, 0.0], [f.y, 0.0, 0.0]], phase.duration - ds)
+        } else {
+            ([self.gait.swing[0], self.gait.swing[1]], phase.duration - phase.elapsed)
+        };
+        let l = self.layout;
+        let mut reachable = true;
+        for (axis, k) in [l.step_x(0), l.step_y(0)].into_iter().enumerate() {
+            let [p, v, a] = start[axis];
+            let (lo, hi) = match landing_interval(p, v, a, left, s.swing.max_speed, s.swing.max_acceleration) {
+                Some((lo, hi)) => (lo - self.u0[k], hi - self.u0[k]),
+                None => {
+                    reachable = false;
+                    (0.0, 0.0)
+                }
+            };
+            self.qp.xlb[k] = lo;
+            self.qp.xub[k] = hi;
+        }
+        reachable
+    }
+}
