@@ -62,7 +62,9 @@ fn report(label: &str, times: &[Duration]) {
 /// sampled and filtered (timed). Every iteration steps the walk on, so the passes see the whole gait.
 fn bench_online(c: &mut Criterion) {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/hrp2.toml")).expect("config");
-    let settings = WpgSettings::from_toml_str(&text).expect("settings");
+    let mut settings = WpgSettings::from_toml_str(&text).expect("settings");
+    // The online filter runs once per NMPC sample.
+    settings.timing.replan_period = settings.timing.sample_period;
     let initial = InitialState::standing(0.0, 0.0, 0.0, settings.robot.feet_distance);
     let mut wpg = Wpg::new(settings.clone(), initial).expect("wpg");
     wpg.set_command([0.2, 0.0, 0.0]).expect("command");

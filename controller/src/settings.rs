@@ -91,8 +91,12 @@ impl Default for ReachabilitySettings {
 pub struct TimingSettings {
     /// Output (control) period (s).
     pub control_period: f64,
-    /// NMPC sampling period `T` (s); the NMPC is recomputed once per period.
+    /// NMPC sampling period `T` (s).
     pub sample_period: f64,
+    /// The NMPC re-plans this often (s): a whole number of control periods that divides `T`. At
+    /// `T` (the paper) it re-plans on the sample grid; shorter, the preview's first interval
+    /// shrinks from `T` to one re-planning period until the next sample boundary.
+    pub replan_period: f64,
     /// Preview length `N` in samples.
     pub horizon: usize,
     /// Samples per step (the first of them is double support in the output).
@@ -106,6 +110,7 @@ impl Default for TimingSettings {
         Self {
             control_period: 0.005,
             sample_period: 0.1,
+            replan_period: 0.1,
             horizon: 16,
             samples_per_step: 8,
             start_double_support_samples: 4,
@@ -122,6 +127,16 @@ impl TimingSettings {
     /// Output samples per NMPC sample.
     pub fn substeps(&self) -> usize {
         (self.sample_period / self.control_period).round() as usize
+    }
+
+    /// Output samples per re-planning period (one NMPC iteration's output).
+    pub fn replan_substeps(&self) -> usize {
+        (self.replan_period / self.control_period).round() as usize
+    }
+
+    /// Re-planning periods per NMPC sample.
+    pub fn replans_per_sample(&self) -> usize {
+        (self.sample_period / self.replan_period).round() as usize
     }
 
     /// Previewed steps `nf`.
@@ -424,6 +439,16 @@ impl WpgSettings {
         }
         if ratio.round() > 1000.0 {
             return Err(invalid("timing.control_period", "at most 1000 output samples per NMPC sample"));
+        }
+        positive("timing.replan_period", t.replan_period)?;
+        let per_replan = t.replan_period / t.control_period;
+        let per_sample = t.sample_period / t.replan_period;
+        let whole = |x: f64| (x - x.round()).abs() <= 1e-9 && x.round() >= 1.0;
+        if !whole(per_replan) || !whole(per_sample) || per_sample.round() > 50.0 {
+            return Err(invalid(
+                "timing.replan_period",
+                "must be a whole number of control periods that divides sample_period (at most 50 per sample)",
+            ));
         }
         if t.samples_per_step < 2 {
             return Err(invalid("timing.samples_per_step", "must be at least 2"));

@@ -16,12 +16,14 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
-/// The shipped configuration with the paper's fixed step timing (`step_timing.adapt = false`),
-/// the behaviour the digests hold.
+/// The shipped configuration with the paper's schedule: fixed step timing
+/// (`step_timing.adapt = false`), re-planning once per sample (`timing.replan_period = T`), the
+/// behaviour the digests hold.
 fn fixed_timing_config(out: &Path) -> std::path::PathBuf {
     let text = std::fs::read_to_string(common::repo().join("config/hrp2.toml")).unwrap();
     let mut value: toml::Value = toml::from_str(&text).unwrap();
     value["step_timing"]["adapt"] = toml::Value::Boolean(false);
+    value["timing"]["replan_period"] = value["timing"]["sample_period"].clone();
     let path = out.with_extension("toml");
     std::fs::create_dir_all(out.parent().unwrap()).unwrap();
     std::fs::write(&path, toml::to_string(&value).unwrap()).unwrap();

@@ -1,5 +1,6 @@
 //! The analytic constraint Jacobian of the Gauss-Newton QP (eq. 22) against central finite
-//! differences of the nonlinear constraints, at random points and schedules.
+//! differences of the nonlinear constraints, at random points and schedules (shortened next steps
+//! and shortened first intervals of the preview included).
 
 mod common;
 
@@ -27,7 +28,8 @@ fn random_case(f: &Formulation, rng: &mut Rng, k: usize) -> (IterationData, DVec
         previewed_steps: f.problem().layout.nf,
         double_support,
         remaining,
-        first_step: sps,
+        // A next step shortened by step timing adaptation, one time in four.
+        first_step: if k % 4 == 1 { s.step_timing.min_step_samples } else { sps },
         start,
     };
     let yaw = rng.uniform(-3.0, 3.0);
@@ -53,6 +55,8 @@ fn random_case(f: &Formulation, rng: &mut Rng, k: usize) -> (IterationData, DVec
             })
             .collect(),
         pin_first_step: k.is_multiple_of(7),
+        // Re-planning within a sample: the preview's first interval shortened.
+        phase: (k * 7) % s.timing.replans_per_sample(),
     };
     let l = f.problem().layout;
     let mut u = DVector::zeros(l.variables());
@@ -68,7 +72,9 @@ fn random_case(f: &Formulation, rng: &mut Rng, k: usize) -> (IterationData, DVec
 
 #[test]
 fn analytic_jacobian_matches_finite_differences() {
-    let mut f = Formulation::new(&common::settings());
+    let mut s = common::settings();
+    s.timing.replan_period = s.timing.control_period;
+    let mut f = Formulation::new(&s);
     let mut rng = Rng(0x9E3779B97F4A7C15);
     let h = 1e-6;
     let mut worst: f64 = 0.0;

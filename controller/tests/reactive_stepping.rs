@@ -17,9 +17,7 @@ fn pushed_walk(velocity: [f64; 3], pushes: &[(f64, [f64; 2])], duration: f64) ->
 }
 
 fn fixed_timing() -> WpgSettings {
-    let mut s = common::settings();
-    s.step_timing.adapt = false;
-    s
+    common::paper_schedule()
 }
 
 /// Distance from the CoM of a sample to the nearer foot.

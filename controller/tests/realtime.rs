@@ -42,10 +42,12 @@ fn nmpc_iterations_do_not_allocate() {
     let s = common::settings();
     let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
     let forces = vec![[0.0; 2]; s.timing.substeps()];
+    // Counts in NMPC samples, whatever the re-planning period.
+    let per_sample = s.timing.replans_per_sample();
     let run = |w: &mut Wpg, cmd: [f64; 3], n: usize, counted: bool| {
         w.set_command(cmd).unwrap();
         COUNTING.store(counted, Ordering::SeqCst);
-        for _ in 0..n {
+        for _ in 0..n * per_sample {
             std::hint::black_box(w.step(&forces));
         }
         COUNTING.store(false, Ordering::SeqCst);
@@ -62,7 +64,7 @@ fn nmpc_iterations_do_not_allocate() {
     run(&mut w, [0.0; 3], 60, true);
     run(&mut w, [0.15, 0.0, 0.1], 60, true);
     let n = ALLOCATIONS.load(Ordering::SeqCst);
-    assert_eq!(n, 0, "{n} heap allocations in 270 NMPC iterations");
+    assert_eq!(n, 0, "{n} heap allocations in 270 NMPC samples of iterations");
 }
 
 #[test]
@@ -72,6 +74,7 @@ fn online_filter_passes_do_not_allocate() {
     use footfall::multibody::hrp2;
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = common::settings();
+    s.timing.replan_period = s.timing.sample_period;
     for reinitialise in [false, true] {
         s.filter.reinitialise_nmpc = reinitialise;
         let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();

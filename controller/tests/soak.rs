@@ -95,7 +95,7 @@ fn soak_with(s: footfall::settings::WpgSettings, minutes: f64, seed: u64) -> Tal
     let mut rng = Rng(seed);
     let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
     let reach = ConvexPolygon::from_vertices(&s.reachability.vertices).unwrap();
-    let period = s.timing.sample_period;
+    let period = s.timing.replan_period;
     let iterations = (minutes * 60.0 / period).round() as u64;
     let warmup = (60.0 / period) as u64;
     let mut t = Tally {
@@ -290,9 +290,7 @@ fn obstacles_appearing_within_reach_of_a_fast_walk() {
 /// checks; with the default (adapted timing, the landing a decision until touchdown) it takes
 /// another path, which must not fall either (`soak` checks the CoM stays over the feet).
 fn regression(minutes: f64, seed: u64) {
-    let mut fixed = common::settings();
-    fixed.step_timing.adapt = false;
-    let t = soak_with(fixed, minutes, seed);
+    let t = soak_with(common::paper_schedule(), minutes, seed);
     eprintln!("soak {minutes} min, seed {seed}, fixed timing: {t:?}");
     assert!(t.soft_recoveries > 0, "seed {seed} reached no recovery");
     assert_eq!(t.hard_fallbacks, 0);
@@ -324,7 +322,7 @@ fn soak_random_commands_and_obstacles() {
     let seed = env_or("FOOTFALL_SOAK_SEED", 0x5eed_f007_fa11_u64);
     let t = soak(minutes, seed);
     eprintln!("soak {minutes} min, seed {seed:#x}: {t:?}");
-    let expected = (minutes * 60.0 / 0.1).round() as u64;
+    let expected = (minutes * 60.0 / common::settings().timing.replan_period).round() as u64;
     assert_eq!(t.iterations, expected);
     // The inputs did exercise the walk: many steps, several command and obstacle changes, and
     // obstacles next to landed steps.

@@ -3,8 +3,9 @@
 //! force the walk survives. Pure: the CLI (`controller push-sweep`) writes the files.
 //!
 //! A trial survives when, from start to end, every 5 ms CoP lies in its support region (to
-//! `cop_tolerance`), every landed step is reachable and within `theta_max`, nothing is NaN, at most
-//! `max_fallbacks` iterations fall back (soft recoveries included), and the mean robot-frame
+//! `cop_tolerance`), every landed step is reachable and within `theta_max`, nothing is NaN, no fall
+//! is detected, at most `max_fallbacks` NMPC samples' worth of iterations fall back (soft
+//! recoveries included: `max_fallbacks` times `timing.replans_per_sample()`), and the mean robot-frame
 //! velocity over the `recovery_window` ending `recovery_delay` after the onset is within
 //! `max(velocity_rel_tol |v|, velocity_abs_tol)` of the command.
 
@@ -261,8 +262,8 @@ pub fn trial(settings: &WpgSettings, situation: Situation, force: [f64; 2], onse
         out.failure = Some(Failure::Setup(e.to_string()));
         return out;
     }
-    let period = settings.timing.sample_period;
-    let sub = settings.timing.substeps();
+    let period = settings.timing.replan_period;
+    let sub = settings.timing.replan_substeps();
     let dt = period / sub as f64;
     let end = onset + cfg.recovery_delay;
     let window = (end - cfg.recovery_window, end);
@@ -288,7 +289,9 @@ pub fn trial(settings: &WpgSettings, situation: Situation, force: [f64; 2], onse
         if let Some(f) = report.fallback {
             out.fallbacks += 1;
             first_fallback.get_or_insert_with(|| format!("{} at {:+.1} s", f.describe(), report.t - onset));
-            if out.fallbacks > cfg.max_fallbacks {
+            // The allowance is in NMPC samples: re-planning k times per sample, k fallbacks are
+            // as long a recovery as one when re-planning once.
+            if out.fallbacks > cfg.max_fallbacks.saturating_mul(settings.timing.replans_per_sample()) {
                 out.failure =
                     Some(Failure::Fallbacks { count: out.fallbacks, first: first_fallback.unwrap_or_default() });
                 return out;

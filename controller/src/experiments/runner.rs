@@ -114,8 +114,8 @@ fn run_loop<E: From<ConfigError>>(
     scenario.validate()?;
     let settings = wpg.settings().clone();
     let (left, right) = wpg.feet();
-    let period = settings.timing.sample_period;
-    let sub = settings.timing.substeps();
+    let period = settings.timing.replan_period;
+    let sub = settings.timing.replan_substeps();
     let dt = period / sub as f64;
     let iterations = (scenario.duration / period).round() as usize;
     let mut rec = RunRecord { initial: Some((left, right)), ..Default::default() };

@@ -26,6 +26,8 @@ pub enum OnlineFilterError {
     Filter(#[from] FilterError),
     #[error("re-initialising the NMPC from the corrected state: {0}")]
     Reinitialise(#[from] InputError),
+    #[error("the online filter runs once per NMPC sample: timing.replan_period must equal timing.sample_period")]
+    ReplanPeriod,
 }
 
 /// The dynamic filter's settings for the pattern generator's `settings`: the control period,
@@ -62,6 +64,9 @@ pub struct OnlineFilter {
 impl OnlineFilter {
     /// A filter on `model` for the pattern generator's `settings` (see [`filter_settings`]).
     pub fn new(model: Model, settings: &WpgSettings, base: FilterSettings) -> Result<Self, OnlineFilterError> {
+        if settings.timing.replans_per_sample() != 1 {
+            return Err(OnlineFilterError::ReplanPeriod);
+        }
         let fs = filter_settings(settings, base);
         let window = fs.horizon;
         Ok(OnlineFilter {

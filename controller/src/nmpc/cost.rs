@@ -45,11 +45,12 @@ impl CostTerms {
     /// Writes `Q` into `qp.h` (when its key changed) and `Q U0 + p` into `qp.g`.
     pub fn build(&mut self, pb: &Problem, data: &IterationData, u0: &DVector<f64>, qp: &mut QpProblem) {
         let instantaneous = data.tracks_instantaneous_velocity();
-        let key = (data.schedule.hessian_key() * 2 + data.pin_first_step as u64) * 2 + instantaneous as u64;
+        let key = ((data.schedule.hessian_key() * 2 + data.pin_first_step as u64) * 2 + instantaneous as u64) * 64
+            + data.phase as u64;
         if key != self.hessian_key || qp.hessian_version == 0 {
             self.hessian.fill(0.0);
-            self.velocity_hessian(pb, instantaneous);
-            self.cop_hessian(pb);
+            self.velocity_hessian(pb, data, instantaneous);
+            self.cop_hessian(pb, data);
             self.jerk_hessian(pb);
             self.place_jerk_blocks(pb);
             self.cop_step_hessian(pb, data);
@@ -69,23 +70,23 @@ impl CostTerms {
         qp.g += &self.gradient;
     }
 
-    fn velocity_map(pb: &Problem, instantaneous: bool) -> &LinearMap {
+    fn velocity_map<'a>(pb: &'a Problem, data: &IterationData, instantaneous: bool) -> &'a LinearMap {
         if instantaneous {
-            &pb.preview.velocity
+            &pb.preview_at(data.phase).velocity
         } else {
-            &pb.tracked_velocity
+            pb.tracked_velocity_at(data.phase)
         }
     }
 
     /// J1 on the jerks: `alpha M'M` (the jerk block starts here).
-    fn velocity_hessian(&mut self, pb: &Problem, instantaneous: bool) {
-        let vm = &Self::velocity_map(pb, instantaneous).jerk;
+    fn velocity_hessian(&mut self, pb: &Problem, data: &IterationData, instantaneous: bool) {
+        let vm = &Self::velocity_map(pb, data, instantaneous).jerk;
         self.jerk_block.gemm_tr(pb.settings.gains.alpha, vm, vm, 0.0);
     }
 
     /// J3 on the jerks: `beta Pzu'Pzu`.
-    fn cop_hessian(&mut self, pb: &Problem) {
-        let pzu = &pb.preview.cop.jerk;
+    fn cop_hessian(&mut self, pb: &Problem, data: &IterationData) {
+        let pzu = &pb.preview_at(data.phase).cop.jerk;
         self.jerk_block.gemm_tr(pb.settings.gains.beta, pzu, pzu, 1.0);
     }
 
@@ -107,7 +108,7 @@ impl CostTerms {
 
     /// J3 on the steps: the cross terms `-beta Pzu'V` and `beta V'V`.
     fn cop_step_hessian(&mut self, pb: &Problem, data: &IterationData) {
-        let (n, beta, pzu) = (pb.layout.n, pb.settings.gains.beta, &pb.preview.cop.jerk);
+        let (n, beta, pzu) = (pb.layout.n, pb.settings.gains.beta, &pb.preview_at(data.phase).cop.jerk);
         let h = &mut self.hessian;
         for axis in 0..2 {
             let (jo, fo) = pb.layout.axis(axis);
@@ -165,7 +166,7 @@ impl CostTerms {
     fn velocity_gradient(&mut self, pb: &Problem, data: &IterationData, instantaneous: bool) {
         let (n, s) = (pb.layout.n, &pb.settings);
         let mean = s.gains.velocity_tracking == VelocityTracking::MeanOverStep && !instantaneous;
-        let map = Self::velocity_map(pb, instantaneous);
+        let map = Self::velocity_map(pb, data, instantaneous);
         let window = s.velocity_window();
         let tw = window as f64 * s.timing.sample_period;
         for axis in 0..2 {
@@ -190,7 +191,7 @@ impl CostTerms {
     /// J3: `p_X += beta Pzu' Zs`, `p_F -= beta V' Zs`, `Zs = Pzs c^ - v f_k` (the mid-point of
     /// the feet in double support).
     fn cop_gradient(&mut self, pb: &Problem, data: &IterationData) {
-        let (n, beta, cop) = (pb.layout.n, pb.settings.gains.beta, &pb.preview.cop);
+        let (n, beta, cop) = (pb.layout.n, pb.settings.gains.beta, &pb.preview_at(data.phase).cop);
         for axis in 0..2 {
             let (c, (jo, fo)) = (if axis == 0 { &data.com_x } else { &data.com_y }, pb.layout.axis(axis));
             for i in 0..n {
@@ -239,7 +240,7 @@ impl CostTerms {
         let (n, g) = (l.n, &s.gains);
         let instantaneous = data.tracks_instantaneous_velocity();
         let mean = g.velocity_tracking == VelocityTracking::MeanOverStep && !instantaneous;
-        let map = Self::velocity_map(pb, instantaneous);
+        let map = Self::velocity_map(pb, data, instantaneous);
         let window = s.velocity_window();
         let tw = window as f64 * s.timing.sample_period;
         let mut j = 0.0;
@@ -256,7 +257,7 @@ impl CostTerms {
                     Support::Step(k) => u[fo + k],
                     other => data.fixed_reference(other).map_or(0.0, |f| f[axis]),
                 };
-                let dz = pb.preview.cop.eval(i, c, jerk.as_slice()) - support;
+                let dz = pb.preview_at(data.phase).cop.eval(i, c, jerk.as_slice()) - support;
                 j += 0.5 * (g.alpha * dv * dv + g.beta * dz * dz + g.gamma * jerk[i] * jerk[i]);
             }
         }

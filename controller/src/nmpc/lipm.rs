@@ -150,6 +150,82 @@ impl Preview {
         Self { n, period, h_over_g: hg, position, velocity, cop, cop_points }
     }
 
+    /// The preview whose first interval lasts `first` (in `(0, period]`) instead of `period`: the
+    /// NMPC re-planned `period - first` after a sample boundary. Sample `i` is then at
+    /// `first + i T`; the first jerk acts over the first interval, jerk `j > 0` over
+    /// `[first + (j - 1) T, first + j T]`. The inner Bézier points of the first period follow its
+    /// length. (`first = period` gives the same matrices as [`Preview::new`] up to rounding.)
+    pub fn with_first_interval(n: usize, period: f64, first: f64, com_height: f64, gravity: f64) -> Self {
+        let t = period;
+        let hg = com_height / gravity;
+        let start = |j: usize| if j == 0 { 0.0 } else { first + (j - 1) as f64 * t };
+        let end = |j: usize| first + j as f64 * t;
+        let mut position = LinearMap::zeros(n, n);
+        let mut velocity = LinearMap::zeros(n, n);
+        let mut acceleration = LinearMap::zeros(n, n);
+        let mut cop = LinearMap::zeros(n, n);
+        // A unit jerk over [a, b], zero after: at time s >= b it has added these to the state.
+        let unit = |a: f64, b: f64, s: f64| {
+            let (p, q) = (s - a, s - b);
+            [(p * p * p - q * q * q) / 6.0, (p * p - q * q) / 2.0, b - a]
+        };
+        for i in 0..n {
+            let k = end(i);
+            position.state.row_mut(i).copy_from_slice(&[1.0, k, k * k / 2.0]);
+            velocity.state.row_mut(i).copy_from_slice(&[0.0, 1.0, k]);
+            acceleration.state.row_mut(i).copy_from_slice(&[0.0, 0.0, 1.0]);
+            cop.state.row_mut(i).copy_from_slice(&[1.0, k, k * k / 2.0 - hg]);
+            for j in 0..=i {
+                let [x, v, a] = unit(start(j), end(j), k);
+                position.jerk[(i, j)] = x;
+                velocity.jerk[(i, j)] = v;
+                acceleration.jerk[(i, j)] = a;
+                cop.jerk[(i, j)] = x - hg * a;
+            }
+        }
+        let mut cop_points = LinearMap::zeros(3 * n + 1, n);
+        for i in 0..n {
+            let d = end(i) - start(i);
+            let (mut xs, mut vs, mut as_) = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]);
+            let (mut xj, mut vj, mut aj) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+            if i > 0 {
+                for c in 0..3 {
+                    xs[c] = position.state[(i - 1, c)];
+                    vs[c] = velocity.state[(i - 1, c)];
+                    as_[c] = acceleration.state[(i - 1, c)];
+                }
+                for j in 0..n {
+                    xj[j] = position.jerk[(i - 1, j)];
+                    vj[j] = velocity.jerk[(i - 1, j)];
+                    aj[j] = acceleration.jerk[(i - 1, j)];
+                }
+            }
+            for (row, (w1, w2)) in [(3 * i, (d / 3.0, 0.0)), (3 * i + 1, (2.0 * d / 3.0, d * d / 6.0))] {
+                for c in 0..3 {
+                    cop_points.state[(row, c)] = xs[c] - hg * as_[c] + w1 * vs[c] + w2 * as_[c];
+                }
+                for j in 0..n {
+                    cop_points.jerk[(row, j)] = xj[j] - hg * aj[j] + w1 * vj[j] + w2 * aj[j];
+                }
+                cop_points.jerk[(row, i)] -= w1 * hg;
+            }
+            for c in 0..3 {
+                cop_points.state[(3 * i + 2, c)] = cop.state[(i, c)];
+            }
+            for j in 0..n {
+                cop_points.jerk[(3 * i + 2, j)] = cop.jerk[(i, j)];
+            }
+        }
+        let omega_inv = hg.sqrt();
+        for c in 0..3 {
+            cop_points.state[(3 * n, c)] = position.state[(n - 1, c)] + omega_inv * velocity.state[(n - 1, c)];
+        }
+        for j in 0..n {
+            cop_points.jerk[(3 * n, j)] = position.jerk[(n - 1, j)] + omega_inv * velocity.jerk[(n - 1, j)];
+        }
+        Self { n, period, h_over_g: hg, position, velocity, cop, cop_points }
+    }
+
     /// The mean CoM velocity over the `window` samples before each sample, `(c_i - c_(i-W)) /
     /// (W T)`: the state and jerk parts; for `i < W` the past position `c_(i-W)` is not a function
     /// of the plan (it enters the cost's gradient).
@@ -174,6 +250,33 @@ impl Preview {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_shorter_first_interval_matches_integration() {
+        let (n, t, first) = (16, 0.1, 0.035);
+        let p = Preview::with_first_interval(n, t, first, 0.814, 9.81);
+        let full = Preview::with_first_interval(n, t, t, 0.814, 9.81);
+        let reference = Preview::new(n, t, 0.814, 9.81);
+        assert!((&full.cop_points.jerk - &reference.cop_points.jerk).abs().max() < 1e-12);
+        assert!((&full.position.state - &reference.position.state).abs().max() < 1e-12);
+        let c0 = [0.1, 0.2, -0.3];
+        let jerks: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+        let mut c = c0;
+        for (i, &jerk) in jerks.iter().enumerate() {
+            let d = if i == 0 { first } else { t };
+            let z = |s: f64| cop(integrate(c, jerk, s * d), p.h_over_g);
+            let bez = |k: usize| p.cop_points.eval(3 * i + k, &c0, &jerks);
+            // The cubic's Bézier points: P1 = z0 + z0' d/3, P2 = P1 + ... checked at the ends and by
+            // the curve at 1/2 (de Casteljau of the four control points).
+            let (b0, b3) = (z(0.0), z(1.0));
+            let mid = (b0 + 3.0 * bez(0) + 3.0 * bez(1) + b3) / 8.0;
+            assert!((mid - z(0.5)).abs() < 1e-12, "period {i}: {mid} against {}", z(0.5));
+            assert!((bez(2) - b3).abs() < 1e-12);
+            c = integrate(c, jerk, d);
+            assert!((p.position.eval(i, &c0, &jerks) - c[0]).abs() < 1e-12);
+            assert!((p.velocity.eval(i, &c0, &jerks) - c[1]).abs() < 1e-12);
+        }
+    }
 
     #[test]
     fn preview_matches_integration() {

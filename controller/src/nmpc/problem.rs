@@ -31,6 +31,9 @@ pub struct IterationData {
     pub obstacles: Vec<Obstacle>,
     /// Step 0 is pinned: it lands where the previous iteration put it (`solver.pin_samples`).
     pub pin_first_step: bool,
+    /// Re-planning periods since the last sample boundary (`timing.replan_period`): the first
+    /// interval of the preview lasts `T - phase * replan_period`.
+    pub phase: usize,
 }
 
 impl IterationData {
@@ -83,6 +86,9 @@ pub struct Problem {
     /// The velocity J1 tracks at the samples, as a map of the jerks (`velocity.state` on `c^`): the
     /// instantaneous velocity (the paper) or its mean over the velocity window.
     pub tracked_velocity: LinearMap,
+    /// The preview and the tracked velocity for each shorter first interval, by phase `1..k`
+    /// (`k` re-planning periods per sample; empty when the NMPC re-plans once per sample).
+    first_intervals: Vec<(Preview, LinearMap)>,
 }
 
 impl Problem {
@@ -102,6 +108,24 @@ impl Problem {
         };
         let cop_box =
             ConvexPolygon::centred_box(settings.support_polygon.half_length, settings.support_polygon.half_width);
+        let track = |p: &Preview| match settings.gains.velocity_tracking {
+            VelocityTracking::Instantaneous => p.velocity.clone(),
+            VelocityTracking::MeanOverStep => p.mean_velocity(settings.velocity_window()),
+        };
+        let (r, g) = (settings.robot.com_height, settings.robot.gravity);
+        let first_intervals = (1..t.replans_per_sample())
+            .map(|phase| {
+                let p = Preview::with_first_interval(
+                    n,
+                    t.sample_period,
+                    t.sample_period - phase as f64 * t.replan_period,
+                    r,
+                    g,
+                );
+                let v = track(&p);
+                (p, v)
+            })
+            .collect();
         Self {
             settings: settings.clone(),
             preview,
@@ -112,6 +136,25 @@ impl Problem {
             reach_left_support,
             reach_right_support,
             tracked_velocity,
+            first_intervals,
+        }
+    }
+
+    /// The preview of an iteration `phase` re-planning periods after a sample boundary.
+    pub fn preview_at(&self, phase: usize) -> &Preview {
+        if phase == 0 {
+            &self.preview
+        } else {
+            &self.first_intervals[phase - 1].0
+        }
+    }
+
+    /// The velocity J1 tracks, `phase` re-planning periods after a sample boundary.
+    pub fn tracked_velocity_at(&self, phase: usize) -> &LinearMap {
+        if phase == 0 {
+            &self.tracked_velocity
+        } else {
+            &self.first_intervals[phase - 1].1
         }
     }
 

@@ -119,7 +119,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     }
     let settings = crate::cli::load_settings(&args.wpg_config, None)?;
     let stance = InitialState::standing(x, y, yaw, settings.robot.feet_distance);
-    let period = Duration::from_secs_f64(settings.timing.sample_period);
+    let period = Duration::from_secs_f64(settings.timing.replan_period);
     let dt = Duration::from_secs_f64(settings.timing.control_period);
     let wpg = Wpg::new(settings, stance).map_err(|e| e.to_string())?;
     let mut ctl = Controller::new(wpg, ControlSettings { command_timeout, obstacle_reach, gains });

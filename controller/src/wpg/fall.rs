@@ -135,7 +135,8 @@ impl Wpg {
             (self.gait.remaining, self.gait.remaining, tm.samples_per_step)
         };
         let reach = pb.reach_polygon(self.gait.support);
-        let touchdowns = (earliest..=latest).map(|k| k as f64 * tm.sample_period);
+        let since_boundary = self.gait.phase as f64 * tm.replan_period;
+        let touchdowns = (earliest..=latest).map(|k| k as f64 * tm.sample_period - since_boundary);
         if let Some(reason) = check(&self.gait, s, reach, touchdowns, shortest as f64 * tm.sample_period) {
             self.fall = Some(Fall { t: self.gait.t, reason });
             self.gait.mode = Mode::Fallen;
@@ -147,13 +148,13 @@ impl Wpg {
     pub(super) fn hold(&mut self) -> IterationReport {
         let tm = self.formulation.problem().settings.timing.clone();
         let last = self.output.last().copied().unwrap_or_default();
-        let dt = tm.sample_period / self.output.len().max(1) as f64;
+        let dt = tm.replan_period / self.output.len().max(1) as f64;
         let t0 = self.gait.t;
         for (k, o) in self.output.iter_mut().enumerate() {
             *o = OutputSample { t: t0 + (k + 1) as f64 * dt, ..last };
         }
         self.plan_start = self.gait;
-        self.gait.t += tm.sample_period;
+        self.gait.t += tm.replan_period;
         self.counters.iterations += 1;
         IterationReport {
             t: t0,

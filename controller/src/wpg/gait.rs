@@ -99,6 +99,8 @@ pub struct GaitState {
     /// Samples of the next step (previewed step 0 once it has landed), nominal unless step
     /// timing adaptation shortened it.
     pub next_step_samples: usize,
+    /// Re-planning periods since the last sample boundary (0 when re-planning once per sample).
+    pub phase: usize,
     /// Support at the current instant (the start of period 0 of the preview).
     pub start: Support,
     pub support: Side,
@@ -124,6 +126,7 @@ impl GaitState {
             remaining: timing.samples_per_step,
             step_samples: timing.samples_per_step,
             next_step_samples: timing.samples_per_step,
+            phase: 0,
             start: Support::Double,
             support: Side::Right,
             feet: [initial.left, initial.right],
@@ -165,7 +168,8 @@ impl GaitState {
     /// step's duration, while swinging.
     pub fn step_time(&self, timing: &TimingSettings) -> Option<StepPhase> {
         self.swinging().then(|| StepPhase {
-            elapsed: (self.step_samples - self.remaining) as f64 * timing.sample_period,
+            elapsed: (self.step_samples - self.remaining) as f64 * timing.sample_period
+                + self.phase as f64 * timing.replan_period,
             duration: timing.sample_period * self.step_samples as f64,
         })
     }
@@ -193,6 +197,11 @@ impl GaitState {
         self.next_step_samples = timing.samples_per_step;
         self.start = Support::Double;
         self.steps_since_stop_request = 0;
+    }
+
+    /// Time to the swing foot's touchdown (s).
+    pub fn time_to_touchdown(&self, timing: &TimingSettings) -> f64 {
+        self.remaining as f64 * timing.sample_period - self.phase as f64 * timing.replan_period
     }
 
     /// Every sample of the preview in double support.

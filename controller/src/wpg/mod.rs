@@ -154,6 +154,7 @@ impl Wpg {
             past_com: vec![com; window],
             obstacles: Vec::with_capacity(settings.obstacles.max_obstacles),
             pin_first_step: false,
+            phase: 0,
         };
         let nv = layout.variables();
         Ok(Self {
@@ -180,7 +181,7 @@ impl Wpg {
             safe_mode_successes: 0,
             safe_mode: false,
             counters: Counters::default(),
-            output: vec![OutputSample::default(); settings.timing.substeps()],
+            output: vec![OutputSample::default(); settings.timing.replan_substeps()],
             fall: None,
             u0_saved: DVector::zeros(nv),
             u_trial: DVector::zeros(nv),
@@ -334,6 +335,9 @@ impl Wpg {
 
     /// Integrates the velocity bias once per iteration (walking on fresh QP solutions only).
     fn update_velocity_bias(&mut self) {
+        if self.gait.phase != 0 {
+            return;
+        }
         let s = &self.formulation.problem().settings;
         let active = self.gait.mode == Mode::Walking && !self.safe_mode && self.consecutive_failures == 0;
         self.velocity_bias.update(
@@ -379,11 +383,12 @@ impl Wpg {
         // Step 0 is pinned near touchdown: with step timing adaptation once its landing is within
         // `swing.landing_freeze` (the swing bounds limit it before), else `solver.pin_samples`.
         let near_touchdown = if s.step_timing.adapt {
-            g.remaining as f64 * period <= s.swing.landing_freeze + 1e-9
+            g.time_to_touchdown(&s.timing) <= s.swing.landing_freeze + 1e-9
         } else {
             g.remaining <= s.solver.pin_samples
         };
         d.pin_first_step = g.mode == Mode::Walking && g.double_support == 0 && near_touchdown;
+        d.phase = g.phase;
         // Unseen steps start at their nominal place.
         for j in 0..self.layout.nf {
             if d.schedule.samples_in_step(j) == 0 {
@@ -439,12 +444,14 @@ impl Wpg {
     /// Safe mode after repeated fallbacks (a soft recovery counts as one): the reference velocity
     /// goes to zero until enough consecutive solves succeed.
     fn count_outcome(&mut self, fallback: Option<FallbackReason>) {
+        // Thresholds in NMPC samples, whatever the re-planning period.
+        let per_sample = self.settings().timing.replans_per_sample();
         match fallback {
             None => {
                 self.consecutive_failures = 0;
                 if self.safe_mode {
                     self.safe_mode_successes += 1;
-                    if self.safe_mode_successes >= SAFE_MODE_RECOVERY {
+                    if self.safe_mode_successes >= SAFE_MODE_RECOVERY * per_sample {
                         self.safe_mode = false;
                     }
                 }
@@ -452,7 +459,7 @@ impl Wpg {
             Some(_) => {
                 self.consecutive_failures += 1;
                 self.safe_mode_successes = 0;
-                if self.consecutive_failures >= self.settings().solver.max_consecutive_fallbacks {
+                if self.consecutive_failures >= self.settings().solver.max_consecutive_fallbacks * per_sample {
                     self.safe_mode = true;
                 }
                 self.counters.fallbacks += 1;
@@ -474,7 +481,9 @@ impl Wpg {
         self.update_velocity_bias();
         let started = Instant::now();
         let adapt = self.settings().step_timing.adapt;
-        if adapt && self.gait.swinging() && self.clear_of_obstacles() {
+        // The timing candidates once per sample, and after an iteration that fell back.
+        let decide = self.gait.phase == 0 || self.consecutive_failures > 0;
+        if adapt && decide && self.gait.swinging() && self.clear_of_obstacles() {
             self.choose_step_timing();
         }
         self.prepare();
@@ -487,11 +496,17 @@ impl Wpg {
         self.count_outcome(fallback);
         let (report_mode, report_remaining) = (self.gait.mode, self.gait.remaining);
         self.emit_output(forces);
+        let boundary = self.gait.phase + 1 == self.settings().timing.replans_per_sample();
         let landed = self.advance();
-        self.shift(landed.is_some());
+        if boundary {
+            self.shift(landed.is_some());
+        } else {
+            // Between sample boundaries the plan keeps its samples: only its first interval shrinks.
+            self.u0.copy_from(&self.u);
+        }
         self.detect_fall();
         IterationReport {
-            t: self.gait.t - self.settings().timing.sample_period,
+            t: self.gait.t - self.settings().timing.replan_period,
             mode: report_mode,
             backend,
             qp_status: status,
@@ -519,7 +534,12 @@ impl Wpg {
     /// Advances time and the schedule; handles touchdown and stopping.
     fn advance(&mut self) -> Option<LandedStep> {
         let timing = self.formulation.problem().settings.timing.clone();
-        self.gait.t += timing.sample_period;
+        self.gait.t += timing.replan_period;
+        self.gait.phase += 1;
+        if self.gait.phase < timing.replans_per_sample() {
+            return None;
+        }
+        self.gait.phase = 0;
         let h = self.com_history.len();
         self.com_history.copy_within(1..h, 0);
         let [cx, cy] = self.gait.com;

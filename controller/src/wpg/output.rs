@@ -154,7 +154,8 @@ pub fn sample_period(
         });
     }
     let last = out[n - 1];
-    if swing_foot.is_none() || phase0 + period <= ds_time + 1e-12 {
+    let covered = if n == sub { period } else { n as f64 * dt };
+    if swing_foot.is_none() || phase0 + covered <= ds_time + 1e-12 {
         // The swing foot has not lifted yet: it starts from rest at its ground pose.
         let other = gait.feet[side_index(gait.support.other())];
         swing_end = [[other.x, 0.0, 0.0], [other.y, 0.0, 0.0], [other.yaw, 0.0, 0.0]];

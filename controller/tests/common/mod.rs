@@ -54,6 +54,15 @@ pub fn shipped_run(name: &str) -> &'static RunRecord {
     cell.get_or_init(|| run(&settings(), &scenario(name), |_, _| {}).unwrap())
 }
 
+/// The shipped settings with the paper's schedule: fixed step timing, re-planning once per
+/// sample (the behaviour the golden digests hold).
+pub fn paper_schedule() -> WpgSettings {
+    let mut s = settings();
+    s.step_timing.adapt = false;
+    s.timing.replan_period = s.timing.sample_period;
+    s
+}
+
 /// Largest difference between two runs' CoM, CoP and feet over their common samples (m).
 pub fn largest_difference(a: &RunRecord, b: &RunRecord) -> f64 {
     let values = |o: &footfall::wpg::OutputSample| -> Vec<f64> {

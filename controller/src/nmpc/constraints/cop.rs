@@ -23,7 +23,7 @@ pub fn rows(
     mut jac: Option<&mut DMatrix<f64>>,
 ) {
     let (l, rows) = (pb.layout, pb.rows);
-    let (n, sched, points) = (l.n, &data.schedule, &pb.preview.cop_points);
+    let (n, sched, points) = (l.n, &data.schedule, &pb.preview_at(data.phase).cop_points);
     let (lf, rf) = data.left_right();
     let mut corners = [[0.0; 2]; 8];
     for (k, v) in pb.cop_box.vertices().iter().enumerate() {

@@ -31,7 +31,7 @@ pub fn rows(
         (TerminalCapture::Support, Support::Previous) => (pb.cop_box, data.other, None),
         (TerminalCapture::Support, Support::Step(j)) => (pb.cop_box, l.step(u, j), Some(j)),
     };
-    let (point, points) = (3 * n, &pb.preview.cop_points);
+    let (point, points) = (3 * n, &pb.preview_at(data.phase).cop_points);
     let xi = [
         points.eval(point, &data.com_x, u.rows(l.jerk_x(0), n).as_slice()),
         points.eval(point, &data.com_y, u.rows(l.jerk_y(0), n).as_slice()),
