@@ -155,3 +155,44 @@ fn a_late_landing_respects_the_swing_limits() {
     assert!(vmax <= s.swing.max_speed * 1.02, "{vmax} m/s");
     assert!(amax <= s.swing.max_acceleration * 1.05, "{amax} m/s^2");
 }
+
+fn replanning_every(period: f64) -> WpgSettings {
+    let mut s = common::settings();
+    s.timing.replan_period = period;
+    s
+}
+
+#[test]
+fn replanning_every_5_ms_keeps_the_invariants() {
+    let s = replanning_every(0.005);
+    for name in ["forward", "sideways", "start_walk_stop", "turn_on_spot"] {
+        let sc = common::scenario(name);
+        let rec = run(&s, &sc, |_, _| {}).unwrap();
+        let sum = Summary::of(&s, &sc, &rec);
+        assert!(rec.fall.is_none(), "{name}: {:?}", rec.fall);
+        assert_eq!(rec.samples.len(), (sc.duration / s.timing.control_period).round() as usize);
+        assert!(sum.max_cop_violation <= 1e-6, "{name}: CoP {:.2e} m outside", sum.max_cop_violation);
+        assert!(sum.max_reach_violation <= 1e-6 && sum.max_yaw_violation <= 1e-9, "{name}");
+        assert_eq!(sum.fallbacks, 0, "{name}");
+        assert!(rec.samples.windows(2).all(|w| (w[1].t - w[0].t - s.timing.control_period).abs() < 1e-9));
+    }
+}
+
+#[test]
+fn replanning_every_5_ms_catches_a_lateral_push_that_100_ms_cannot() {
+    // Walking forward, +y 45 N just before a touchdown (the worst lateral onset at 0.1 s).
+    let sc = pushed_walk([0.2, 0.0, 0.0], &[(5.1, [0.0, 45.0])], 10.0);
+    let slow = run(&replanning_every(0.1), &sc, |_, _| {}).unwrap();
+    let fast = run(&replanning_every(0.005), &sc, |_, _| {}).unwrap();
+    let fallbacks = |r: &RunRecord| r.iterations.iter().filter(|i| i.report.fallback.is_some()).count();
+    println!(
+        "0.1 s: fall {:?}, {} fallbacks; 5 ms: fall {:?}, {} fallbacks",
+        slow.fall,
+        fallbacks(&slow),
+        fast.fall,
+        fallbacks(&fast)
+    );
+    assert!(slow.fall.is_some(), "re-planning every 0.1 s survived: the push is too weak for this test");
+    assert!(fast.fall.is_none(), "re-planning every 5 ms fell: {:?}", fast.fall);
+    assert!(fast.samples.iter().all(|o| o.is_finite()));
+}

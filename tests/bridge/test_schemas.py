@@ -69,7 +69,8 @@ VALID = {
         {"t": 0.0, "com": {"x": 0, "y": 0, "z": 0.8}, "cop": {"x": 0, "y": 0}, "left_foot": FOOT, "right_foot": FOOT}]},
     "diagnostics": {"header": HEADER, "iterations": 10, "solver": "clarabel", "solve_us_median": 900.0,
                     "solve_us_p99": 2000.0, "qp_failures": 0, "fallbacks": 1, "deadline_misses": 0,
-                    "rejected_messages": 0, "last_fallback_reason": None, "mode": "walking"},
+                    "rejected_messages": 0, "last_fallback_reason": None, "mode": "walking",
+                    "fell_at": None, "fall_reason": None},
     "clock": {"header": HEADER, "t": 12.0},
 }
 

@@ -569,11 +569,11 @@ pub struct Diagnostics {
     pub last_fallback_reason: Option<String>,
     /// Non-empty controller mode.
     pub mode: String,
-    /// When the walk was lost (controller time, s), absent or `null` while it goes on.
-    #[serde(default)]
+    /// Present: when the walk was lost (controller time, s), `null` while it goes on.
+    #[serde(deserialize_with = "required_nullable")]
     pub fell_at: Option<f64>,
-    /// Why the walk was lost, absent or `null` while it goes on.
-    #[serde(default)]
+    /// Present: why the walk was lost, `null` while it goes on.
+    #[serde(deserialize_with = "required_nullable")]
     pub fall_reason: Option<String>,
 }
 

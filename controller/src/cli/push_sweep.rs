@@ -24,9 +24,13 @@ pub struct PushSweepArgs {
     /// Walking time before the first onset (s).
     #[arg(long, default_value_t = 4.0)]
     pub warmup: f64,
-    /// Fallbacks (soft recoveries included) a surviving walk may have.
+    /// Fallbacks (soft recoveries included) a surviving walk may have, in NMPC samples (times
+    /// the re-plannings per sample).
     #[arg(long, default_value_t = 2)]
     pub max_fallbacks: usize,
+    /// How far (m) the 5 ms CoP may leave its support region in a surviving walk.
+    #[arg(long, default_value_t = 1e-6)]
+    pub cop_tolerance: f64,
     /// Force resolution of the bisection (N).
     #[arg(long, default_value_t = 1.0)]
     pub resolution: f64,
@@ -45,11 +49,17 @@ pub fn push_sweep(args: &PushSweepArgs) -> Result<(), String> {
         warmup: args.warmup,
         max_fallbacks: args.max_fallbacks,
         resolution: args.resolution,
+        cop_tolerance: args.cop_tolerance,
         ..Default::default()
     };
-    let valid = cfg.warmup.is_finite() && cfg.warmup >= 1.0 && cfg.resolution.is_finite() && cfg.resolution > 0.0;
+    let valid = cfg.warmup.is_finite()
+        && cfg.warmup >= 1.0
+        && cfg.resolution.is_finite()
+        && cfg.resolution > 0.0
+        && cfg.cop_tolerance.is_finite()
+        && cfg.cop_tolerance >= 0.0;
     if !valid {
-        return Err("--warmup must be >= 1 s and --resolution > 0 N".into());
+        return Err("--warmup must be >= 1 s, --resolution > 0 N and --cop-tolerance >= 0 m".into());
     }
     std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
     let jobs: Vec<(Situation, Direction, f64)> = Situation::ALL
