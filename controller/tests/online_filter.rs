@@ -27,9 +27,6 @@ fn same(a: &OutputSample, b: &OutputSample, tol: f64) -> bool {
     a.support == b.support && va.zip(vb).all(|(x, y)| (x - y).abs() <= tol)
 }
 
-/// The first NMPC period of the plan reference is the pattern generator's own 5 ms output, in
-/// every phase (standing, starting, walking with touchdowns, stopping, near an obstacle).
-
 /// The shipped settings, re-planning once per sample (the online filter runs once per sample).
 fn settings() -> WpgSettings {
     let mut s = common::settings();
@@ -37,6 +34,8 @@ fn settings() -> WpgSettings {
     s
 }
 
+/// The first NMPC period of the plan reference is the pattern generator's own 5 ms output, in
+/// every phase (standing, starting, walking with touchdowns, stopping, near an obstacle).
 #[test]
 fn plan_reference_starts_with_the_pattern_generators_output() {
     let s = settings();

@@ -61,7 +61,8 @@ def test_hostile_messages_are_rejected_and_counted(start_controller, connect):
     client = connect(ctl, *outputs)
     client.wait_matching(*{t for t, _ in HOSTILE})
     assert client["diagnostics"].wait_for(lambda m: True, 5.0) is not None
-    for topic, payload in HOSTILE:
+    # The goals first: the log keeps 10 lines a second, and the check below looks for a goal's.
+    for topic, payload in sorted(HOSTILE, key=lambda tp: tp[0] != "goal"):
         client.put(topic, payload)
     # An obstacle on the support foot is refused as a set (and counted); the old set stays.
     client.put("map/obstacles", {"header": header(1), "circles": [{"x": 0.0, "y": -0.1, "radius": 0.3}], "polygons": []})

@@ -107,7 +107,7 @@ pub fn check(
     }
     let nr = reach.vertices().len();
     corners[4..4 + nr].copy_from_slice(reach.vertices());
-    let Some(landing) = ConvexPolygon::hull_of(&corners[..4 + nr]) else { return None };
+    let landing = ConvexPolygon::hull_of(&corners[..4 + nr])?;
     let r = reach.vertices().iter().map(|v| v[0].hypot(v[1])).fold(0.0, f64::max);
     let shrink = (-omega * shortest_step).exp();
     let d_inf = hx.hypot(hy) + r * shrink / (1.0 - shrink);
