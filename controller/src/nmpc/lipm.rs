@@ -104,49 +104,7 @@ impl Preview {
                 cop.jerk[(i, j)] = ppu - t * hg;
             }
         }
-        let mut cop_points = LinearMap::zeros(3 * n + 1, n);
-        for i in 0..n {
-            // State at the start of period i: the current state for i = 0, else sample i - 1.
-            let (mut xs, mut vs, mut as_) = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]);
-            let (mut xj, mut vj, mut aj) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-            if i > 0 {
-                for c in 0..3 {
-                    xs[c] = position.state[(i - 1, c)];
-                    vs[c] = velocity.state[(i - 1, c)];
-                    as_[c] = acceleration.state[(i - 1, c)];
-                }
-                for j in 0..n {
-                    xj[j] = position.jerk[(i - 1, j)];
-                    vj[j] = velocity.jerk[(i - 1, j)];
-                    aj[j] = acceleration.jerk[(i - 1, j)];
-                }
-            }
-            // z(s) on the period: c0 + c1 s + ..., c0 = x - hg a, c1 = v - hg j, c2 = a / 2;
-            // Bézier points P1 = c0 + c1 T/3, P2 = c0 + 2 c1 T/3 + c2 T^2/3.
-            for (row, (w1, w2)) in [(3 * i, (t / 3.0, 0.0)), (3 * i + 1, (2.0 * t / 3.0, t * t / 6.0))] {
-                for c in 0..3 {
-                    cop_points.state[(row, c)] = xs[c] - hg * as_[c] + w1 * vs[c] + w2 * as_[c];
-                }
-                for j in 0..n {
-                    cop_points.jerk[(row, j)] = xj[j] - hg * aj[j] + w1 * vj[j] + w2 * aj[j];
-                }
-                cop_points.jerk[(row, i)] -= w1 * hg;
-            }
-            for c in 0..3 {
-                cop_points.state[(3 * i + 2, c)] = cop.state[(i, c)];
-            }
-            for j in 0..n {
-                cop_points.jerk[(3 * i + 2, j)] = cop.jerk[(i, j)];
-            }
-        }
-        // Terminal DCM (capture point) `xi = c + c' / omega`, omega = sqrt(g / h), at the last sample.
-        let omega_inv = hg.sqrt();
-        for c in 0..3 {
-            cop_points.state[(3 * n, c)] = position.state[(n - 1, c)] + omega_inv * velocity.state[(n - 1, c)];
-        }
-        for j in 0..n {
-            cop_points.jerk[(3 * n, j)] = position.jerk[(n - 1, j)] + omega_inv * velocity.jerk[(n - 1, j)];
-        }
+        let cop_points = bezier_points(hg, [&position, &velocity, &acceleration, &cop], |_| t);
         Self { n, period, h_over_g: hg, position, velocity, cop, cop_points }
     }
 
@@ -183,46 +141,7 @@ impl Preview {
                 cop.jerk[(i, j)] = x - hg * a;
             }
         }
-        let mut cop_points = LinearMap::zeros(3 * n + 1, n);
-        for i in 0..n {
-            let d = end(i) - start(i);
-            let (mut xs, mut vs, mut as_) = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]);
-            let (mut xj, mut vj, mut aj) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-            if i > 0 {
-                for c in 0..3 {
-                    xs[c] = position.state[(i - 1, c)];
-                    vs[c] = velocity.state[(i - 1, c)];
-                    as_[c] = acceleration.state[(i - 1, c)];
-                }
-                for j in 0..n {
-                    xj[j] = position.jerk[(i - 1, j)];
-                    vj[j] = velocity.jerk[(i - 1, j)];
-                    aj[j] = acceleration.jerk[(i - 1, j)];
-                }
-            }
-            for (row, (w1, w2)) in [(3 * i, (d / 3.0, 0.0)), (3 * i + 1, (2.0 * d / 3.0, d * d / 6.0))] {
-                for c in 0..3 {
-                    cop_points.state[(row, c)] = xs[c] - hg * as_[c] + w1 * vs[c] + w2 * as_[c];
-                }
-                for j in 0..n {
-                    cop_points.jerk[(row, j)] = xj[j] - hg * aj[j] + w1 * vj[j] + w2 * aj[j];
-                }
-                cop_points.jerk[(row, i)] -= w1 * hg;
-            }
-            for c in 0..3 {
-                cop_points.state[(3 * i + 2, c)] = cop.state[(i, c)];
-            }
-            for j in 0..n {
-                cop_points.jerk[(3 * i + 2, j)] = cop.jerk[(i, j)];
-            }
-        }
-        let omega_inv = hg.sqrt();
-        for c in 0..3 {
-            cop_points.state[(3 * n, c)] = position.state[(n - 1, c)] + omega_inv * velocity.state[(n - 1, c)];
-        }
-        for j in 0..n {
-            cop_points.jerk[(3 * n, j)] = position.jerk[(n - 1, j)] + omega_inv * velocity.jerk[(n - 1, j)];
-        }
+        let cop_points = bezier_points(hg, [&position, &velocity, &acceleration, &cop], |i| end(i) - start(i));
         Self { n, period, h_over_g: hg, position, velocity, cop, cop_points }
     }
 
@@ -245,6 +164,62 @@ impl Preview {
         }
         map
     }
+}
+
+/// The CoP's Bézier control points of each period (rows `3i`, `3i + 1`: the inner ones; `3i + 2`:
+/// the end sample) and the terminal DCM (row `3N`), from the position, velocity, acceleration and
+/// CoP maps at the samples; `duration(i)` is the length of period `i`.
+fn bezier_points(
+    hg: f64,
+    [position, velocity, acceleration, cop]: [&LinearMap; 4],
+    duration: impl Fn(usize) -> f64,
+) -> LinearMap {
+    let n = position.jerk.ncols();
+    let mut cop_points = LinearMap::zeros(3 * n + 1, n);
+    for i in 0..n {
+        // State at the start of period i: the current state for i = 0, else sample i - 1.
+        let (mut xs, mut vs, mut as_) = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]);
+        let (mut xj, mut vj, mut aj) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        if i > 0 {
+            for c in 0..3 {
+                xs[c] = position.state[(i - 1, c)];
+                vs[c] = velocity.state[(i - 1, c)];
+                as_[c] = acceleration.state[(i - 1, c)];
+            }
+            for j in 0..n {
+                xj[j] = position.jerk[(i - 1, j)];
+                vj[j] = velocity.jerk[(i - 1, j)];
+                aj[j] = acceleration.jerk[(i - 1, j)];
+            }
+        }
+        // z(s) on the period: c0 + c1 s + ..., c0 = x - hg a, c1 = v - hg j, c2 = a / 2;
+        // Bézier points P1 = c0 + c1 d/3, P2 = c0 + 2 c1 d/3 + c2 d^2/3, d the period's length.
+        let d = duration(i);
+        for (row, (w1, w2)) in [(3 * i, (d / 3.0, 0.0)), (3 * i + 1, (2.0 * d / 3.0, d * d / 6.0))] {
+            for c in 0..3 {
+                cop_points.state[(row, c)] = xs[c] - hg * as_[c] + w1 * vs[c] + w2 * as_[c];
+            }
+            for j in 0..n {
+                cop_points.jerk[(row, j)] = xj[j] - hg * aj[j] + w1 * vj[j] + w2 * aj[j];
+            }
+            cop_points.jerk[(row, i)] -= w1 * hg;
+        }
+        for c in 0..3 {
+            cop_points.state[(3 * i + 2, c)] = cop.state[(i, c)];
+        }
+        for j in 0..n {
+            cop_points.jerk[(3 * i + 2, j)] = cop.jerk[(i, j)];
+        }
+    }
+    // Terminal DCM (capture point) `xi = c + c' / omega`, omega = sqrt(g / h), at the last sample.
+    let omega_inv = hg.sqrt();
+    for c in 0..3 {
+        cop_points.state[(3 * n, c)] = position.state[(n - 1, c)] + omega_inv * velocity.state[(n - 1, c)];
+    }
+    for j in 0..n {
+        cop_points.jerk[(3 * n, j)] = position.jerk[(n - 1, j)] + omega_inv * velocity.jerk[(n - 1, j)];
+    }
+    cop_points
 }
 
 #[cfg(test)]
