@@ -39,13 +39,6 @@ impl FallReason {
             FallReason::NotCapturable { gap } => format!("not_capturable (DCM {gap:.3} m beyond the reachable steps)"),
         }
     }
-
-    pub fn kind(&self) -> &'static str {
-        match self {
-            FallReason::ComOutOfBounds { .. } => "com_out_of_bounds",
-            FallReason::NotCapturable { .. } => "not_capturable",
-        }
-    }
 }
 
 /// When and why the walk was lost.
