@@ -86,7 +86,7 @@ impl Default for ReachabilitySettings {
 }
 
 /// Sampling of the preview and of the output.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TimingSettings {
     /// Output (control) period (s).
@@ -333,7 +333,7 @@ impl Default for FallSettings {
 
 /// Step timing as a decision (`docs/formulation.md`, "Step timing"): the touchdown of the swing
 /// foot may come earlier or later than nominal, in whole NMPC samples, within these bounds.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StepTimingSettings {
     /// Adapt the current step's duration online (off: the paper's fixed timing).

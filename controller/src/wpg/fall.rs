@@ -139,7 +139,7 @@ impl Wpg {
 
     /// A period once fallen: no planning, the last output sample held (time goes on).
     pub(super) fn hold(&mut self) -> IterationReport {
-        let tm = self.formulation.problem().settings.timing.clone();
+        let tm = self.formulation.problem().settings.timing;
         let last = self.output.last().copied().unwrap_or_default();
         let dt = tm.replan_period / self.output.len().max(1) as f64;
         let t0 = self.gait.t;

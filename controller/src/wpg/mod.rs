@@ -300,10 +300,11 @@ impl Wpg {
 
     /// Mode changes decided at the start of an iteration.
     fn update_mode(&mut self) {
-        let timing = self.formulation.problem().settings.timing.clone();
+        let timing = self.formulation.problem().settings.timing;
+        let commanded = !self.command_is_zero();
         let g = &mut self.gait;
         match g.mode {
-            Mode::Standing | Mode::Stopping if !self.command.iter().all(|v| v.abs() < 1e-9) => {
+            Mode::Standing | Mode::Stopping if commanded => {
                 // At rest, swing first the foot on the side of the motion; still moving (a restart
                 // while stopping), support on the foot nearer the capture point, where the CoM goes.
                 let [_, vy, wz] = self.command;
@@ -533,7 +534,7 @@ impl Wpg {
 
     /// Advances time and the schedule; handles touchdown and stopping.
     fn advance(&mut self) -> Option<LandedStep> {
-        let timing = self.formulation.problem().settings.timing.clone();
+        let timing = self.formulation.problem().settings.timing;
         self.gait.t += timing.replan_period;
         self.gait.phase += 1;
         if self.gait.phase < timing.replans_per_sample() {

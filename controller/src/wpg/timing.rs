@@ -25,7 +25,7 @@ impl Wpg {
     pub(super) fn choose_step_timing(&mut self) {
         let (st, tm) = {
             let s = &self.formulation.problem().settings;
-            (s.step_timing.clone(), s.timing.clone())
+            (s.step_timing, s.timing)
         };
         let (remaining, steps, next) = (self.gait.remaining, self.gait.step_samples, self.gait.next_step_samples);
         self.u0_saved.copy_from(&self.u0);
