@@ -1,0 +1,119 @@
+"""``footfall-sim``: play Footfall's references in MuJoCo, write the model, run the robot node."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _play(a: argparse.Namespace) -> int:
+    from .controller import ControllerSettings
+    from .play import PlayOptions, Push, play
+
+    settings = ControllerSettings(stabiliser=not a.no_stabiliser, feedforward=not a.no_feedforward)
+    if a.kp_leg is not None:
+        settings.kp_leg = a.kp_leg
+    if a.kd_leg is not None:
+        settings.kd_leg = a.kd_leg
+    if a.torque_limit is not None:
+        settings.torque_limit = a.torque_limit
+    opts = PlayOptions(
+        friction=a.friction,
+        com_offset=a.com_offset,
+        com_offset_y=a.com_offset_y,
+        timestep=a.timestep,
+        pushes=[Push.parse(p) for p in a.push],
+        hold=a.hold,
+        duration=a.duration,
+        progress=not a.quiet,
+        render=Path(a.render) if a.render else None,
+        render_frames=a.frames,
+    )
+    s = play(a.run_dir, opts, settings, a.out)
+    st, ed = s["steps"], s["end_drift"]
+    rms = s["cop_vs_zmp_rms"]
+    print(
+        f"{s.get('scenario') or a.run_dir}: {'walked' if s['walked'] else 'FELL at %.3f s (%s)' % (s['fell_at'], s['fall_reason'])}; "
+        f"steps {st['taken']}/{st['planned']} (max error {1e3 * (st['position_error_max'] or 0):.1f} mm); "
+        f"end drift {1e3 * ed['feet_vs_reference_max']:.1f} mm; CoP in sole {100 * s['cop_in_sole_fraction']:.2f} %; "
+        f"CoP-ZMP RMS {1e3 * rms if rms is not None else float('nan'):.1f} mm; peak torque {s['peak_torque']:.0f} N m; "
+        f"wall {s['wall_time']:.1f} s"
+    )
+    print(f"wrote {Path(a.out or a.run_dir) / 'sim_summary.json'}")
+    return 0 if s["walked"] or a.allow_fall else 1
+
+
+def _model(a: argparse.Namespace) -> int:
+    from .model import ModelOptions, to_mjcf
+
+    xml = to_mjcf(ModelOptions(friction=a.friction, com_offset=(a.com_offset, 0.0, 0.0)))
+    if a.out:
+        Path(a.out).write_text(xml)
+    else:
+        sys.stdout.write(xml)
+    return 0
+
+
+def _robot(a: argparse.Namespace) -> int:
+    from .node import NodeOptions, run_node
+
+    return run_node(NodeOptions(
+        robot=a.robot, connect=a.connect, listen=a.listen, lockstep=a.lockstep, publish_clock=a.publish_clock,
+        friction=a.friction, com_offset=a.com_offset, duration=a.duration, realtime=not a.fast,
+        stabiliser=not a.no_stabiliser,
+    ))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="footfall-sim", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    pl = sub.add_parser("play", help="play a `controller simulate --filter` output directory in MuJoCo")
+    pl.add_argument("--run-dir", required=True, help="directory with joints.csv, trajectory.csv, steps.csv")
+    pl.add_argument("--out", help="output directory (default: the run directory)")
+    pl.add_argument("--friction", type=float, default=1.0)
+    pl.add_argument("--com-offset", type=float, default=0.0, help="trunk CoM shift along x (m), unknown to the controller")
+    pl.add_argument("--com-offset-y", type=float, default=0.0)
+    pl.add_argument("--push", action="append", default=[], metavar="t,fx,fy,duration",
+                    help="force (N, world) on the trunk from t (s) for duration (s); repeatable")
+    pl.add_argument("--no-stabiliser", action="store_true")
+    pl.add_argument("--no-feedforward", action="store_true")
+    pl.add_argument("--kp-leg", type=float)
+    pl.add_argument("--kd-leg", type=float)
+    pl.add_argument("--torque-limit", type=float)
+    pl.add_argument("--timestep", type=float, default=0.001)
+    pl.add_argument("--hold", type=float, default=0.0, help="s of holding the last reference after the end")
+    pl.add_argument("--duration", type=float, help="stop after this many seconds")
+    pl.add_argument("--render", help="PNG strip of frames of the walk")
+    pl.add_argument("--frames", type=int, default=8)
+    pl.add_argument("--quiet", action="store_true")
+    pl.add_argument("--allow-fall", action="store_true", help="exit 0 even when the robot falls")
+    pl.set_defaults(func=_play)
+
+    mo = sub.add_parser("model", help="write the generated MJCF")
+    mo.add_argument("--out")
+    mo.add_argument("--friction", type=float, default=1.0)
+    mo.add_argument("--com-offset", type=float, default=0.0)
+    mo.set_defaults(func=_model)
+
+    ro = sub.add_parser("robot", help="the Zenoh robot node (subscribes joints, publishes measured)")
+    ro.add_argument("--robot", default="hrp2")
+    ro.add_argument("--connect", action="append", default=[], help="Zenoh endpoint to connect to")
+    ro.add_argument("--listen", action="append", default=[], help="Zenoh endpoint to listen on")
+    ro.add_argument("--lockstep", action="store_true", help="step only as far as the received references")
+    ro.add_argument("--publish-clock", action="store_true", help="publish footfall/<robot>/clock every 100 ms of sim time")
+    ro.add_argument("--friction", type=float, default=1.0)
+    ro.add_argument("--com-offset", type=float, default=0.0)
+    ro.add_argument("--duration", type=float, help="stop after this much simulated time (s)")
+    ro.add_argument("--fast", action="store_true", help="do not pace the simulation to the wall clock")
+    ro.add_argument("--no-stabiliser", action="store_true")
+    ro.set_defaults(func=_robot)
+
+    a = p.parse_args(argv)
+    return a.func(a)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,337 @@
+"""The robot-side low-level controller: joint PD + inverse-dynamics feed-forward + stabiliser.
+
+Every simulation step (1 ms) the controller gets the reference at time ``t`` (interpolated from the
+5 ms ``joints.csv``) and the measured state, and returns joint torques:
+
+``tau = tau_ff(t) + kp (q_ref + dq_stab - q) + kd (qdot_ref - qdot)``, clamped to the limits.
+
+* **Feed-forward** ``tau_ff``: floating-base inverse dynamics (``mj_rne``) of the reference motion,
+  less the reference contact wrench mapped through the sole Jacobians. The total contact wrench is
+  the base rows of the inverse dynamics (what the ground must supply for the reference motion); it
+  is split between the soles by where its ZMP lies on the segment between them (all on the stance
+  sole in single support), each sole getting a CoP clamped into its rectangle. Computed once per
+  5 ms reference sample and interpolated.
+* **Stabiliser** (Kajita et al. 2010 style, on top of the stiff joint loop):
+  1. DCM feedback: ``p_d = p_ref + k_dcm (xi - xi_ref)`` with ``xi = c + c'/omega`` (measured
+     CoM of the multi-body model against the reference posture's CoM), clamped into the support
+     polygon of the soles in contact;
+  2. CoM admittance on the measured ZMP (from the sole force/torque sensors):
+     ``dc' = A (p_meas - p_d) - dc / T_c``; the base is moved by ``dc`` relative to the feet by
+     the legs' joint offsets ``dq = J_leg^-1 [-dc, 0]``;
+  3. foot damping in each sole's frame: the sole's roll/pitch reference is offset by
+     ``dtheta' = D (tau_meas - tau_des) - dtheta / T_f`` (``tau_des`` from the sole's share of
+     ``p_d``), also through ``J_leg^-1``.
+
+All gains are in :class:`ControllerSettings`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+import mujoco
+import numpy as np
+
+from . import geometry
+from .model import SOLES, Robot, foot_box_from_urdf, default_urdf
+from .reference import Reference
+
+G = 9.81
+
+
+@dataclass
+class ControllerSettings:
+    """Gains of the low-level controller (units in the comments). ``validate`` checks ranges."""
+
+    kp_leg: float = 3000.0  # N m/rad, leg joints
+    kd_leg: float = 60.0  # N m s/rad
+    kp_upper: float = 1000.0  # N m/rad, trunk, head, arms
+    kd_upper: float = 30.0
+    feedforward: bool = True  # inverse dynamics with the split reference contact wrench
+    stabiliser: bool = True
+    dcm_gain: float = 1.5  # desired ZMP = ref + dcm_gain * DCM error
+    zmp_admittance: float = 10.0  # m/s of CoM offset per m of ZMP error
+    com_leak: float = 0.5  # s, time constant pulling the CoM offset back to 0
+    com_offset_max: float = 0.05  # m
+    foot_damping: float = 0.005  # rad/s per N m of sole torque error
+    foot_leak: float = 0.1  # s
+    foot_angle_max: float = 0.1  # rad
+    contact_force: float = 30.0  # N: a sole carries load above this
+    torque_limit: float | None = None  # N m: clamp below the URDF effort (None: the URDF's)
+    com_height: float = 0.814  # m, for omega = sqrt(g / h)
+
+    def validate(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or v is None:
+                continue
+            if not np.isfinite(v) or v < 0:
+                raise ValueError(f"{f.name} = {v}: must be finite and >= 0")
+        if self.kp_leg <= 0 or self.kp_upper <= 0:
+            raise ValueError("kp gains must be > 0")
+        if self.zmp_admittance > 30:
+            raise ValueError(f"zmp_admittance {self.zmp_admittance} > 30 (40 blows up)")
+        if self.com_leak <= 0 or self.foot_leak <= 0:
+            raise ValueError("leak time constants must be > 0")
+        if self.torque_limit is not None and self.torque_limit <= 0:
+            raise ValueError("torque_limit must be > 0")
+        if self.com_height <= 0:
+            raise ValueError("com_height must be > 0")
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def sole_wrenches(robot: Robot, d: mujoco.MjData, sensordata: np.ndarray | None = None) -> dict[str, dict]:
+    """Contact wrench of the ground on each sole from its F/T sensors.
+
+    The sensors measure the wrench of the foot link on the massless sole body, in the sole frame;
+    the ground's wrench on the sole is its opposite. Returns per sole: ``force``/``torque`` (sole
+    frame, torque about the sole origin), ``fz`` (N, world vertical), ``cop`` (world x, y; NaN when
+    unloaded).
+    """
+    out = {}
+    sd = d.sensordata if sensordata is None else sensordata
+    for s in SOLES:
+        fa, ta = robot.sensor_adr[f"{s}_force"], robot.sensor_adr[f"{s}_torque"]
+        f = -np.array(sd[fa : fa + 3])
+        tq = -np.array(sd[ta : ta + 3])
+        R = d.site_xmat[robot.sole_site[s]].reshape(3, 3)
+        pos = d.site_xpos[robot.sole_site[s]]
+        fw = R @ f
+        if f[2] > 1e-6:
+            local = np.array([-tq[1] / f[2], tq[0] / f[2], 0.0])
+            cop = (pos + R @ local)[:2]
+        else:
+            cop = np.array([np.nan, np.nan])
+        out[s] = dict(force=f, torque=tq, fz=float(fw[2]), force_world=fw, cop=cop, pos=pos.copy(), R=R)
+    return out
+
+
+def total_cop(w: dict[str, dict], min_force: float = 1e-6) -> tuple[np.ndarray, float]:
+    """The ZMP of both soles' wrenches (world x, y) and the total vertical force."""
+    fz = sum(max(w[s]["fz"], 0.0) for s in SOLES)
+    if fz < min_force:
+        return np.array([np.nan, np.nan]), fz
+    p = sum(w[s]["cop"] * max(w[s]["fz"], 0.0) for s in SOLES if w[s]["fz"] > 0)
+    return p / fz, fz
+
+
+class Controller:
+    """Joint PD + feed-forward + stabiliser on one :class:`Robot` following one :class:`Reference`."""
+
+    def __init__(self, robot: Robot, ref: Reference, settings: ControllerSettings | None = None):
+        self.robot, self.ref = robot, ref
+        self.s = settings or ControllerSettings()
+        self.s.validate()
+        m = robot.model
+        self.omega = np.sqrt(G / self.s.com_height)
+        box = foot_box_from_urdf(default_urdf())
+        self.foot_size, self.foot_center = box.size, box.center
+        leg = np.array([n.startswith(("LLEG", "RLEG")) for n in robot.joint_names])
+        self.kp = np.where(leg, self.s.kp_leg, self.s.kp_upper)
+        self.kd = np.where(leg, self.s.kd_leg, self.s.kd_upper)
+        lim = robot.effort.copy()
+        if self.s.torque_limit is not None:
+            lim = np.minimum(lim, self.s.torque_limit)
+        self.limit = lim
+        # Leg dofs (indices into qvel) and actuator indices, per sole.
+        self.leg_act = {
+            "l_sole": np.array([i for i, n in enumerate(robot.joint_names) if n.startswith("LLEG")]),
+            "r_sole": np.array([i for i, n in enumerate(robot.joint_names) if n.startswith("RLEG")]),
+        }
+        self.dk = mujoco.MjData(m)  # the controller's own kinematics of the measured state
+        self.jacp = np.zeros((3, m.nv))
+        self.jacr = np.zeros((3, m.nv))
+        self._precompute()
+        self.reset()
+
+    # ------------------------------------------------------------------ reference side
+    def _precompute(self) -> None:
+        """Feed-forward torques, reference multi-body CoM and ZMP at every reference sample."""
+        r, ref, m = self.robot, self.ref, self.robot.model
+        d = mujoco.MjData(m)
+        n = len(ref.t)
+        self.tau_ff = np.zeros((n, r.nu))
+        self.com_mb = np.zeros((n, 3))
+        self.comvel_mb = np.zeros((n, 3))
+        self.zmp_mb = np.zeros((n, 2))
+        self.sole_share = np.zeros((n, 2))  # left, right fraction of the vertical force
+        self.sole_cop = np.zeros((n, 2, 2))  # planned CoP of each sole (world x, y)
+        self.base_residual = np.zeros(n)
+        arm = m.dof_armature
+        rne = np.zeros(m.nv)
+        for k in range(n):
+            d.qpos[:] = ref.qpos[k]
+            d.qvel[:] = ref.qvel[k]
+            mujoco.mj_fwdPosition(m, d)
+            mujoco.mj_fwdVelocity(m, d)
+            mujoco.mj_subtreeVel(m, d)
+            self.com_mb[k] = d.subtree_com[r.root_body]
+            self.comvel_mb[k] = d.subtree_linvel[r.root_body]
+            d.qacc[:] = ref.qacc[k]
+            mujoco.mj_rne(m, d, 1, rne)
+            tau = rne + arm * ref.qacc[k]
+            F = tau[0:3].copy()
+            Rb = d.xmat[r.root_body].reshape(3, 3)
+            N_O = Rb @ tau[3:6] + np.cross(d.xpos[r.root_body], F)
+            if F[2] > 1.0:
+                p = np.array([-N_O[1] / F[2], N_O[0] / F[2]])
+            else:
+                p = ref.zmp[k].copy()
+            self.zmp_mb[k] = p
+            support = ref.support[k]
+            wl, cops = self._split(d, p, support)
+            self.sole_share[k] = wl
+            self.sole_cop[k] = cops
+            if self.s.feedforward:
+                n_free_z = N_O[2] - (p[0] * F[1] - p[1] * F[0])
+                contact = np.zeros(m.nv)
+                for i, s in enumerate(SOLES):
+                    f = wl[i] * F
+                    pc = np.array([cops[i][0], cops[i][1], 0.0])
+                    n_O = np.cross(pc, f) + np.array([0.0, 0.0, wl[i] * n_free_z])
+                    sp = d.site_xpos[r.sole_site[s]]
+                    n_site = n_O - np.cross(sp, f)
+                    mujoco.mj_jacSite(m, d, self.jacp, self.jacr, r.sole_site[s])
+                    contact += self.jacp.T @ f + self.jacr.T @ n_site
+                gen = tau - contact
+                self.base_residual[k] = float(np.linalg.norm(gen[0:6]))
+                self.tau_ff[k] = gen[r.vadr]
+
+    def _split(self, d: mujoco.MjData, p: np.ndarray, support: str) -> tuple[np.ndarray, np.ndarray]:
+        """Vertical-force shares (left, right) and per-sole CoPs for a total ZMP ``p``."""
+        r = self.robot
+        sl = d.site_xpos[r.sole_site["l_sole"]][:2]
+        sr = d.site_xpos[r.sole_site["r_sole"]][:2]
+        yaw = {}
+        for s in SOLES:
+            R = d.site_xmat[r.sole_site[s]].reshape(3, 3)
+            yaw[s] = np.arctan2(R[1, 0], R[0, 0])
+        if support == "left":
+            a = 1.0
+        elif support == "right":
+            a = 0.0
+        else:
+            e = sr - sl
+            a = 1.0 - float(np.clip(np.dot(p - sl, e) / max(np.dot(e, e), 1e-12), 0.0, 1.0))
+        proj = a * sl + (1 - a) * sr
+        cops = np.zeros((2, 2))
+        for i, (s, c) in enumerate((("l_sole", sl), ("r_sole", sr))):
+            R2 = geometry.rot2(yaw[s])
+            local = R2.T @ (c + (p - proj) - c)
+            half = self.foot_size[:2] / 2 - 0.005
+            local = np.clip(local, self.foot_center[:2] - half, self.foot_center[:2] + half)
+            cops[i] = c + R2 @ local
+        return np.array([a, 1 - a]), cops
+
+    # ------------------------------------------------------------------ robot side
+    def reset(self) -> None:
+        self.dc = np.zeros(2)  # CoM admittance offset (world x, y)
+        self.dtheta = {s: np.zeros(2) for s in SOLES}  # sole roll, pitch offsets (sole frame)
+        self.last = {}
+
+    def support_polygon(self, w: dict[str, dict]) -> np.ndarray | None:
+        pts = []
+        for s in SOLES:
+            if w[s]["fz"] > self.s.contact_force:
+                R = w[s]["R"]
+                yaw = np.arctan2(R[1, 0], R[0, 0])
+                pts.append(geometry.sole_rectangle(w[s]["pos"][:2], yaw, self.foot_center, self.foot_size))
+        if not pts:
+            return None
+        return geometry.convex_hull(np.vstack(pts))
+
+    def compute(self, d: mujoco.MjData, t: float, dt: float) -> np.ndarray:
+        """Joint torques (actuator order) at time ``t`` for the measured state in ``d``.
+
+        Only ``d.qpos``, ``d.qvel`` (the joint encoders and a base estimator) and ``d.sensordata``
+        (the sole force/torque sensors, possibly one step old) are read: the CoM and the frames come
+        from the controller's own model (the nominal one, which may differ from the simulated
+        robot's), so a model error in the simulation stays unknown to the controller.
+        """
+        r, ref, s = self.robot, self.ref, self.s
+        m = r.model
+        dk = self.dk
+        dk.qpos[:] = d.qpos
+        dk.qvel[:] = d.qvel
+        if s.stabiliser:
+            mujoco.mj_kinematics(m, dk)
+            mujoco.mj_comPos(m, dk)
+            mujoco.mj_comVel(m, dk)
+            self._sensors = np.array(d.sensordata)
+        k, wgt = ref.index(t)
+        q_ref = (1 - wgt) * ref.qpos[k] + wgt * ref.qpos[k + 1]
+        v_ref = (1 - wgt) * ref.qvel[k] + wgt * ref.qvel[k + 1]
+        tau_ff = (1 - wgt) * self.tau_ff[k] + wgt * self.tau_ff[k + 1]
+        dq = np.zeros(r.nu)
+        info = {}
+        if s.stabiliser:
+            dq, info = self._stabilise(dk, t, dt, k, wgt)
+        q = d.qpos[r.qadr]
+        v = d.qvel[r.vadr]
+        tau = tau_ff + self.kp * (q_ref[r.qadr] + dq - q) + self.kd * (v_ref[r.vadr] - v)
+        tau = np.clip(tau, -self.limit, self.limit)
+        self.last = info
+        return tau
+
+    def _stabilise(self, d: mujoco.MjData, t: float, dt: float, k: int, wgt: float):
+        r, s, m = self.robot, self.s, self.robot.model
+        lerp = lambda a: (1 - wgt) * a[k] + wgt * a[k + 1]  # noqa: E731
+        mujoco.mj_subtreeVel(m, d)
+        c = d.subtree_com[r.root_body][:2]
+        cv = d.subtree_linvel[r.root_body][:2]
+        xi = c + cv / self.omega
+        xi_ref = lerp(self.com_mb)[:2] + lerp(self.comvel_mb)[:2] / self.omega
+        p_ref = lerp(self.zmp_mb)
+        w = sole_wrenches(r, d, self._sensors)
+        p_meas, fz = total_cop(w, s.contact_force)
+        poly = self.support_polygon(w)
+        p_d = p_ref + s.dcm_gain * (xi - xi_ref)
+        if poly is not None and len(poly) >= 3:
+            p_d = geometry.project(poly, p_d)
+        # CoM admittance on the measured ZMP.
+        if np.all(np.isfinite(p_meas)):
+            self.dc += dt * (s.zmp_admittance * (p_meas - p_d) - self.dc / s.com_leak)
+        else:
+            self.dc -= dt * self.dc / s.com_leak
+        nrm = np.linalg.norm(self.dc)
+        if nrm > s.com_offset_max:
+            self.dc *= s.com_offset_max / nrm
+        # Foot damping: desired sole torques from p_d's split.
+        share, cops = self._split(d, p_d, "double" if poly is None else self._contact_support(w))
+        dq = np.zeros(r.nu)
+        for i, sole in enumerate(SOLES):
+            th = self.dtheta[sole]
+            ws = w[sole]
+            if ws["fz"] > s.contact_force:
+                R = ws["R"]
+                rel = np.zeros(3)
+                rel[:2] = cops[i] - ws["pos"][:2]
+                f_des = share[i] * max(fz, 0.0)
+                tau_des = np.array([(R.T @ rel)[1] * f_des, -(R.T @ rel)[0] * f_des])
+                err = ws["torque"][:2] - tau_des
+                th += dt * (s.foot_damping * err - th / s.foot_leak)
+            else:
+                th -= dt * th / s.foot_leak
+            np.clip(th, -s.foot_angle_max, s.foot_angle_max, out=th)
+            # Leg joint offsets: the base moves by dc relative to the sole, the sole turns by th.
+            mujoco.mj_jacSite(m, d, self.jacp, self.jacr, r.sole_site[sole])
+            act = self.leg_act[sole]
+            cols = r.vadr[act]
+            J = np.vstack([self.jacp[:, cols], self.jacr[:, cols]])
+            target = np.zeros(6)
+            target[0:2] = -self.dc
+            target[3:6] = ws["R"] @ np.array([th[0], th[1], 0.0])
+            try:
+                dq[act] = np.linalg.solve(J, target)
+            except np.linalg.LinAlgError:
+                pass
+        return dq, dict(p_d=p_d, p_meas=p_meas, xi=xi, xi_ref=xi_ref, dc=self.dc.copy())
+
+    def _contact_support(self, w: dict[str, dict]) -> str:
+        l = w["l_sole"]["fz"] > self.s.contact_force
+        rr = w["r_sole"]["fz"] > self.s.contact_force
+        if l and rr:
+            return "double"
+        return "left" if l else "right"

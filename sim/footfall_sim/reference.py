@@ -1,0 +1,178 @@
+"""Footfall's controller output (``controller simulate ... --filter``) as MuJoCo references.
+
+Files read from the run directory:
+
+* ``joints.csv``: per 5 ms, the dynamic filter's whole-body IK: base position, quaternion (x, y, z,
+  w), named joint angles, then the base twist **in the base frame** (Pinocchio's convention) and the
+  joint rates. Converted here to MuJoCo's ``qpos`` (quaternion w, x, y, z) and ``qvel`` (free-joint
+  linear velocity in the world frame, angular velocity in the body frame).
+* ``trajectory.csv``: the 5 ms LIPM references (CoM, CoP = reference ZMP, both soles, support).
+* ``steps.csv``: the footsteps landed by the generator (time, side, x, y, yaw).
+
+The player samples :class:`Reference` at the simulation step with linear interpolation.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .model import Robot
+
+
+def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        raise ValueError(f"{path}: empty")
+    return rows[0], rows[1:]
+
+
+def _quat_xyzw_to_mat(q: np.ndarray) -> np.ndarray:
+    x, y, z, w = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+@dataclass
+class Steps:
+    t: np.ndarray
+    side: list[str]  # "left" / "right"
+    xy: np.ndarray  # (n, 2)
+    yaw: np.ndarray
+
+
+@dataclass
+class Reference:
+    """The whole reference, sampled at the controller's period ``dt`` (5 ms)."""
+
+    t: np.ndarray  # (n,)
+    qpos: np.ndarray  # (n, nq) MuJoCo convention
+    qvel: np.ndarray  # (n, nv)
+    qacc: np.ndarray  # (n, nv) central differences of qvel
+    com: np.ndarray  # (n, 3) LIPM CoM (trajectory.csv)
+    com_vel: np.ndarray  # (n, 2)
+    zmp: np.ndarray  # (n, 2) reference ZMP = LIPM CoP
+    feet: dict[str, np.ndarray]  # "l_sole"/"r_sole": (n, 4) x, y, z, yaw
+    support: list[str]  # "double", "left", "right"
+    steps: Steps
+    run_dir: Path
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    def index(self, t: float) -> tuple[int, float]:
+        """Sample ``k`` and weight ``w`` so that ``x(t) = (1 - w) x[k] + w x[k + 1]`` (clamped)."""
+        if t <= self.t[0]:
+            return 0, 0.0
+        if t >= self.t[-1]:
+            return len(self.t) - 2, 1.0
+        k = int(np.searchsorted(self.t, t, side="right") - 1)
+        k = min(max(k, 0), len(self.t) - 2)
+        w = (t - self.t[k]) / (self.t[k + 1] - self.t[k])
+        return k, float(w)
+
+    def lerp(self, arr: np.ndarray, t: float) -> np.ndarray:
+        k, w = self.index(t)
+        return (1 - w) * arr[k] + w * arr[k + 1]
+
+    def qpos_at(self, t: float) -> np.ndarray:
+        q = self.lerp(self.qpos, t)
+        q[3:7] /= np.linalg.norm(q[3:7])
+        return q
+
+
+def load_steps(path: Path) -> Steps:
+    head, rows = _read_csv(path)
+    c = {n: i for i, n in enumerate(head)}
+    return Steps(
+        t=np.array([float(r[c["t"]]) for r in rows]),
+        side=[r[c["side"]] for r in rows],
+        xy=np.array([[float(r[c["x"]]), float(r[c["y"]])] for r in rows]).reshape(-1, 2),
+        yaw=np.array([float(r[c["yaw"]]) for r in rows]),
+    )
+
+
+def load(run_dir: str | Path, robot: Robot) -> Reference:
+    """Read a ``controller simulate --filter`` output directory for ``robot``'s model."""
+    run_dir = Path(run_dir)
+    for name in ("joints.csv", "trajectory.csv", "steps.csv"):
+        if not (run_dir / name).is_file():
+            hint = " (run `controller simulate SCENARIO --out DIR --filter`)" if name == "joints.csv" else ""
+            raise FileNotFoundError(f"{run_dir / name} is missing{hint}")
+    m = robot.model
+    head, rows = _read_csv(run_dir / "joints.csv")
+    data = np.array(rows, dtype=float)
+    col = {n: i for i, n in enumerate(head)}
+    missing = [n for n in robot.joint_names if n not in col or f"{n}_dot" not in col]
+    if missing:
+        raise ValueError(f"joints.csv lacks joints {missing}")
+    n = len(data)
+    t = data[:, col["t"]]
+    qpos = np.zeros((n, m.nq))
+    qvel = np.zeros((n, m.nv))
+    base_p = data[:, [col[f"base_{a}"] for a in "xyz"]]
+    base_q = data[:, [col[f"base_q{a}"] for a in "xyzw"]]
+    base_v = data[:, [col[f"base_v{a}"] for a in "xyz"]]
+    base_w = data[:, [col[f"base_w{a}"] for a in "xyz"]]
+    qpos[:, 0:3] = base_p
+    qpos[:, 3] = base_q[:, 3]
+    qpos[:, 4:7] = base_q[:, 0:3]
+    for k in range(n):
+        R = _quat_xyzw_to_mat(base_q[k] / np.linalg.norm(base_q[k]))
+        qvel[k, 0:3] = R @ base_v[k]  # world-frame linear velocity of the free joint
+    qvel[:, 3:6] = base_w  # body-frame angular velocity (same in both conventions)
+    for name, qa, va in zip(robot.joint_names, robot.qadr, robot.vadr):
+        qpos[:, qa] = data[:, col[name]]
+        qvel[:, va] = data[:, col[f"{name}_dot"]]
+    qacc = np.gradient(qvel, t, axis=0)
+
+    th, trows = _read_csv(run_dir / "trajectory.csv")
+    tc = {n: i for i, n in enumerate(th)}
+    tdata = np.array([[float(v) if j != tc["support"] else 0.0 for j, v in enumerate(r)] for r in trows])
+    if len(tdata) != n or np.max(np.abs(tdata[:, tc["t"]] - t)) > 1e-6:
+        raise ValueError("trajectory.csv and joints.csv are not on the same samples")
+    feet = {
+        "l_sole": tdata[:, [tc["lf_x"], tc["lf_y"], tc["lf_z"], tc["lf_yaw"]]],
+        "r_sole": tdata[:, [tc["rf_x"], tc["rf_y"], tc["rf_z"], tc["rf_yaw"]]],
+    }
+    return Reference(
+        t=t,
+        qpos=qpos,
+        qvel=qvel,
+        qacc=qacc,
+        com=tdata[:, [tc["com_x"], tc["com_y"], tc["com_z"]]],
+        com_vel=tdata[:, [tc["com_vx"], tc["com_vy"]]],
+        zmp=tdata[:, [tc["cop_x"], tc["cop_y"]]],
+        feet=feet,
+        support=[r[tc["support"]] for r in trows],
+        steps=load_steps(run_dir / "steps.csv"),
+        run_dir=run_dir,
+    )
+
+
+def sole_poses(robot: Robot, qpos: np.ndarray) -> dict[str, np.ndarray]:
+    """World (x, y, z, yaw) of both sole frames at ``qpos`` (forward kinematics)."""
+    m = robot.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(m, d)
+    out = {}
+    for s, sid in robot.sole_site.items():
+        R = d.site_xmat[sid].reshape(3, 3)
+        out[s] = np.array([*d.site_xpos[sid], np.arctan2(R[1, 0], R[0, 0])])
+    return out
