@@ -56,6 +56,8 @@ class ControllerSettings:
     foot_damping: float = 0.005  # rad/s per N m of sole torque error
     foot_leak: float = 0.1  # s
     foot_angle_max: float = 0.1  # rad
+    swing_tracking: bool = True  # the unloaded sole follows its reference in the world frame
+    landing_leak: float = 1.0  # s: a landed sole's world correction decays with this time constant
     contact_force: float = 30.0  # N: a sole carries load above this
     torque_limit: float | None = None  # N m: clamp below the URDF effort (None: the URDF's)
     com_height: float = 0.814  # m, for omega = sqrt(g / h)
@@ -141,6 +143,7 @@ class Controller:
             "r_sole": np.array([i for i, n in enumerate(robot.joint_names) if n.startswith("RLEG")]),
         }
         self.dk = mujoco.MjData(m)  # the controller's own kinematics of the measured state
+        self.dp = mujoco.MjData(m)  # measured base pose with the reference joints (swing tracking)
         self.jacp = np.zeros((3, m.nv))
         self.jacr = np.zeros((3, m.nv))
         self._precompute()
@@ -159,6 +162,8 @@ class Controller:
         self.sole_share = np.zeros((n, 2))  # left, right fraction of the vertical force
         self.sole_cop = np.zeros((n, 2, 2))  # planned CoP of each sole (world x, y)
         self.base_residual = np.zeros(n)
+        self.sole_pos = np.zeros((n, 2, 3))  # reference sole frames (world)
+        self.sole_R = np.zeros((n, 2, 3, 3))
         arm = m.dof_armature
         rne = np.zeros(m.nv)
         for k in range(n):
@@ -168,6 +173,9 @@ class Controller:
             mujoco.mj_fwdVelocity(m, d)
             mujoco.mj_subtreeVel(m, d)
             self.com_mb[k] = d.subtree_com[r.root_body]
+            for i, sole in enumerate(SOLES):
+                self.sole_pos[k, i] = d.site_xpos[r.sole_site[sole]]
+                self.sole_R[k, i] = d.site_xmat[r.sole_site[sole]].reshape(3, 3)
             self.comvel_mb[k] = d.subtree_linvel[r.root_body]
             d.qacc[:] = ref.qacc[k]
             mujoco.mj_rne(m, d, 1, rne)
@@ -229,6 +237,7 @@ class Controller:
     def reset(self) -> None:
         self.dc = np.zeros(2)  # CoM admittance offset (world x, y)
         self.dtheta = {s: np.zeros(2) for s in SOLES}  # sole roll, pitch offsets (sole frame)
+        self.world_corr = {s: np.zeros(6) for s in SOLES}  # sole world-pose correction (swing tracking)
         self.last = {}
 
     def support_polygon(self, w: dict[str, dict]) -> np.ndarray | None:
@@ -267,7 +276,7 @@ class Controller:
         dq = np.zeros(r.nu)
         info = {}
         if s.stabiliser:
-            dq, info = self._stabilise(dk, t, dt, k, wgt)
+            dq, info = self._stabilise(dk, t, dt, k, wgt, q_ref)
         q = d.qpos[r.qadr]
         v = d.qvel[r.vadr]
         tau = tau_ff + self.kp * (q_ref[r.qadr] + dq - q) + self.kd * (v_ref[r.vadr] - v)
@@ -275,7 +284,25 @@ class Controller:
         self.last = info
         return tau
 
-    def _stabilise(self, d: mujoco.MjData, t: float, dt: float, k: int, wgt: float):
+    def _swing_errors(self, d: mujoco.MjData, q_ref: np.ndarray, k: int, wgt: float) -> dict[str, np.ndarray]:
+        """World pose error of each sole if the joints were at their reference under the measured base."""
+        r, m, dp = self.robot, self.robot.model, self.dp
+        dp.qpos[:] = q_ref
+        dp.qpos[0:7] = d.qpos[0:7]
+        mujoco.mj_kinematics(m, dp)
+        kk = k if wgt < 0.5 else k + 1
+        out = {}
+        for i, sole in enumerate(SOLES):
+            p_ref = (1 - wgt) * self.sole_pos[k, i] + wgt * self.sole_pos[k + 1, i]
+            R_ref = self.sole_R[kk, i]
+            sid = r.sole_site[sole]
+            R = dp.site_xmat[sid].reshape(3, 3)
+            E = R_ref @ R.T
+            rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+            out[sole] = np.concatenate([p_ref - dp.site_xpos[sid], rot])
+        return out
+
+    def _stabilise(self, d: mujoco.MjData, t: float, dt: float, k: int, wgt: float, q_ref: np.ndarray):
         r, s, m = self.robot, self.s, self.robot.model
         lerp = lambda a: (1 - wgt) * a[k] + wgt * a[k + 1]  # noqa: E731
         mujoco.mj_subtreeVel(m, d)
@@ -301,9 +328,16 @@ class Controller:
         # Foot damping: desired sole torques from p_d's split.
         share, cops = self._split(d, p_d, "double" if poly is None else self._contact_support(w))
         dq = np.zeros(r.nu)
+        swing = self._swing_errors(d, q_ref, k, wgt) if s.swing_tracking else None
         for i, sole in enumerate(SOLES):
             th = self.dtheta[sole]
             ws = w[sole]
+            wc = self.world_corr[sole]
+            if swing is not None:
+                if ws["fz"] > s.contact_force:
+                    wc -= dt * wc / s.landing_leak
+                else:
+                    wc[:] = swing[sole]
             if ws["fz"] > s.contact_force:
                 R = ws["R"]
                 rel = np.zeros(3)
@@ -323,6 +357,7 @@ class Controller:
             target = np.zeros(6)
             target[0:2] = -self.dc
             target[3:6] = ws["R"] @ np.array([th[0], th[1], 0.0])
+            target += wc
             try:
                 dq[act] = np.linalg.solve(J, target)
             except np.linalg.LinAlgError:
