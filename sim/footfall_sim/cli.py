@@ -19,12 +19,18 @@ def _play(a: argparse.Namespace) -> int:
         settings.kd_leg = a.kd_leg
     if a.torque_limit is not None:
         settings.torque_limit = a.torque_limit
+    try:
+        pushes = [Push.parse(p) for p in a.push]
+        settings.validate()
+    except ValueError as e:
+        print(f"footfall-sim play: {e}", file=sys.stderr)
+        return 2
     opts = PlayOptions(
         friction=a.friction,
         com_offset=a.com_offset,
         com_offset_y=a.com_offset_y,
         timestep=a.timestep,
-        pushes=[Push.parse(p) for p in a.push],
+        pushes=pushes,
         hold=a.hold,
         duration=a.duration,
         progress=not a.quiet,
@@ -64,6 +70,12 @@ def _robot(a: argparse.Namespace) -> int:
         friction=a.friction, com_offset=a.com_offset, duration=a.duration, realtime=not a.fast,
         stabiliser=not a.no_stabiliser,
     ))
+
+
+def _feed(a: argparse.Namespace) -> int:
+    from .node import run_feed
+
+    return run_feed(Path(a.run_dir), a.robot, a.connect, a.listen, a.lockstep, a.duration)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -110,6 +122,15 @@ def main(argv: list[str] | None = None) -> int:
     ro.add_argument("--fast", action="store_true", help="do not pace the simulation to the wall clock")
     ro.add_argument("--no-stabiliser", action="store_true")
     ro.set_defaults(func=_robot)
+
+    fe = sub.add_parser("feed", help="publish a run directory's joints.csv/trajectory.csv on Zenoh")
+    fe.add_argument("--run-dir", required=True)
+    fe.add_argument("--robot", default="hrp2")
+    fe.add_argument("--connect", action="append", default=[])
+    fe.add_argument("--listen", action="append", default=[])
+    fe.add_argument("--lockstep", action="store_true", help="send the next 100 ms on every clock tick")
+    fe.add_argument("--duration", type=float)
+    fe.set_defaults(func=_feed)
 
     a = p.parse_args(argv)
     return a.func(a)

@@ -152,21 +152,47 @@ class Controller:
     # ------------------------------------------------------------------ reference side
     def _precompute(self) -> None:
         """Feed-forward torques, reference multi-body CoM and ZMP at every reference sample."""
+        r, m = self.robot, self.robot.model
+        self._d_ref = mujoco.MjData(m)
+        self.tau_ff = np.zeros((0, r.nu))
+        self.com_mb = np.zeros((0, 3))
+        self.comvel_mb = np.zeros((0, 3))
+        self.zmp_mb = np.zeros((0, 2))
+        self.sole_share = np.zeros((0, 2))  # left, right fraction of the vertical force
+        self.sole_cop = np.zeros((0, 2, 2))  # planned CoP of each sole (world x, y)
+        self.base_residual = np.zeros(0)
+        self.sole_pos = np.zeros((0, 2, 3))  # reference sole frames (world)
+        self.sole_R = np.zeros((0, 2, 3, 3))
+        self._precompute_from(0)
+
+    def extend(self, t: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Append reference samples (streaming use: the robot node); support and ZMP are derived."""
+        ref = self.ref
+        k0 = len(ref.t)
+        ref.t = np.concatenate([ref.t, t])
+        ref.qpos = np.vstack([ref.qpos, qpos])
+        ref.qvel = np.vstack([ref.qvel, qvel])
+        lo = max(k0 - 1, 0)
+        acc = np.gradient(ref.qvel[lo:], ref.t[lo:], axis=0) if len(ref.t) - lo >= 2 else np.zeros_like(ref.qvel[lo:])
+        ref.qacc = np.vstack([ref.qacc[:lo], acc])
+        ref.support = list(ref.support) + ["auto"] * len(t)
+        ref.zmp = np.vstack([ref.zmp, np.full((len(t), 2), np.nan)])
+        self._precompute_from(k0)
+
+    def _precompute_from(self, k0: int) -> None:
         r, ref, m = self.robot, self.ref, self.robot.model
-        d = mujoco.MjData(m)
+        d = self._d_ref
         n = len(ref.t)
-        self.tau_ff = np.zeros((n, r.nu))
-        self.com_mb = np.zeros((n, 3))
-        self.comvel_mb = np.zeros((n, 3))
-        self.zmp_mb = np.zeros((n, 2))
-        self.sole_share = np.zeros((n, 2))  # left, right fraction of the vertical force
-        self.sole_cop = np.zeros((n, 2, 2))  # planned CoP of each sole (world x, y)
-        self.base_residual = np.zeros(n)
-        self.sole_pos = np.zeros((n, 2, 3))  # reference sole frames (world)
-        self.sole_R = np.zeros((n, 2, 3, 3))
+        grow = n - len(self.tau_ff)
+        if grow <= 0:
+            return
+        pad = lambda a: np.concatenate([a, np.zeros((grow,) + a.shape[1:])])  # noqa: E731
+        for name in ("tau_ff", "com_mb", "comvel_mb", "zmp_mb", "sole_share", "sole_cop", "base_residual",
+                     "sole_pos", "sole_R"):
+            setattr(self, name, pad(getattr(self, name)))
         arm = m.dof_armature
         rne = np.zeros(m.nv)
-        for k in range(n):
+        for k in range(k0, n):
             d.qpos[:] = ref.qpos[k]
             d.qvel[:] = ref.qvel[k]
             mujoco.mj_fwdPosition(m, d)
@@ -189,6 +215,9 @@ class Controller:
                 p = ref.zmp[k].copy()
             self.zmp_mb[k] = p
             support = ref.support[k]
+            if support == "auto":  # from the reference soles' heights
+                zl, zr = self.sole_pos[k, 0, 2], self.sole_pos[k, 1, 2]
+                support = "double" if max(zl, zr) < 1e-3 else ("left" if zl < zr else "right")
             wl, cops = self._split(d, p, support)
             self.sole_share[k] = wl
             self.sole_cop[k] = cops

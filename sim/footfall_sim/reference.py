@@ -176,3 +176,17 @@ def sole_poses(robot: Robot, qpos: np.ndarray) -> dict[str, np.ndarray]:
         R = d.site_xmat[sid].reshape(3, 3)
         out[s] = np.array([*d.site_xpos[sid], np.arctan2(R[1, 0], R[0, 0])])
     return out
+
+
+def constant(ref: Reference, duration: float, k: int = 0) -> Reference:
+    """A reference holding sample ``k`` of ``ref`` still for ``duration`` s (standing tests)."""
+    n = int(round(duration / ref.dt)) + 1
+    t = ref.t[0] + ref.dt * np.arange(n)
+    rep = lambda a: np.repeat(a[k : k + 1], n, axis=0)  # noqa: E731
+    qvel = np.zeros((n, ref.qvel.shape[1]))
+    return Reference(
+        t=t, qpos=rep(ref.qpos), qvel=qvel, qacc=np.zeros_like(qvel), com=rep(ref.com),
+        com_vel=np.zeros((n, 2)), zmp=rep(ref.com)[:, :2].copy(),
+        feet={s: rep(v) for s, v in ref.feet.items()}, support=["double"] * n,
+        steps=Steps(t=np.zeros(0), side=[], xy=np.zeros((0, 2)), yaw=np.zeros(0)), run_dir=ref.run_dir,
+    )

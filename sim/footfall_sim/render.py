@@ -15,8 +15,8 @@ import numpy as np
 
 def gl_available() -> tuple[bool, str]:
     """Whether an offscreen MuJoCo renderer can be created here, and why not."""
+    m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1 1 0.1' type='plane'/></worldbody></mujoco>")
     try:
-        m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1' type='plane'/></worldbody></mujoco>")
         r = mujoco.Renderer(m, 16, 16)
         r.close()
         return True, f"MUJOCO_GL={os.environ.get('MUJOCO_GL', '')}"

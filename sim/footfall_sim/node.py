@@ -1,0 +1,395 @@
+"""``footfall-sim robot``: the simulated robot as a Zenoh node, and ``footfall-sim feed``.
+
+Keys (prefix ``footfall/<robot>/``, JSON payloads, encoding ``application/json``; the schemas are
+``sim/schemas/*.schema.json``):
+
+* subscribes ``joints`` (``joints.schema.json``): one whole-body reference sample per message;
+  ``trajectory`` (``config/schemas/trajectory.schema.json``): the reference ZMP, logged only;
+* publishes ``measured`` (``measured_state.schema.json``) every 5 ms of simulated time;
+* with ``--publish-clock``: ``clock`` (``config/schemas/clock.schema.json``) at ``t = 0`` and then
+  every 100 ms of simulated time, once the simulation has reached ``t``. In ``--lockstep`` the
+  simulation never passes the newest received reference, so a producer that answers each tick with
+  the next 100 ms of references (``footfall-sim feed --lockstep``, or a controller in
+  ``--lockstep``) and the robot advance together.
+
+``footfall-sim feed --run-dir DIR`` publishes a ``controller simulate --filter`` output directory's
+``joints.csv`` (and its ``trajectory.csv`` as ``trajectory`` messages of 20 samples) per 100 ms: on
+every ``clock`` tick with ``--lockstep``, else at the wall-clock rate.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import queue
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .controller import Controller, ControllerSettings, sole_wrenches, total_cop
+from .model import SOLES, ModelOptions, build
+from .reference import Reference, Steps, _quat_xyzw_to_mat
+
+CLOCK_PERIOD = 0.1
+MEASURE_PERIOD = 0.005
+
+
+def zenoh_config(connect: list[str], listen: list[str]):
+    import zenoh
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps("peer"))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(connect))
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+    conf.insert_json5("timestamping/enabled", json.dumps({"router": True, "peer": True, "client": True}))
+    return conf
+
+
+def _header(stamp: float, seq: int, frame: str = "world") -> dict:
+    return {"stamp": float(stamp), "frame": frame, "seq": int(seq)}
+
+
+def decode_joints(payload: bytes, names: list[str]) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(t, base_pose, base_twist, q, qdot) of a ``joints`` message, in ``names`` order; ValueError if bad."""
+    msg = json.loads(payload)
+    if not isinstance(msg, dict):
+        raise ValueError("not an object")
+    for k in ("t", "names", "q", "qdot", "base_pose", "base_twist"):
+        if k not in msg:
+            raise ValueError(f"missing {k}")
+    t = float(msg["t"])
+    q = np.asarray(msg["q"], dtype=float)
+    qd = np.asarray(msg["qdot"], dtype=float)
+    bp = np.asarray(msg["base_pose"], dtype=float)
+    bt = np.asarray(msg["base_twist"], dtype=float)
+    if len(msg["names"]) != len(q) or len(q) != len(qd) or bp.shape != (7,) or bt.shape != (6,):
+        raise ValueError("inconsistent lengths")
+    vals = np.concatenate([[t], q, qd, bp, bt])
+    if not np.all(np.isfinite(vals)):
+        raise ValueError("non-finite value")
+    idx = {n: i for i, n in enumerate(msg["names"])}
+    missing = [n for n in names if n not in idx]
+    if missing:
+        raise ValueError(f"missing joints {missing}")
+    order = [idx[n] for n in names]
+    return t, bp, bt, q[order], qd[order]
+
+
+@dataclass
+class NodeOptions:
+    robot: str = "hrp2"
+    connect: list[str] = field(default_factory=list)
+    listen: list[str] = field(default_factory=list)
+    lockstep: bool = False
+    publish_clock: bool = False
+    friction: float = 1.0
+    com_offset: float = 0.0
+    duration: float | None = None
+    realtime: bool = True
+    stabiliser: bool = True
+    idle_timeout: float = 10.0  # s of wall time without a new reference before stopping (lockstep)
+
+
+class RobotNode:
+    def __init__(self, opts: NodeOptions):
+        self.o = opts
+        self.sim = build(ModelOptions(friction=opts.friction, com_offset=(opts.com_offset, 0.0, 0.0)))
+        self.nominal = build(ModelOptions())
+        self.inbox: queue.Queue = queue.Queue(maxsize=100000)
+        self.rejected = 0
+        self.zmp_ref: list = []
+        self.seq = {"measured": 0, "clock": 0}
+
+    # Zenoh callbacks only decode and queue.
+    def _on_joints(self, sample) -> None:
+        try:
+            self.inbox.put_nowait(decode_joints(sample.payload.to_bytes(), self.nominal.joint_names))
+        except (ValueError, TypeError, KeyError, queue.Full):
+            self.rejected += 1
+
+    def _on_trajectory(self, sample) -> None:
+        try:
+            msg = json.loads(sample.payload.to_bytes())
+            for s in msg.get("samples", []):
+                self.zmp_ref.append((float(s["t"]), float(s["cop"]["x"]), float(s["cop"]["y"])))
+        except (ValueError, TypeError, KeyError):
+            self.rejected += 1
+
+    def _to_mujoco(self, bp, bt, q, qd):
+        r = self.nominal
+        qpos = np.zeros(r.model.nq)
+        qvel = np.zeros(r.model.nv)
+        qpos[0:3] = bp[0:3]
+        qpos[3] = bp[6]
+        qpos[4:7] = bp[3:6]
+        R = _quat_xyzw_to_mat(bp[3:7] / np.linalg.norm(bp[3:7]))
+        qvel[0:3] = R @ bt[0:3]
+        qvel[3:6] = bt[3:6]
+        qpos[r.qadr] = q
+        qvel[r.vadr] = qd
+        return qpos, qvel
+
+    def _drain(self, block: float | None = None) -> list:
+        out = []
+        try:
+            if block is not None:
+                out.append(self.inbox.get(timeout=block))
+            while True:
+                out.append(self.inbox.get_nowait())
+        except queue.Empty:
+            pass
+        return out
+
+    def measured(self, d: mujoco.MjData, t: float, fallen: bool) -> dict:
+        r = self.sim
+        mujoco.mj_subtreeVel(r.model, d)
+        w = sole_wrenches(r, d)
+        p, fz = total_cop(w, 1.0)
+        com = d.subtree_com[r.root_body]
+        valid = bool(np.all(np.isfinite(p)))
+        if not valid:
+            p = com[:2]
+        qw = d.qpos[3:7]
+        return {
+            "header": _header(t, self.seq["measured"]),
+            "t": float(t),
+            "base": {
+                "position": [float(v) for v in d.qpos[0:3]],
+                "orientation": [float(qw[1]), float(qw[2]), float(qw[3]), float(qw[0])],
+                "linear_velocity": [float(v) for v in d.qvel[0:3]],
+                "angular_velocity": [float(v) for v in d.qvel[3:6]],
+            },
+            "com": {"position": [float(v) for v in com], "velocity": [float(v) for v in d.subtree_linvel[r.root_body]]},
+            "cop": {"x": float(p[0]), "y": float(p[1]), "valid": valid},
+            "contacts": {
+                side: {"in_contact": bool(w[s]["fz"] > 20.0), "force": float(w[s]["fz"])}
+                for side, s in (("left", "l_sole"), ("right", "r_sole"))
+            },
+            "joints": {
+                "names": list(r.joint_names),
+                "q": [float(v) for v in d.qpos[r.qadr]],
+                "qdot": [float(v) for v in d.qvel[r.vadr]],
+            },
+            "fallen": bool(fallen),
+        }
+
+    def run(self) -> int:
+        import zenoh
+
+        o = self.o
+        pre = f"footfall/{o.robot}"
+        session = zenoh.open(zenoh_config(o.connect, o.listen))
+        enc = zenoh.Encoding.APPLICATION_JSON
+        pub_meas = session.declare_publisher(f"{pre}/measured", encoding=enc)
+        pub_clock = session.declare_publisher(f"{pre}/clock", encoding=enc) if o.publish_clock else None
+        subs = [session.declare_subscriber(f"{pre}/joints", self._on_joints),
+                session.declare_subscriber(f"{pre}/trajectory", self._on_trajectory)]
+        token = session.liveliness().declare_token(f"{pre}/alive/sim")
+
+        def tick(t: float) -> None:
+            if pub_clock is not None:
+                pub_clock.put(json.dumps({"header": _header(t, self.seq["clock"]), "t": float(t)}).encode())
+                self.seq["clock"] += 1
+
+        print(f"footfall-sim robot: {pre}/joints -> MuJoCo -> {pre}/measured"
+              f"{' (lockstep)' if o.lockstep else ''}", file=sys.stderr, flush=True)
+        try:
+            # The first reference sample sets the initial state.
+            got = []
+            deadline = time.monotonic() + o.idle_timeout
+            while not got:
+                if o.publish_clock:
+                    tick(0.0)
+                got = self._drain(block=0.5)
+                if time.monotonic() > deadline:
+                    print("footfall-sim robot: no joints reference received", file=sys.stderr)
+                    return 1
+            rows = [self._to_mujoco(*g[1:]) for g in got]
+            ts = np.array([g[0] for g in got])
+            qpos = np.array([r[0] for r in rows])
+            qvel = np.array([r[1] for r in rows])
+            nv = self.nominal.model.nv
+            ref = Reference(
+                t=ts[:1], qpos=qpos[:1], qvel=qvel[:1], qacc=np.zeros((1, nv)), com=np.zeros((1, 3)),
+                com_vel=np.zeros((1, 2)), zmp=np.full((1, 2), np.nan), feet={}, support=["auto"],
+                steps=Steps(np.zeros(0), [], np.zeros((0, 2)), np.zeros(0)), run_dir=Path("."),
+            )
+            ctl = Controller(self.nominal, ref, ControllerSettings(stabiliser=o.stabiliser))
+            if len(ts) > 1:
+                ctl.extend(ts[1:], qpos[1:], qvel[1:])
+            m = self.sim.model
+            d = mujoco.MjData(m)
+            d.qpos[:] = ref.qpos[0]
+            d.qvel[:] = ref.qvel[0]
+            mujoco.mj_kinematics(m, d)
+            d.qpos[2] -= min(d.site_xpos[self.sim.sole_site[s]][2] for s in SOLES)
+            mujoco.mj_forward(m, d)
+            dt = m.opt.timestep
+            i, t, fallen = 0, 0.0, False
+            next_clock = CLOCK_PERIOD
+            wall0 = time.monotonic()
+            last_ref_wall = time.monotonic()
+            per_measure = int(round(MEASURE_PERIOD / dt))
+            while o.duration is None or t < o.duration - 1e-9:
+                new = self._drain()
+                if new:
+                    last_ref_wall = time.monotonic()
+                    rows = [self._to_mujoco(*g[1:]) for g in new if g[0] > ctl.ref.t[-1] + 1e-9]
+                    tt = np.array([g[0] for g in new if g[0] > ctl.ref.t[-1] + 1e-9])
+                    if len(tt):
+                        ctl.extend(tt, np.array([r[0] for r in rows]), np.array([r[1] for r in rows]))
+                newest = float(ctl.ref.t[-1])
+                if o.lockstep and t + dt > newest + 1e-9:
+                    if time.monotonic() - last_ref_wall > o.idle_timeout:
+                        print("footfall-sim robot: references stopped", file=sys.stderr)
+                        break
+                    self._drain_wait(ctl)
+                    continue
+                if o.realtime:
+                    lag = wall0 + t - time.monotonic()
+                    if lag > 0:
+                        time.sleep(lag)
+                mujoco.mj_step1(m, d)
+                d.ctrl[:] = ctl.compute(d, min(t, newest), dt)
+                mujoco.mj_step2(m, d)
+                i += 1
+                t = i * dt
+                if not fallen:
+                    zz = d.xmat[self.sim.root_body][8]
+                    fallen = d.qpos[2] < 0.5 or math.degrees(math.acos(max(-1.0, min(1.0, zz)))) > 30.0
+                if i % per_measure == 0:
+                    pub_meas.put(json.dumps(self.measured(d, t, fallen)).encode())
+                    self.seq["measured"] += 1
+                if t >= next_clock - 1e-9:
+                    tick(next_clock)
+                    next_clock += CLOCK_PERIOD
+            print(json.dumps({"sim_time": t, "fallen": fallen, "measured": self.seq["measured"],
+                              "references": len(ctl.ref.t), "rejected": self.rejected}), flush=True)
+            return 0
+        finally:
+            token.undeclare()
+            for s in subs:
+                s.undeclare()
+            session.close()
+
+    def _drain_wait(self, ctl: Controller) -> None:
+        got = self._drain(block=0.05)
+        if got:
+            for g in got:
+                self.inbox.put(g)
+
+
+def run_node(opts: NodeOptions) -> int:
+    return RobotNode(opts).run()
+
+
+# ---------------------------------------------------------------------------------------------- feed
+def joints_messages(run_dir: Path) -> list[tuple[float, bytes]]:
+    """``joints.csv`` as ``joints`` payloads."""
+    import csv
+
+    with open(run_dir / "joints.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    head = rows[0]
+    names = [h for h in head[8:] if not h.startswith("base_") and not h.endswith("_dot")]
+    col = {h: i for i, h in enumerate(head)}
+    out = []
+    for seq, r in enumerate(rows[1:]):
+        v = [float(x) for x in r]
+        msg = {
+            "header": _header(v[0], seq),
+            "t": v[0],
+            "names": names,
+            "q": [v[col[n]] for n in names],
+            "qdot": [v[col[n + "_dot"]] for n in names],
+            "base_pose": [v[col[k]] for k in ("base_x", "base_y", "base_z", "base_qx", "base_qy", "base_qz", "base_qw")],
+            "base_twist": [v[col[k]] for k in ("base_vx", "base_vy", "base_vz", "base_wx", "base_wy", "base_wz")],
+        }
+        out.append((v[0], json.dumps(msg).encode()))
+    return out
+
+
+def trajectory_messages(run_dir: Path) -> list[tuple[float, bytes]]:
+    """``trajectory.csv`` as ``trajectory`` payloads of 20 samples (the controller's format)."""
+    import csv
+
+    with open(run_dir / "trajectory.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    out = []
+    for k in range(0, len(rows), 20):
+        chunk = rows[k : k + 20]
+        samples = [{
+            "t": float(r["t"]),
+            "com": {"x": float(r["com_x"]), "y": float(r["com_y"]), "z": float(r["com_z"])},
+            "cop": {"x": float(r["cop_x"]), "y": float(r["cop_y"])},
+            "left_foot": {a: float(r[f"lf_{a}"]) for a in ("x", "y", "z", "yaw")},
+            "right_foot": {a: float(r[f"rf_{a}"]) for a in ("x", "y", "z", "yaw")},
+        } for r in chunk]
+        t0 = float(chunk[0]["t"])
+        out.append((t0, json.dumps({"header": _header(t0, k // 20), "samples": samples}).encode()))
+    return out
+
+
+def run_feed(run_dir: Path, robot: str, connect: list[str], listen: list[str], lockstep: bool,
+             duration: float | None = None, wait: float = 10.0) -> int:
+    import zenoh
+
+    pre = f"footfall/{robot}"
+    joints = joints_messages(run_dir)
+    traj = trajectory_messages(run_dir)
+    if duration is not None:
+        joints = [j for j in joints if j[0] <= duration + 1e-9]
+        traj = [j for j in traj if j[0] <= duration + 1e-9]
+    session = zenoh.open(zenoh_config(connect, listen))
+    enc = zenoh.Encoding.APPLICATION_JSON
+    pj = session.declare_publisher(f"{pre}/joints", encoding=enc)
+    pt = session.declare_publisher(f"{pre}/trajectory", encoding=enc)
+    ticks: queue.Queue = queue.Queue()
+    sub = session.declare_subscriber(f"{pre}/clock", lambda s: ticks.put(json.loads(s.payload.to_bytes())["t"]))
+    sent_j = sent_t = 0
+    done = threading.Event()
+
+    def send_until(t_hi: float) -> None:
+        nonlocal sent_j, sent_t
+        while sent_j < len(joints) and joints[sent_j][0] <= t_hi + 1e-9:
+            pj.put(joints[sent_j][1])
+            sent_j += 1
+        while sent_t < len(traj) and traj[sent_t][0] <= t_hi + 1e-9:
+            pt.put(traj[sent_t][1])
+            sent_t += 1
+
+    try:
+        if lockstep:
+            last = -1.0
+            while sent_j < len(joints):
+                try:
+                    t = float(ticks.get(timeout=wait))
+                except queue.Empty:
+                    print("footfall-sim feed: no clock tick", file=sys.stderr)
+                    return 1
+                if t <= last:
+                    continue
+                last = t
+                send_until(t + CLOCK_PERIOD)
+        else:
+            time.sleep(1.0)  # let subscribers connect
+            wall0 = time.monotonic()
+            while sent_j < len(joints):
+                t = time.monotonic() - wall0
+                send_until(t + CLOCK_PERIOD)
+                time.sleep(CLOCK_PERIOD / 2)
+        done.set()
+        print(json.dumps({"joints_sent": sent_j, "trajectory_sent": sent_t}), flush=True)
+        time.sleep(0.5)
+        return 0
+    finally:
+        sub.undeclare()
+        session.close()

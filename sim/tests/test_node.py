@@ -1,0 +1,92 @@
+"""The Zenoh robot node in lockstep with a feeder of the real controller's references."""
+
+import json
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+SCHEMAS = Path(__file__).resolve().parents[1] / "schemas"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _check_subset(schema, path="$"):
+    """The schemas use only: objects with properties, a type on every field, arrays with one items."""
+    assert "$ref" not in schema and "$defs" not in schema, path
+    t = schema.get("type")
+    assert isinstance(t, str) and t != "null", f"{path}: type {t!r}"
+    if t == "object":
+        assert isinstance(schema.get("properties"), dict) and schema["properties"], path
+        for k, v in schema["properties"].items():
+            _check_subset(v, f"{path}.{k}")
+    if t == "array":
+        assert isinstance(schema.get("items"), dict), path
+        _check_subset(schema["items"], f"{path}[]")
+
+
+@pytest.mark.parametrize("name", ["joints", "measured_state"])
+def test_schemas_use_the_simple_subset(name):
+    schema = json.loads((SCHEMAS / f"{name}.schema.json").read_text())
+    assert schema["type"] == "object"
+    _check_subset(schema)
+
+
+def test_robot_node_lockstep(forward_run):
+    zenoh = pytest.importorskip("zenoh")
+    jsonschema = pytest.importorskip("jsonschema")
+    from footfall_sim.node import joints_messages, zenoh_config
+
+    measured_schema = json.loads((SCHEMAS / "measured_state.schema.json").read_text())
+    joints_schema = json.loads((SCHEMAS / "joints.schema.json").read_text())
+    for _, payload in joints_messages(forward_run)[:5]:
+        jsonschema.validate(json.loads(payload), joints_schema)
+
+    port = _free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    got, clocks = [], []
+    session = zenoh.open(zenoh_config([ep], []))
+    robot = None
+    feed = None
+    try:
+        robot = subprocess.Popen(
+            [sys.executable, "-m", "footfall_sim.cli", "robot", "--listen", ep, "--lockstep", "--publish-clock",
+             "--fast", "--duration", "3.0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(1.5)
+        sub = session.declare_subscriber("footfall/hrp2/measured", lambda s: got.append(json.loads(s.payload.to_bytes())))
+        sub2 = session.declare_subscriber("footfall/hrp2/clock", lambda s: clocks.append(json.loads(s.payload.to_bytes())))
+        feed = subprocess.Popen(
+            [sys.executable, "-m", "footfall_sim.cli", "feed", "--run-dir", str(forward_run), "--connect", ep,
+             "--lockstep", "--duration", "3.0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        out, err = robot.communicate(timeout=150)
+        assert robot.returncode == 0, err
+        time.sleep(0.5)
+        sub.undeclare()
+        sub2.undeclare()
+    finally:
+        for p in (robot, feed):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+        session.close()
+    final = json.loads(out.strip().splitlines()[-1])
+    assert final["sim_time"] == pytest.approx(3.0) and not final["fallen"] and final["rejected"] == 0
+    assert final["measured"] == 600
+    # everything published arrived, every 5 ms, in order, and valid
+    assert len(got) >= 590
+    ts = [m["t"] for m in got]
+    assert all(b > a for a, b in zip(ts, ts[1:]))
+    for m in got[::50]:
+        jsonschema.validate(m, measured_schema)
+    last = got[-1]
+    assert not last["fallen"] and last["base"]["position"][2] > 0.6
+    assert last["com"]["position"][0] > 0.15  # it walked forward (reference CoM at 3 s: ~0.5 m)
+    assert last["contacts"]["left"]["force"] + last["contacts"]["right"]["force"] > 300
+    assert len(clocks) >= 25 and clocks[-1]["t"] == pytest.approx(3.0, abs=0.11)
