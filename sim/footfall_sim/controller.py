@@ -56,6 +56,7 @@ class ControllerSettings:
     foot_damping: float = 0.005  # rad/s per N m of sole torque error
     foot_leak: float = 0.1  # s
     foot_angle_max: float = 0.1  # rad
+    com_bias_time: float = 1.0  # s: low-pass of the CoM bias estimate from the ZMP error (0: off)
     swing_tracking: bool = True  # the unloaded sole follows its reference in the world frame
     landing_leak: float = 1.0  # s: a landed sole's world correction decays with this time constant
     contact_force: float = 30.0  # N: a sole carries load above this
@@ -265,6 +266,7 @@ class Controller:
     # ------------------------------------------------------------------ robot side
     def reset(self) -> None:
         self.dc = np.zeros(2)  # CoM admittance offset (world x, y)
+        self.bias = np.zeros(2)  # estimated CoM bias of the controller's model (world x, y)
         self.dtheta = {s: np.zeros(2) for s in SOLES}  # sole roll, pitch offsets (sole frame)
         self.world_corr = {s: np.zeros(6) for s in SOLES}  # sole world-pose correction (swing tracking)
         self.last = {}
@@ -337,7 +339,7 @@ class Controller:
         mujoco.mj_subtreeVel(m, d)
         c = d.subtree_com[r.root_body][:2]
         cv = d.subtree_linvel[r.root_body][:2]
-        xi = c + cv / self.omega
+        xi = c + self.bias + cv / self.omega
         xi_ref = lerp(self.com_mb)[:2] + lerp(self.comvel_mb)[:2] / self.omega
         p_ref = lerp(self.zmp_mb)
         w = sole_wrenches(r, d, self._sensors)
@@ -347,6 +349,8 @@ class Controller:
         if poly is not None and len(poly) >= 3:
             p_d = geometry.project(poly, p_d)
         # CoM admittance on the measured ZMP.
+        if s.com_bias_time > 0 and np.all(np.isfinite(p_meas)) and fz > 0.5 * G * r.total_mass:
+            self.bias += dt * ((p_meas - p_ref) - self.bias) / s.com_bias_time
         if np.all(np.isfinite(p_meas)):
             self.dc += dt * (s.zmp_admittance * (p_meas - p_d) - self.dc / s.com_leak)
         else:

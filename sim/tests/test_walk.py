@@ -46,7 +46,7 @@ def test_forward_at_friction_half(forward_run, tmp_path):
 def test_forward_with_the_trunk_com_2cm_off(forward_run, tmp_path):
     # The controller's model does not know the offset: the CoP sits ~8 mm ahead of the reference.
     s = play(forward_run, PlayOptions(com_offset=0.02), ControllerSettings(), tmp_path)
-    assert_walks(s, rms=0.02)
+    assert_walks(s)
 
 
 def test_a_lateral_push_is_survived(forward_run, tmp_path):
