@@ -262,12 +262,14 @@ impl Wpg {
         let tm = &self.settings().timing;
         let (period, n, sps) = (tm.sample_period, tm.horizon, tm.samples_per_step);
         let walking = matches!(self.gait.mode, Mode::Walking | Mode::Starting);
+        // At a sample boundary the shifted guess; within a sample the plan keeps its steps.
+        let plan = if self.gait.phase == 0 { &self.u0 } else { &self.u };
         let first = self.gait.double_support + self.gait.remaining;
         // A step that lands past the preview is only the shift's guess: the QP has not placed it.
         let at = move |j: usize| first + if j == 0 { 0 } else { self.gait.next_step_samples + (j - 1) * sps };
         (0..self.layout.nf).filter(move |&j| walking && at(j) + 1 < n).map(move |j| {
             let land = at(j) as f64 * period;
-            (self.gait.step_side(j), self.layout.step(&self.u0, j), self.gait.t + land)
+            (self.gait.step_side(j), self.layout.step(plan, j), self.gait.t + land)
         })
     }
 
@@ -400,7 +402,8 @@ impl Wpg {
     }
 
     /// Solves this iteration's QP into `u`: the primary backend, then the secondary one, then the
-    /// recovery QP with softened rows; if none solves, `u` is the shifted previous plan.
+    /// recovery QP with softened rows; if none solves, `u` keeps the previous plan (shifted at a
+    /// sample boundary).
     fn solve_iteration(&mut self) -> (QpStatus, &'static str, Option<FallbackReason>) {
         let mut status = self.primary.solve(&self.qp, &mut self.solution);
         let mut backend = self.primary.name();
@@ -433,7 +436,10 @@ impl Wpg {
                 return (status, self.soft_solver.name(), Some(reason));
             }
         }
-        self.u.copy_from(&self.u0);
+        // Nothing solved: the shifted plan at a sample boundary, else the last plan (the same samples).
+        if self.gait.phase == 0 {
+            self.u.copy_from(&self.u0);
+        }
         let reason = if status == QpStatus::Solved {
             FallbackReason::NonFiniteSolution
         } else {
@@ -499,11 +505,11 @@ impl Wpg {
         self.emit_output(forces);
         let boundary = self.gait.phase + 1 == self.settings().timing.replans_per_sample();
         let landed = self.advance();
+        // Real-time iteration: the QPs are linearised about the guess of the last sample boundary
+        // (the shifted plan); within a sample each re-plan is one Gauss-Newton step from it with
+        // the state of now, and the guess moves on at the next boundary.
         if boundary {
             self.shift(landed.is_some());
-        } else {
-            // Between sample boundaries the plan keeps its samples: only its first interval shrinks.
-            self.u0.copy_from(&self.u);
         }
         self.detect_fall();
         IterationReport {
