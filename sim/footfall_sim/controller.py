@@ -20,7 +20,15 @@ Every simulation step (1 ms) the controller gets the reference at time ``t`` (in
      the legs' joint offsets ``dq = J_leg^-1 [-dc, 0]``;
   3. foot damping in each sole's frame: the sole's roll/pitch reference is offset by
      ``dtheta' = D (tau_meas - tau_des) - dtheta / T_f`` (``tau_des`` from the sole's share of
-     ``p_d``), also through ``J_leg^-1``.
+     ``p_d``), also through ``J_leg^-1``;
+  4. swing tracking: an unloaded sole's leg is corrected so that, with the measured base pose, the
+     sole is at its world reference (pose error of the reference joints under the measured base,
+     through ``J_leg^-1``); once loaded the correction decays in ``landing_leak`` (the base drifts
+     back over the landed foot). Without it, open-loop playback accumulates ~0.5-1.5 mm of landing
+     error per step (74 mm after experiment A's 49 steps);
+  5. CoM bias: the mean of ``p_meas - p_ref`` while standing on the soles (low-pass
+     ``com_bias_time``) is taken as an error of the controller's CoM and added to the measured DCM
+     (a trunk CoM 2 cm off: CoP-ZMP RMS 15.4 -> 6.6 mm on ``forward``).
 
 All gains are in :class:`ControllerSettings`.
 """
@@ -57,6 +65,8 @@ class ControllerSettings:
     foot_leak: float = 0.1  # s
     foot_angle_max: float = 0.1  # rad
     com_bias_time: float = 1.0  # s: low-pass of the CoM bias estimate from the ZMP error (0: off)
+    com_bias_gate: float = 0.02  # m: ZMP errors beyond this (pushes, impacts) do not update the bias
+    com_bias_max: float = 0.02  # m
     swing_tracking: bool = True  # the unloaded sole follows its reference in the world frame
     landing_leak: float = 1.0  # s: a landed sole's world correction decays with this time constant
     contact_force: float = 30.0  # N: a sole carries load above this
@@ -350,7 +360,10 @@ class Controller:
             p_d = geometry.project(poly, p_d)
         # CoM admittance on the measured ZMP.
         if s.com_bias_time > 0 and np.all(np.isfinite(p_meas)) and fz > 0.5 * G * r.total_mass:
-            self.bias += dt * ((p_meas - p_ref) - self.bias) / s.com_bias_time
+            e = p_meas - p_ref
+            if np.linalg.norm(e - self.bias) < s.com_bias_gate:
+                self.bias += dt * (e - self.bias) / s.com_bias_time
+                np.clip(self.bias, -s.com_bias_max, s.com_bias_max, out=self.bias)
         if np.all(np.isfinite(p_meas)):
             self.dc += dt * (s.zmp_admittance * (p_meas - p_d) - self.dc / s.com_leak)
         else:
