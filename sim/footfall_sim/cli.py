@@ -37,7 +37,11 @@ def _play(a: argparse.Namespace) -> int:
         render=Path(a.render) if a.render else None,
         render_frames=a.frames,
     )
-    s = play(a.run_dir, opts, settings, a.out)
+    try:
+        s = play(a.run_dir, opts, settings, a.out)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"footfall-sim play: {e}", file=sys.stderr)
+        return 2
     st, ed = s["steps"], s["end_drift"]
     rms = s["cop_vs_zmp_rms"]
     print(
