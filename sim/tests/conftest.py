@@ -33,3 +33,8 @@ def make_run(tmp_factory, scenario: str) -> Path:
 @pytest.fixture(scope="session")
 def forward_run(tmp_path_factory) -> Path:
     return make_run(tmp_path_factory, "forward")
+
+
+@pytest.fixture(scope="session")
+def turn_run(tmp_path_factory) -> Path:
+    return make_run(tmp_path_factory, "turn_on_spot")

@@ -67,3 +67,10 @@ def test_without_feedforward_soft_gains_fall(forward_run, tmp_path):
 
 
 PUSH_OK = 100.0  # N for 0.1 s (10 N s; 200 N falls) on the trunk, lateral, at 4.0 s
+
+
+def test_turning_on_the_spot(turn_run, tmp_path):
+    # The foot damping acts in each sole's frame: in world axes a turning walk fell (team notes).
+    s = play(turn_run, PlayOptions(), ControllerSettings(), tmp_path)
+    assert_walks(s, drift=0.01, step_error=0.01, rms=0.005, min_steps=20)
+    assert s["steps"]["yaw_error_max"] < 0.02
