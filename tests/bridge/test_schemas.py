@@ -13,7 +13,7 @@ from jsonschema import Draft202012Validator
 SCHEMAS = pathlib.Path(__file__).resolve().parents[2] / "config" / "schemas"
 NAMES = [
     "velocity_command", "goal", "waypoints", "obstacle_map", "robot_state",
-    "footstep_plan", "trajectory", "diagnostics", "clock",
+    "footstep_plan", "trajectory", "diagnostics", "clock", "push",
 ]
 
 
@@ -72,6 +72,7 @@ VALID = {
                     "rejected_messages": 0, "last_fallback_reason": None, "mode": "walking",
                     "fell_at": None, "fall_reason": None},
     "clock": {"header": HEADER, "t": 12.0},
+    "push": {"header": HEADER, "fx": 0.0, "fy": -120.5, "duration": 0.1},
 }
 
 INVALID = [
@@ -87,6 +88,8 @@ INVALID = [
     ("footstep_plan", dict(VALID["footstep_plan"], steps=[{"side": "middle", "x": 0, "y": 0, "yaw": 0, "t_land": 0}])),
     ("diagnostics", {k: v for k, v in VALID["diagnostics"].items() if k != "last_fallback_reason"}),
     ("diagnostics", dict(VALID["diagnostics"], solve_us_p99=-1)),
+    ("push", dict(VALID["push"], duration=0)),
+    ("push", {k: v for k, v in VALID["push"].items() if k != "fy"}),
 ]
 
 

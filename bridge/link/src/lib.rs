@@ -37,10 +37,11 @@ pub enum Topic {
     Trajectory,
     Diagnostics,
     Clock,
+    Push,
 }
 
 impl Topic {
-    pub const ALL: [Topic; 9] = [
+    pub const ALL: [Topic; 10] = [
         Topic::VelocityCommand,
         Topic::Goal,
         Topic::Waypoints,
@@ -50,6 +51,7 @@ impl Topic {
         Topic::Trajectory,
         Topic::Diagnostics,
         Topic::Clock,
+        Topic::Push,
     ];
 
     /// Key suffix below `footfall/<robot>/`, e.g. `cmd/velocity`.
@@ -64,6 +66,7 @@ impl Topic {
             Topic::Trajectory => "trajectory",
             Topic::Diagnostics => "diagnostics",
             Topic::Clock => "clock",
+            Topic::Push => "cmd/push",
         }
     }
 
@@ -79,6 +82,7 @@ impl Topic {
             Topic::Trajectory => "trajectory",
             Topic::Diagnostics => "diagnostics",
             Topic::Clock => "clock",
+            Topic::Push => "push",
         }
     }
 
@@ -98,6 +102,7 @@ impl Topic {
             Topic::Trajectory => include_str!("../../../config/schemas/trajectory.schema.json"),
             Topic::Diagnostics => include_str!("../../../config/schemas/diagnostics.schema.json"),
             Topic::Clock => include_str!("../../../config/schemas/clock.schema.json"),
+            Topic::Push => include_str!("../../../config/schemas/push.schema.json"),
         }
     }
 

@@ -603,6 +603,27 @@ impl Validate for Clock {
     }
 }
 
+/// `cmd/push`: a horizontal force on the CoM for a duration, world frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Push {
+    pub header: Header,
+    /// N.
+    pub fx: f64,
+    /// N.
+    pub fy: f64,
+    /// Seconds, `> 0`.
+    pub duration: f64,
+}
+
+impl Validate for Push {
+    fn validate(&self, at: Path<'_>) -> Result<(), Invalid> {
+        self.header.validate(at.field("header"))?;
+        finite_fields!(self, at, fx, fy);
+        positive(at.field("duration"), self.duration)
+    }
+}
+
 /// A message type bound to its topic.
 pub trait Message: Serialize + serde::de::DeserializeOwned + Validate {
     const TOPIC: Topic;
@@ -657,4 +678,5 @@ messages! {
     Trajectory => Trajectory,
     Diagnostics => Diagnostics,
     Clock => Clock,
+    Push => Push,
 }

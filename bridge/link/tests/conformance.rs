@@ -114,6 +114,7 @@ fn examples() -> Vec<AnyMessage> {
         }
         .into(),
         Clock { header: header(11), t: 0.0 }.into(),
+        Push { header: header(12), fx: 120.0, fy: -40.0, duration: 0.1 }.into(),
     ]
 }
 

@@ -94,6 +94,12 @@ pub struct Controller {
     pub refused_obstacle_sets: u64,
     pub timeouts: u64,
     pub last_fallback: Option<String>,
+    /// The push being applied: force (N, world frame) and the time it ends; one force per
+    /// output sample of the iteration.
+    push: ([f64; 2], f64),
+    push_seen: u64,
+    forces: Vec<[f64; 2]>,
+    pub pushes: u64,
     log: RateLimitedLog,
 }
 
@@ -105,6 +111,7 @@ impl Controller {
     pub fn new(wpg: Wpg, settings: ControlSettings) -> Self {
         let l = &wpg.settings().limits;
         let limits = Limits { vx: l.vx_max, vy: l.vy_max, wz: l.wz_max };
+        let samples = wpg.settings().timing.replan_substeps();
         Self {
             wpg,
             settings,
@@ -121,6 +128,10 @@ impl Controller {
             refused_obstacle_sets: 0,
             timeouts: 0,
             last_fallback: None,
+            push: ([0.0; 2], f64::NEG_INFINITY),
+            push_seen: 0,
+            forces: vec![[0.0; 2]; samples],
+            pushes: 0,
             log: RateLimitedLog::new(5),
         }
     }
@@ -214,7 +225,18 @@ impl Controller {
         }
         self.command = self.wpg.command();
         self.refresh_obstacles(map_changed);
-        let report = self.wpg.step(&[]);
+        if let Some(p) = inputs.push.take_newer(&mut self.push_seen) {
+            self.push = ([p.fx, p.fy], now + p.duration);
+            self.pushes += 1;
+            self.log.log(|| format!("push of ({}, {}) N for {} s at t = {now:.3} s", p.fx, p.fy, p.duration));
+        }
+        let ([fx, fy], until) = self.push;
+        let dt = self.wpg.settings().timing.control_period;
+        // Sample s of the iteration ends at now + (s + 1) dt; it is pushed if that is within the push.
+        for (s, f) in self.forces.iter_mut().enumerate() {
+            *f = if now + (s + 1) as f64 * dt <= until + 1e-9 { [fx, fy] } else { [0.0; 2] };
+        }
+        let report = self.wpg.step(&self.forces);
         if let Some(f) = report.fallback {
             self.last_fallback = Some(f.describe());
         }

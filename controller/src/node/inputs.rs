@@ -5,7 +5,7 @@
 use footfall::input::check_command;
 use footfall::obstacles::{self, circumscribed, Obstacle, MAX_RADIUS};
 use footfall::settings::LimitSettings;
-use footfall_link::{decode, Goal, Message, ObstacleMap, Topic, VelocityCommand, Waypoints};
+use footfall_link::{decode, Goal, Message, ObstacleMap, Push, Topic, VelocityCommand, Waypoints};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{SyncSender, TrySendError};
 use std::sync::Mutex;
@@ -19,6 +19,10 @@ pub const MAX_PAYLOAD: usize = 1 << 20;
 pub const MAX_COORD: f64 = 1e3;
 /// Most waypoints, circles or polygons (and vertices per polygon) in one message.
 pub const MAX_ITEMS: usize = 4096;
+/// Largest accepted push force per axis (N): about four times what HRP-2 survives.
+pub const MAX_PUSH_FORCE: f64 = 2000.0;
+/// Longest accepted push (s).
+pub const MAX_PUSH_DURATION: f64 = 2.0;
 
 /// The newest value of one topic and how many values were stored so far.
 pub struct Slot<T> {
@@ -85,6 +89,8 @@ pub struct Inputs {
     pub goal: Slot<Goal>,
     pub waypoints: Slot<Waypoints>,
     pub map: Slot<ObstacleMap>,
+    /// Pushes on the model (`--pushes`); without it `cmd/push` is not subscribed.
+    pub push: Slot<Push>,
     /// Lockstep ticks (clock times); `None` in real time, where clock messages are ignored.
     clock: Option<SyncSender<f64>>,
     last_clock: Mutex<f64>,
@@ -101,6 +107,7 @@ impl Inputs {
             goal: Slot::new(),
             waypoints: Slot::new(),
             map: Slot::new(),
+            push: Slot::new(),
             clock,
             last_clock: Mutex::new(f64::NEG_INFINITY),
             rejected: AtomicU64::new(0),
@@ -160,6 +167,11 @@ impl Inputs {
                 let m: ObstacleMap = parse(payload)?;
                 check_map(&m)?;
                 self.map.store(m);
+            }
+            Topic::Push => {
+                let m: Push = parse(payload)?;
+                check_push(&m)?;
+                self.push.store(m);
             }
             Topic::Clock => {
                 let m: footfall_link::Clock = parse(payload)?;
@@ -231,6 +243,20 @@ pub fn check_goal(m: &Goal) -> Result<(), String> {
     coord("x", m.x)?;
     coord("y", m.y)?;
     yaw("yaw", m.yaw)
+}
+
+/// A push in frame `world`, at most [`MAX_PUSH_FORCE`] per axis for at most [`MAX_PUSH_DURATION`].
+pub fn check_push(m: &Push) -> Result<(), String> {
+    frame_is(&m.header, "world")?;
+    for (name, f) in [("fx", m.fx), ("fy", m.fy)] {
+        if f.abs() > MAX_PUSH_FORCE {
+            return Err(format!("{name} = {f} N is beyond {MAX_PUSH_FORCE} N"));
+        }
+    }
+    if m.duration > MAX_PUSH_DURATION {
+        return Err(format!("duration = {} s is beyond {MAX_PUSH_DURATION} s", m.duration));
+    }
+    Ok(())
 }
 
 /// Waypoints in frame `world` within [`MAX_COORD`], at most [`MAX_ITEMS`].

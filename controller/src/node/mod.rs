@@ -62,6 +62,10 @@ pub struct RunArgs {
     /// Goal reached within this heading error (rad).
     #[arg(long, value_name = "RAD", default_value_t = 0.1)]
     pub yaw_tolerance: f64,
+    /// Subscribe to `cmd/push`: horizontal forces on the pattern generator's own model (the
+    /// LIPM), for push-recovery tests and demos; off on a robot.
+    #[arg(long)]
+    pub pushes: bool,
 }
 
 fn positive(name: &str, v: f64) -> Result<f64, String> {
@@ -133,7 +137,11 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     let zenoh = &args.zenoh;
     let session = zenoh.open_blocking().map_err(|e| e.to_string())?;
     let mut subscribers = Vec::new();
-    for topic in [Topic::VelocityCommand, Topic::Goal, Topic::Waypoints, Topic::ObstacleMap, Topic::Clock] {
+    let mut topics = vec![Topic::VelocityCommand, Topic::Goal, Topic::Waypoints, Topic::ObstacleMap, Topic::Clock];
+    if args.pushes {
+        topics.push(Topic::Push);
+    }
+    for topic in topics {
         let key = zenoh.key(topic);
         let inputs = inputs.clone();
         let sub = session
@@ -228,13 +236,15 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         out.failed.load(Ordering::Relaxed)
     );
     let goal = ctl.goal().map(|g| format!(", goal ({:.3}, {:.3}, {:.3})", g.x, g.y, g.yaw)).unwrap_or_default();
+    let fall = ctl.wpg.fall().map(|f| format!(" (fell at {:.3} s: {})", f.t, f.reason.describe())).unwrap_or_default();
     println!(
-        "  final pose ({:.3}, {:.3}, {:.3}), mode {}, last command source {}{goal}",
+        "  final pose ({:.3}, {:.3}, {:.3}), mode {}{fall}, last command source {}{goal}, pushes {}",
         r.x,
         r.y,
         r.yaw,
         ctl.wpg.mode().as_str(),
-        ctl.source.as_str()
+        ctl.source.as_str(),
+        ctl.pushes
     );
     Ok(())
 }
