@@ -14,18 +14,22 @@ if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
   for cmd in ip:iproute2 ping:iputils-ping; do
     command -v "${cmd%%:*}" >/dev/null || missing="$missing ${cmd#*:}"
   done
+  # EGL for MuJoCo's offscreen rendering in sim/ (its render test).
+  for pkg in libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1; do
+    dpkg -s "$pkg" >/dev/null 2>&1 || missing="$missing $pkg"
+  done
   if [ -n "$missing" ]; then
     step "apt-get install$missing"
     apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $missing >/dev/null
   fi
 fi
 
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import zenoh, ompl.base, mcap, pinocchio, example_robot_data, jsonschema, pytest, footfall_planner' 2>/dev/null; then
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import zenoh, ompl.base, mcap, pinocchio, example_robot_data, jsonschema, pytest, mujoco, footfall_planner, footfall_sim' 2>/dev/null; then
   step "Python environment in .venv"
   python3 -m venv .venv
   .venv/bin/pip install -q --upgrade pip
-  .venv/bin/pip install -q "eclipse-zenoh==1.10.2" ompl mcap pytest jsonschema pin example-robot-data numpy matplotlib
-  .venv/bin/pip install -q -e planner
+  .venv/bin/pip install -q "eclipse-zenoh==1.10.2" ompl mcap pytest jsonschema pin example-robot-data numpy matplotlib "mujoco==4.1.0"
+  .venv/bin/pip install -q -e planner -e sim
 fi
 export FOOTFALL_PYTHON="$root/.venv/bin/python"
 
@@ -48,7 +52,7 @@ case "$target_dir" in /*) ;; *) target_dir="$root/$target_dir" ;; esac
 export FOOTFALL_CONTROLLER="$target_dir/release/controller" FOOTFALL_BRIDGE="$target_dir/release/bridge"
 # One pytest per suite: each has its own conftest.py, imported by name.
 python=0
-for suite in planner/tests tests/bridge tests/system; do
+for suite in planner/tests tests/bridge tests/system sim/tests; do
   step "Python tests: $suite"
   .venv/bin/python -m pytest -q "$suite" || python=1
 done
