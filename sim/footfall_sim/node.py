@@ -1,11 +1,11 @@
 """``footfall-sim robot``: the simulated robot as a Zenoh node, and ``footfall-sim feed``.
 
-Keys (prefix ``footfall/<robot>/``, JSON payloads, encoding ``application/json``; the schemas are
-``sim/schemas/*.schema.json``):
+Keys (prefix ``footfall/<robot>/``, JSON payloads, encoding ``application/json``):
 
-* subscribes ``joints`` (``joints.schema.json``): one whole-body reference sample per message;
+* subscribes ``joints`` (``config/schemas/joints.schema.json``, what ``controller run --filter``
+  publishes): one whole-body reference sample per message;
   ``trajectory`` (``config/schemas/trajectory.schema.json``): the reference ZMP, logged only;
-* publishes ``measured`` (``measured_state.schema.json``) every 5 ms of simulated time;
+* publishes ``measured`` (``sim/schemas/measured_state.schema.json``) every 5 ms of simulated time;
 * with ``--publish-clock``: ``clock`` (``config/schemas/clock.schema.json``) at ``t = 0`` and then
   every 100 ms of simulated time, once the simulation has reached ``t``. In ``--lockstep`` the
   simulation never passes the newest received reference, so a producer that answers each tick with
@@ -57,30 +57,32 @@ def _header(stamp: float, seq: int, frame: str = "world") -> dict:
     return {"stamp": float(stamp), "frame": frame, "seq": int(seq)}
 
 
+BASE_POSE = ("x", "y", "z", "qx", "qy", "qz", "qw")
+BASE_TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
+
+
 def decode_joints(payload: bytes, names: list[str]) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(t, base_pose, base_twist, q, qdot) of a ``joints`` message, in ``names`` order; ValueError if bad."""
+    """(t, base_pose, base_twist, q, qdot) of a ``joints`` message (``config/schemas/joints.schema.json``),
+    in ``names`` order; ValueError if bad."""
     msg = json.loads(payload)
     if not isinstance(msg, dict):
         raise ValueError("not an object")
-    for k in ("t", "names", "q", "qdot", "base_pose", "base_twist"):
+    for k in ("t", "base", "joints"):
         if k not in msg:
             raise ValueError(f"missing {k}")
     t = float(msg["t"])
-    q = np.asarray(msg["q"], dtype=float)
-    qd = np.asarray(msg["qdot"], dtype=float)
-    bp = np.asarray(msg["base_pose"], dtype=float)
-    bt = np.asarray(msg["base_twist"], dtype=float)
-    if len(msg["names"]) != len(q) or len(q) != len(qd) or bp.shape != (7,) or bt.shape != (6,):
-        raise ValueError("inconsistent lengths")
-    vals = np.concatenate([[t], q, qd, bp, bt])
-    if not np.all(np.isfinite(vals)):
-        raise ValueError("non-finite value")
-    idx = {n: i for i, n in enumerate(msg["names"])}
-    missing = [n for n in names if n not in idx]
+    base = msg["base"]
+    bp = np.array([float(base[k]) for k in BASE_POSE])
+    bt = np.array([float(base[k]) for k in BASE_TWIST])
+    by_name = {j["name"]: (float(j["q"]), float(j["qdot"])) for j in msg["joints"]}
+    missing = [n for n in names if n not in by_name]
     if missing:
         raise ValueError(f"missing joints {missing}")
-    order = [idx[n] for n in names]
-    return t, bp, bt, q[order], qd[order]
+    q = np.array([by_name[n][0] for n in names])
+    qd = np.array([by_name[n][1] for n in names])
+    if not np.all(np.isfinite(np.concatenate([[t], q, qd, bp, bt]))):
+        raise ValueError("non-finite value")
+    return t, bp, bt, q, qd
 
 
 @dataclass
@@ -307,11 +309,8 @@ def joints_messages(run_dir: Path) -> list[tuple[float, bytes]]:
         msg = {
             "header": _header(v[0], seq),
             "t": v[0],
-            "names": names,
-            "q": [v[col[n]] for n in names],
-            "qdot": [v[col[n + "_dot"]] for n in names],
-            "base_pose": [v[col[k]] for k in ("base_x", "base_y", "base_z", "base_qx", "base_qy", "base_qz", "base_qw")],
-            "base_twist": [v[col[k]] for k in ("base_vx", "base_vy", "base_vz", "base_wx", "base_wy", "base_wz")],
+            "base": {k: v[col["base_" + k]] for k in BASE_POSE + BASE_TWIST},
+            "joints": [{"name": n, "q": v[col[n]], "qdot": v[col[n + "_dot"]]} for n in names],
         }
         out.append((v[0], json.dumps(msg).encode()))
     return out

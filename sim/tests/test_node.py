@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 SCHEMAS = Path(__file__).resolve().parents[1] / "schemas"
+CONFIG_SCHEMAS = Path(__file__).resolve().parents[2] / "config" / "schemas"
 
 
 def _free_port() -> int:
@@ -32,7 +33,7 @@ def _check_subset(schema, path="$"):
         _check_subset(schema["items"], f"{path}[]")
 
 
-@pytest.mark.parametrize("name", ["joints", "measured_state"])
+@pytest.mark.parametrize("name", ["measured_state"])
 def test_schemas_use_the_simple_subset(name):
     schema = json.loads((SCHEMAS / f"{name}.schema.json").read_text())
     assert schema["type"] == "object"
@@ -45,7 +46,7 @@ def test_robot_node_lockstep(forward_run):
     from footfall_sim.node import joints_messages, zenoh_config
 
     measured_schema = json.loads((SCHEMAS / "measured_state.schema.json").read_text())
-    joints_schema = json.loads((SCHEMAS / "joints.schema.json").read_text())
+    joints_schema = json.loads((CONFIG_SCHEMAS / "joints.schema.json").read_text())
     for _, payload in joints_messages(forward_run)[:5]:
         jsonschema.validate(json.loads(payload), joints_schema)
 

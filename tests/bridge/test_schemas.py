@@ -14,6 +14,7 @@ SCHEMAS = pathlib.Path(__file__).resolve().parents[2] / "config" / "schemas"
 NAMES = [
     "velocity_command", "goal", "waypoints", "obstacle_map", "robot_state",
     "footstep_plan", "trajectory", "diagnostics", "clock", "push",
+    "joints",
 ]
 
 
@@ -73,6 +74,10 @@ VALID = {
                     "fell_at": None, "fall_reason": None},
     "clock": {"header": HEADER, "t": 12.0},
     "push": {"header": HEADER, "fx": 0.0, "fy": -120.5, "duration": 0.1},
+    "joints": {"header": HEADER, "t": 0.5,
+               "base": {"x": 0, "y": 0, "z": 0.65, "qx": 0, "qy": 0, "qz": 0, "qw": 1,
+                        "vx": 0.2, "vy": 0, "vz": 0, "wx": 0, "wy": 0, "wz": 0},
+               "joints": [{"name": "RLEG_JOINT0", "q": 0.01, "qdot": -0.2}]},
 }
 
 INVALID = [
@@ -90,6 +95,8 @@ INVALID = [
     ("diagnostics", dict(VALID["diagnostics"], solve_us_p99=-1)),
     ("push", dict(VALID["push"], duration=0)),
     ("push", {k: v for k, v in VALID["push"].items() if k != "fy"}),
+    ("joints", dict(VALID["joints"], joints=[{"name": "", "q": 0, "qdot": 0}])),
+    ("joints", dict(VALID["joints"], base={"x": 0})),
 ]
 
 

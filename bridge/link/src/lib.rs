@@ -38,10 +38,11 @@ pub enum Topic {
     Diagnostics,
     Clock,
     Push,
+    Joints,
 }
 
 impl Topic {
-    pub const ALL: [Topic; 10] = [
+    pub const ALL: [Topic; 11] = [
         Topic::VelocityCommand,
         Topic::Goal,
         Topic::Waypoints,
@@ -52,6 +53,7 @@ impl Topic {
         Topic::Diagnostics,
         Topic::Clock,
         Topic::Push,
+        Topic::Joints,
     ];
 
     /// Key suffix below `footfall/<robot>/`, e.g. `cmd/velocity`.
@@ -67,6 +69,7 @@ impl Topic {
             Topic::Diagnostics => "diagnostics",
             Topic::Clock => "clock",
             Topic::Push => "cmd/push",
+            Topic::Joints => "joints",
         }
     }
 
@@ -83,6 +86,7 @@ impl Topic {
             Topic::Diagnostics => "diagnostics",
             Topic::Clock => "clock",
             Topic::Push => "push",
+            Topic::Joints => "joints",
         }
     }
 
@@ -103,6 +107,7 @@ impl Topic {
             Topic::Diagnostics => include_str!("../../../config/schemas/diagnostics.schema.json"),
             Topic::Clock => include_str!("../../../config/schemas/clock.schema.json"),
             Topic::Push => include_str!("../../../config/schemas/push.schema.json"),
+            Topic::Joints => include_str!("../../../config/schemas/joints.schema.json"),
         }
     }
 

@@ -624,6 +624,71 @@ impl Validate for Push {
     }
 }
 
+/// The floating base of a [`Joints`] sample: pose in the world, twist in the base frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseState {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub qx: f64,
+    pub qy: f64,
+    pub qz: f64,
+    pub qw: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub vz: f64,
+    pub wx: f64,
+    pub wy: f64,
+    pub wz: f64,
+}
+
+impl Validate for BaseState {
+    fn validate(&self, at: Path<'_>) -> Result<(), Invalid> {
+        finite_fields!(self, at, x, y, z, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz);
+        Ok(())
+    }
+}
+
+/// One joint of a [`Joints`] sample.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointReference {
+    pub name: String,
+    /// rad.
+    pub q: f64,
+    /// rad/s.
+    pub qdot: f64,
+}
+
+impl Validate for JointReference {
+    fn validate(&self, at: Path<'_>) -> Result<(), Invalid> {
+        non_empty(at.field("name"), &self.name)?;
+        finite_fields!(self, at, q, qdot);
+        Ok(())
+    }
+}
+
+/// `joints`: one whole-body reference sample of the dynamic filter, world frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Joints {
+    pub header: Header,
+    /// Seconds, `>= 0`.
+    pub t: f64,
+    pub base: BaseState,
+    pub joints: Vec<JointReference>,
+}
+
+impl Validate for Joints {
+    fn validate(&self, at: Path<'_>) -> Result<(), Invalid> {
+        self.header.validate(at.field("header"))?;
+        non_negative(at.field("t"), self.t)?;
+        self.base.validate(at.field("base"))?;
+        validate_all(at.field("joints"), &self.joints)
+    }
+}
+
 /// A message type bound to its topic.
 pub trait Message: Serialize + serde::de::DeserializeOwned + Validate {
     const TOPIC: Topic;
@@ -679,4 +744,5 @@ messages! {
     Diagnostics => Diagnostics,
     Clock => Clock,
     Push => Push,
+    Joints => Joints,
 }

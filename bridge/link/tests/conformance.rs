@@ -115,6 +115,30 @@ fn examples() -> Vec<AnyMessage> {
         .into(),
         Clock { header: header(11), t: 0.0 }.into(),
         Push { header: header(12), fx: 120.0, fy: -40.0, duration: 0.1 }.into(),
+        Joints {
+            header: header(13),
+            t: 0.5,
+            base: BaseState {
+                x: 0.1,
+                y: 0.0,
+                z: 0.65,
+                qx: 0.0,
+                qy: 0.0,
+                qz: 0.0,
+                qw: 1.0,
+                vx: 0.2,
+                vy: 0.0,
+                vz: 0.0,
+                wx: 0.0,
+                wy: 0.0,
+                wz: 0.1,
+            },
+            joints: vec![
+                JointReference { name: "RLEG_JOINT0".into(), q: 0.01, qdot: -0.2 },
+                JointReference { name: "LLEG_JOINT0".into(), q: -0.02, qdot: 0.0 },
+            ],
+        }
+        .into(),
     ]
 }
 

@@ -66,6 +66,11 @@ pub struct RunArgs {
     /// LIPM), for push-recovery tests and demos; off on a robot.
     #[arg(long)]
     pub pushes: bool,
+    /// Run the dynamic filter (Sec. IV) online on every NMPC iteration and publish its
+    /// whole-body joint references on `joints`, one per 5 ms sample (needs
+    /// `timing.replan_period = timing.sample_period`, the shipped setting).
+    #[arg(long)]
+    pub filter: bool,
 }
 
 fn positive(name: &str, v: f64) -> Result<f64, String> {
@@ -125,6 +130,10 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     let stance = InitialState::standing(x, y, yaw, settings.robot.feet_distance);
     let period = Duration::from_secs_f64(settings.timing.replan_period);
     let dt = Duration::from_secs_f64(settings.timing.control_period);
+    let mut filter = match args.filter {
+        true => Some(crate::cli::filter::online_filter(&settings).map_err(|e| format!("--filter: {e}"))?),
+        false => None,
+    };
     let wpg = Wpg::new(settings, stance).map_err(|e| e.to_string())?;
     let mut ctl = Controller::new(wpg, ControlSettings { command_timeout, obstacle_reach, gains });
 
@@ -172,6 +181,18 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         let began = Instant::now();
         let report = ctl.iterate(&inputs);
         solve.push(report.solve_us);
+        // The filter's joint references of this period, or none (fallen, or the filter failed).
+        let filtered = match filter.as_mut() {
+            Some(f) if ctl.wpg.mode() != footfall::wpg::Mode::Fallen => match f.update(&mut ctl.wpg) {
+                Ok(()) => Some(&*f),
+                Err(e) => {
+                    node.filter_failures += 1;
+                    inputs.log.log(|| format!("dynamic filter failed, no joint references this period: {e}"));
+                    None
+                }
+            },
+            _ => None,
+        };
         node.rejected_messages = inputs.rejected();
         let seq = out.next_seq(Topic::FootstepPlan);
         out.send(&publish::footsteps(&ctl.wpg, &report, seq));
@@ -195,6 +216,10 @@ pub fn run(args: RunArgs) -> Result<(), String> {
             }
             let seq = out.next_seq(Topic::State);
             out.send(&publish::state(s, mode, seq));
+            if let Some(f) = filtered.filter(|f| i < f.kept()) {
+                let seq = out.next_seq(Topic::Joints);
+                out.send(&publish::joints(f, i, seq));
+            }
         }
     }
 
@@ -218,12 +243,13 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         worst.as_secs_f64() * 1e3
     );
     println!(
-        "  fallbacks {}, QP failures {}, deadline misses {} (budget {:.1} ms), schedule resyncs {}",
+        "  fallbacks {}, QP failures {}, deadline misses {} (budget {:.1} ms), schedule resyncs {}, dynamic filter failures {}",
         c.fallbacks,
         c.qp_failures,
         node.deadline_misses,
         budget.as_secs_f64() * 1e3,
-        pacer.resyncs()
+        pacer.resyncs(),
+        node.filter_failures
     );
     println!(
         "  messages accepted {}, rejected {} (+{} obstacle sets refused), command timeouts {}, publications dropped {} refused {} failed {}",

@@ -2,11 +2,12 @@
 //! refused if not finite) in the control loop and put on Zenoh by a publisher thread, so the
 //! control loop never blocks on the network.
 
+use footfall::filter::online::OnlineFilter;
 use footfall::geometry::Side as WpgSide;
 use footfall::wpg::{IterationReport, OutputSample, SupportLabel, Wpg};
 use footfall_link::{
-    encode, ComState, Diagnostics, FootPose, Footstep, FootstepPlan, Header, Message, Point3, RobotState, Side,
-    Support, SupportFoot, Topic, Trajectory, TrajectorySample, Vec2,
+    encode, BaseState, ComState, Diagnostics, FootPose, Footstep, FootstepPlan, Header, JointReference, Joints,
+    Message, Point3, RobotState, Side, Support, SupportFoot, Topic, Trajectory, TrajectorySample, Vec2,
 };
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
@@ -20,7 +21,8 @@ use zenoh::{Session, Wait};
 pub const FRAME: &str = "world";
 
 /// Topics the node publishes, in the order of [`Outbox`]'s publishers.
-pub const OUTPUTS: [Topic; 4] = [Topic::State, Topic::FootstepPlan, Topic::Trajectory, Topic::Diagnostics];
+pub const OUTPUTS: [Topic; 5] =
+    [Topic::State, Topic::FootstepPlan, Topic::Trajectory, Topic::Diagnostics, Topic::Joints];
 
 /// Queue of encoded messages to the publisher thread.
 pub struct Outbox {
@@ -214,6 +216,41 @@ pub fn trajectory(wpg: &Wpg, report: &IterationReport, seq: u64) -> Trajectory {
 pub struct NodeCounters {
     pub deadline_misses: u64,
     pub rejected_messages: u64,
+    /// Periods without joint references because the dynamic filter failed.
+    pub filter_failures: u64,
+}
+
+/// `joints`: sample `i` of the dynamic filter's window, the corrected whole-body reference
+/// (configuration `[x y z qx qy qz qw joints]`, velocity `[v w joints]`, Pinocchio's order).
+pub fn joints(f: &OnlineFilter, i: usize, seq: u64) -> Joints {
+    let out = f.output();
+    let (q, v) = (&out.q[i], &out.qdot[i]);
+    let t = f.reference()[i].t;
+    Joints {
+        header: Header::new(t.max(0.0), FRAME, seq),
+        t: t.max(0.0),
+        base: BaseState {
+            x: q[0],
+            y: q[1],
+            z: q[2],
+            qx: q[3],
+            qy: q[4],
+            qz: q[5],
+            qw: q[6],
+            vx: v[0],
+            vy: v[1],
+            vz: v[2],
+            wx: v[3],
+            wy: v[4],
+            wz: v[5],
+        },
+        joints: out
+            .joint_names
+            .iter()
+            .enumerate()
+            .map(|(k, name)| JointReference { name: name.clone(), q: q[7 + k], qdot: v[6 + k] })
+            .collect(),
+    }
 }
 
 /// `diagnostics` after an iteration.

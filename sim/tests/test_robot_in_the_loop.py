@@ -1,0 +1,85 @@
+"""The stack with the robot: ``controller run --lockstep --filter`` publishes whole-body joint
+references, ``footfall-sim robot --lockstep --publish-clock`` walks them in MuJoCo and drives the
+controller's clock, and a velocity command from this test sets the walk. Real processes, real
+Zenoh on loopback (multicast scouting off), no recorded references."""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import ROOT, controller_binary
+
+DURATION = 8.0  # s of simulated time
+VX = 0.2
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_the_controller_walks_the_simulated_robot(tmp_path):
+    zenoh = pytest.importorskip("zenoh")
+    exe = controller_binary()
+    if not exe.is_file():
+        pytest.skip(f"controller binary {exe} not found (cargo build --release -p controller)")
+    from footfall_sim.node import zenoh_config
+
+    port = _free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    ctl_log = open(tmp_path / "controller.err", "wb")
+    ctl = subprocess.Popen(
+        [str(exe), "run", "--config", str(ROOT / "config" / "hrp2.toml"), "--mode", "peer", "--listen", ep,
+         "--no-multicast-scouting", "--lockstep", "--filter", "--command-timeout", "30"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=ctl_log)
+    session = zenoh.open(zenoh_config([ep], []))
+    measured, joints = [], []
+    robot = None
+    try:
+        session.declare_subscriber("footfall/hrp2/measured", lambda s: measured.append(json.loads(s.payload.to_bytes())))
+        session.declare_subscriber("footfall/hrp2/joints", lambda s: joints.append(json.loads(s.payload.to_bytes())))
+        cmd = session.declare_publisher("footfall/hrp2/cmd/velocity")
+        time.sleep(1.0)
+        cmd.put(json.dumps({"header": {"stamp": 0.0, "frame": "base", "seq": 0}, "vx": VX, "vy": 0.0, "wz": 0.0}))
+        time.sleep(0.3)
+        robot = subprocess.Popen(
+            [sys.executable, "-m", "footfall_sim.cli", "robot", "--connect", ep, "--lockstep", "--publish-clock",
+             "--fast", "--duration", str(DURATION)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        out, err = robot.communicate(timeout=300)
+        assert robot.returncode == 0, err
+        time.sleep(0.5)
+    finally:
+        if robot is not None and robot.poll() is None:
+            robot.kill()
+        ctl.terminate()
+        ctl_out, _ = ctl.communicate(timeout=20)
+        ctl_log.close()
+        session.close()
+    final = json.loads(out.strip().splitlines()[-1])
+    assert final["sim_time"] == pytest.approx(DURATION) and not final["fallen"], final
+    assert final["rejected"] == 0, final
+    assert ctl.returncode == 0, (tmp_path / "controller.err").read_text()
+    assert "dynamic filter failures 0" in ctl_out.decode(), ctl_out.decode()
+
+    # The references came from the controller, every 5 ms, and the robot followed them.
+    assert len(joints) >= DURATION / 0.005 * 0.95, len(joints)
+    assert all(math.isfinite(j["base"]["x"]) for j in joints)
+    last = measured[-1]
+    assert last["t"] == pytest.approx(DURATION, abs=0.01)
+    ref = min(joints, key=lambda j: abs(j["t"] - last["t"]))
+    walked = last["com"]["position"][0]
+    print(f"robot in the loop: {len(joints)} joint references, CoM walked {walked:.3f} m in {DURATION} s, "
+          f"final base {last['base']['position'][0]:.3f} m against reference {ref['base']['x']:.3f} m")
+    assert walked > 0.5 * VX * (DURATION - 2.0), f"the robot walked only {walked:.2f} m"
+    drift = math.hypot(last["base"]["position"][0] - ref["base"]["x"], last["base"]["position"][1] - ref["base"]["y"])
+    assert drift < 0.05, f"base {drift * 1e3:.0f} mm from its reference at the end"
+    assert min(m["base"]["position"][2] for m in measured) > 0.5, "the base stays up"
