@@ -196,3 +196,22 @@ fn replanning_every_5_ms_catches_a_lateral_push_that_100_ms_cannot() {
     assert!(fast.fall.is_none(), "re-planning every 5 ms fell: {:?}", fast.fall);
     assert!(fast.samples.iter().all(|o| o.is_finite()));
 }
+
+#[test]
+fn an_infeasible_qp_goes_to_the_recovery_without_the_secondary_backend() {
+    // +y 36 N at 5.1 s walking at 0.2 m/s: the planned timing is infeasible at some iterations and
+    // the walk recovers (soft recoveries, then solved again).
+    let s = common::settings();
+    let rec = run(&s, &pushed_walk([0.2, 0.0, 0.0], &[(5.1, [0.0, 36.0])], 9.0), |_, _| {}).unwrap();
+    assert!(rec.fall.is_none(), "fell: {:?}", rec.fall);
+    let recovered: Vec<_> = rec.iterations.iter().filter(|i| i.report.fallback.is_some()).collect();
+    assert!(!recovered.is_empty(), "the push no longer needs a recovery: make it stronger");
+    let c = &rec.counters;
+    assert_eq!(c.secondary_solves, 0, "{c:?}");
+    assert!(c.known_infeasible > 0 && c.known_infeasible <= c.qp_failures, "{c:?}");
+    for i in &rec.iterations {
+        assert_eq!(i.report.backend, "active_set", "t = {:.2}: {:?}", i.report.t, i.report.qp_status);
+    }
+    let last = rec.iterations.last().unwrap();
+    assert!(last.report.fallback.is_none() && last.report.qp_status == QpStatus::Solved);
+}

@@ -176,7 +176,8 @@ impl ActiveSetSolver {
             status = self.attempt(qp, out, true);
             self.last_hot = status == QpStatus::Solved;
         }
-        if status != QpStatus::Solved {
+        let retry = status != QpStatus::Infeasible || self.settings.cold_retry_infeasible;
+        if status != QpStatus::Solved && retry {
             status = self.attempt(qp, out, false);
         }
         if status == QpStatus::Solved {

@@ -30,7 +30,8 @@ use crate::nmpc::recovery::{MARGIN_PENALTY, SOFT_PENALTY};
 use crate::nmpc::{Formulation, IterationData, Layout, Recovery};
 use crate::obstacles::Obstacle;
 use crate::qp::{
-    active_set::ActiveSetSolver, ClarabelSolver, ClarabelSparseSolver, QpProblem, QpSolution, QpSolver, QpStatus,
+    active_set::{ActiveSetSettings, ActiveSetSolver},
+    ClarabelSolver, ClarabelSparseSolver, QpProblem, QpSolution, QpSolver, QpStatus,
 };
 use crate::settings::{Backend, ConfigError, WpgSettings};
 use gait::side_index;
@@ -106,7 +107,17 @@ impl Wpg {
                 Backend::ActiveSet => Box::new(ActiveSetSolver::default()),
             }
         };
-        let (soft_solver, timing_solver) = (own(&settings), own(&settings));
+        let soft_solver = own(&settings);
+        let timing_solver: Box<dyn QpSolver> = match backend {
+            Backend::ActiveSet => Box::new(
+                ActiveSetSolver::with_settings(ActiveSetSettings {
+                    cold_retry_infeasible: false,
+                    ..Default::default()
+                })
+                .expect("valid active-set settings"),
+            ),
+            _ => own(&settings),
+        };
         Self::build(settings, initial, [primary, soft_solver, timing_solver], secondary)
     }
 
@@ -404,12 +415,22 @@ impl Wpg {
     /// Solves this iteration's QP into `u`: the primary backend, then the secondary one, then the
     /// recovery QP with softened rows; if none solves, `u` keeps the previous plan (shifted at a
     /// sample boundary).
-    fn solve_iteration(&mut self) -> (QpStatus, &'static str, Option<FallbackReason>) {
-        let mut status = self.primary.solve(&self.qp, &mut self.solution);
+    fn solve_iteration(&mut self, feasible: bool) -> (QpStatus, &'static str, Option<FallbackReason>) {
+        let mut status = if feasible {
+            self.primary.solve(&self.qp, &mut self.solution)
+        } else {
+            self.counters.known_infeasible += 1;
+            QpStatus::Infeasible
+        };
         let mut backend = self.primary.name();
         if status != QpStatus::Solved {
             self.counters.primary_failures += 1;
+        }
+        // The secondary backend for a numerical failure or an iteration limit of the primary; an
+        // infeasible QP goes to the recovery at once (Clarabel took 3-4 ms to say infeasible too).
+        if matches!(status, QpStatus::IterationLimit | QpStatus::NumericalFailure) {
             if let Some(sec) = self.secondary.as_mut() {
+                self.counters.secondary_solves += 1;
                 status = sec.solve(&self.qp, &mut self.solution);
                 backend = sec.name();
             }
@@ -490,15 +511,18 @@ impl Wpg {
         let adapt = self.settings().step_timing.adapt;
         // The timing candidates once per sample, and after an iteration that fell back.
         let decide = self.gait.phase == 0 || self.consecutive_failures > 0;
+        // False when no timing candidate solved: the iteration's QP (the planned timing's) is
+        // known to be infeasible and goes to the recovery at once.
+        let mut feasible = true;
         if adapt && decide && self.gait.swinging() && self.clear_of_obstacles() {
-            self.choose_step_timing();
+            feasible = self.choose_step_timing();
         }
         self.prepare();
         self.formulation.build_qp(&self.data, &self.u0, &mut self.qp);
         if adapt && !self.bound_landing() {
             self.counters.landing_limit_exceeded += 1;
         }
-        let (status, backend, fallback) = self.solve_iteration();
+        let (status, backend, fallback) = self.solve_iteration(feasible);
         let solve_us = started.elapsed().as_secs_f64() * 1e6;
         self.count_outcome(fallback);
         let (report_mode, report_remaining) = (self.gait.mode, self.gait.remaining);

@@ -64,4 +64,10 @@ pub struct Counters {
     pub landing_limit_exceeded: u64,
     /// Falls detected (at most one: the generator stops planning).
     pub falls: u64,
+    /// QPs handed to the secondary backend (after an iteration limit or a numerical failure of
+    /// the primary; an infeasible QP goes to the recovery at once).
+    pub secondary_solves: u64,
+    /// Iterations whose QP went to the recovery without being solved again, because no step
+    /// timing candidate (the planned timing among them) had solved.
+    pub known_infeasible: u64,
 }

@@ -21,8 +21,9 @@ impl Wpg {
     /// half-way), all within the step duration bounds. Each candidate's QP is solved from the same
     /// guess; the lowest cost plus `deviation_weight` times the squared changes of the two
     /// durations wins, and one that solves wins over one that does not. The winner is then solved
-    /// again as the iteration's QP (with the recovery if need be).
-    pub(super) fn choose_step_timing(&mut self) {
+    /// again as the iteration's QP (with the recovery if need be). Returns whether a candidate
+    /// solved: if none did, the planned timing's QP, the iteration's, is known to be infeasible.
+    pub(super) fn choose_step_timing(&mut self) -> bool {
         let (st, tm) = {
             let s = &self.formulation.problem().settings;
             (s.step_timing, s.timing)
@@ -64,6 +65,7 @@ impl Wpg {
         if d != 0 || n != next {
             self.counters.timing_changes += 1;
         }
+        best.is_some()
     }
 
     /// The cost of one timing candidate (touchdown in `r` samples, the current step `total`

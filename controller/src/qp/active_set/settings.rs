@@ -26,11 +26,20 @@ pub struct ActiveSetSettings {
     pub stationarity_tol: f64,
     /// Start from the previous solve's active set (hot start). Default `true`.
     pub warm_start: bool,
+    /// Repeat a hot start that ended `Infeasible` cold. Default `true`; off where a QP only ranks
+    /// alternatives (the step timing candidates), to bound the time an infeasible one costs.
+    pub cold_retry_infeasible: bool,
 }
 
 impl Default for ActiveSetSettings {
     fn default() -> Self {
-        Self { max_iterations: 1000, feasibility_tol: 1e-9, stationarity_tol: 1e-7, warm_start: true }
+        Self {
+            max_iterations: 1000,
+            feasibility_tol: 1e-9,
+            stationarity_tol: 1e-7,
+            warm_start: true,
+            cold_retry_infeasible: true,
+        }
     }
 }
 
