@@ -402,6 +402,11 @@ impl Wpg {
             g.remaining <= s.solver.pin_samples
         };
         d.pin_first_step = g.mode == Mode::Walking && g.double_support == 0 && near_touchdown;
+        // Pinned within a sample: where the last plan put it, not the boundary's guess.
+        if d.pin_first_step && g.phase != 0 {
+            let last = self.layout.step(&self.u, 0);
+            self.layout.set_step(&mut self.u0, 0, last);
+        }
         d.phase = g.phase;
         // Unseen steps start at their nominal place.
         for j in 0..self.layout.nf {
