@@ -3,10 +3,10 @@
 1. Real time: with the robot standing, publish a velocity command stamped with the
    send time and measure until the first `state` whose mode shows the command applied
    (`starting`); then command zero until it stops again, and repeat. This includes the wait for
-   the next 100 ms NMPC iteration, so expect a spread of about one period.
+   the next NMPC iteration (`timing.replan_period`), so expect a spread of about one period.
 2. Lockstep: `clock` tick to its `plan/footsteps` (round trip plus one NMPC iteration).
 
-    .venv/bin/python scripts/bench_latency.py [--cycles 40] [--ticks 300] [--port 17695]
+    .venv/bin/python scripts/bench_latency.py [--cycles 40] [--ticks 300] [--port 17695] [--config FILE]
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import random
 import statistics
 import sys
 import time
+from pathlib import Path
 
 from footfall_client import Client, Controller, Lockstep, header
 
@@ -31,8 +32,8 @@ def fmt(name: str, r: dict) -> str:
     return f"{name}: n={r['n']} p50 {r['p50_ms']:.1f} ms, p99 {r['p99_ms']:.1f} ms, max {r['max_ms']:.1f} ms, mean {r['mean_ms']:.1f} ms; largest {r['largest_ms']}"
 
 
-def real_time(port: int, cycles: int) -> dict:
-    ctl = Controller(port, "--command-timeout", "5")
+def real_time(port: int, cycles: int, config: Path | None) -> dict:
+    ctl = Controller(port, "--command-timeout", "5", config=config)
     client = Client([ctl.endpoint])
     try:
         client.subscribe("state")
@@ -44,7 +45,7 @@ def real_time(port: int, cycles: int) -> dict:
         seq = 0
         lat = []
         for _ in range(cycles):
-            time.sleep(random.uniform(0.0, 0.1))  # random phase against the 100 ms iterations
+            time.sleep(random.uniform(0.0, 0.1))  # random phase against the iterations
             start = rec.count()
             seq += 1
             sent = time.monotonic()
@@ -94,9 +95,11 @@ def main(argv=None) -> int:
     p.add_argument("--cycles", type=int, default=40, help="start/stop cycles in real time")
     p.add_argument("--ticks", type=int, default=300, help="lockstep ticks")
     p.add_argument("--port", type=int, default=17695, help="controller port (the lockstep one uses the next)")
+    p.add_argument("--config", type=Path, help="the controller's settings (default config/hrp2.toml), e.g. with "
+                   "timing.replan_period = 0.005")
     args = p.parse_args(argv)
     print("load average before: %.2f %.2f %.2f" % os.getloadavg(), flush=True)
-    rt = real_time(args.port, args.cycles)
+    rt = real_time(args.port, args.cycles, args.config)
     print(fmt("command -> applied (real time, state mode)", rt), flush=True)
     ls = lockstep(args.port + 1, args.ticks)
     print(fmt("clock tick -> footstep plan (lockstep round trip)", ls))

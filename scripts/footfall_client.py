@@ -184,14 +184,15 @@ class Client:
 class Controller:
     """A ``controller run`` process on a loopback port, stopped with SIGTERM."""
 
-    def __init__(self, port: int, *extra: str, log_dir: Path | None = None, name: str = "controller"):
+    def __init__(self, port: int, *extra: str, log_dir: Path | None = None, name: str = "controller",
+                 config: Path | None = None):
         self.port = port
         self.endpoint = f"tcp/127.0.0.1:{port}"
         self.log_dir = log_dir or Path(os.environ.get("TMPDIR", "/tmp"))
         self.stdout_path = self.log_dir / f"{name}-{port}.out"
         self.stderr_path = self.log_dir / f"{name}-{port}.err"
         cmd = [
-            str(controller_binary()), "run", "--config", str(REPO / "config" / "hrp2.toml"),
+            str(controller_binary()), "run", "--config", str(config or REPO / "config" / "hrp2.toml"),
             "--mode", "peer", "--listen", self.endpoint, "--no-multicast-scouting", *extra,
         ]
         self.cmd = cmd

@@ -314,6 +314,27 @@ pub struct DynamicFilterSettings {
     pub reinitialise_nmpc: bool,
 }
 
+/// Closing the loop on the robot's measured state (`controller run`, topic `measured`): before
+/// each NMPC iteration the CoM state the NMPC plans from is moved towards the measured one by
+/// `com_gain` times the robot's tracking error, the measured CoM against the reference it was
+/// tracking at the same time (`docs/topics.md`, "Closing the loop").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FeedbackSettings {
+    /// Fraction of the measured CoM position and velocity error taken into the NMPC's state, in
+    /// `[0, 1]`; 0 (the default) leaves the NMPC open loop.
+    pub com_gain: f64,
+    /// A measured position error larger than this (m) is not taken (counted as refused): a
+    /// sensor fault or a fall, not a tracking error.
+    pub max_error: f64,
+}
+
+impl Default for FeedbackSettings {
+    fn default() -> Self {
+        Self { com_gain: 0.0, max_error: 0.1 }
+    }
+}
+
 /// Fall detection (`docs/recovery.md`, "Falls").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -383,6 +404,7 @@ pub struct WpgSettings {
     pub filter: DynamicFilterSettings,
     pub fall: FallSettings,
     pub step_timing: StepTimingSettings,
+    pub feedback: FeedbackSettings,
 }
 
 impl WpgSettings {
@@ -508,6 +530,13 @@ impl WpgSettings {
         let f = &self.fall;
         if !(f.com_bound.is_finite() && f.com_bound > 0.0 && f.com_bound <= 10.0) {
             return Err(invalid("fall.com_bound", "must be in (0, 10] m"));
+        }
+        let fb = &self.feedback;
+        if !(fb.com_gain.is_finite() && (0.0..=1.0).contains(&fb.com_gain)) {
+            return Err(invalid("feedback.com_gain", "must be in [0, 1]"));
+        }
+        if !(fb.max_error.is_finite() && fb.max_error > 0.0 && fb.max_error <= 1.0) {
+            return Err(invalid("feedback.max_error", "must be in (0, 1] m"));
         }
         let st = &self.step_timing;
         if st.min_step_samples < 2 || st.min_step_samples > t.samples_per_step {

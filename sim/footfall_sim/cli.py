@@ -68,11 +68,17 @@ def _model(a: argparse.Namespace) -> int:
 
 def _robot(a: argparse.Namespace) -> int:
     from .node import NodeOptions, run_node
+    from .play import Push
 
+    try:
+        pushes = [Push.parse(p) for p in a.push]
+    except ValueError as e:
+        print(f"footfall-sim robot: {e}", file=sys.stderr)
+        return 2
     return run_node(NodeOptions(
         robot=a.robot, connect=a.connect, listen=a.listen, lockstep=a.lockstep, publish_clock=a.publish_clock,
         friction=a.friction, com_offset=a.com_offset, duration=a.duration, realtime=not a.fast,
-        stabiliser=not a.no_stabiliser,
+        stabiliser=not a.no_stabiliser, pushes=pushes,
     ))
 
 
@@ -125,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     ro.add_argument("--duration", type=float, help="stop after this much simulated time (s)")
     ro.add_argument("--fast", action="store_true", help="do not pace the simulation to the wall clock")
     ro.add_argument("--no-stabiliser", action="store_true")
+    ro.add_argument("--push", action="append", default=[], metavar="t,fx,fy,duration",
+                    help="a force (N, world frame) on the trunk's CoM at simulated time t for duration s; repeatable")
     ro.set_defaults(func=_robot)
 
     fe = sub.add_parser("feed", help="publish a run directory's joints.csv/trajectory.csv on Zenoh")

@@ -5,7 +5,7 @@ Keys (prefix ``footfall/<robot>/``, JSON payloads, encoding ``application/json``
 * subscribes ``joints`` (``config/schemas/joints.schema.json``, what ``controller run --filter``
   publishes): one whole-body reference sample per message;
   ``trajectory`` (``config/schemas/trajectory.schema.json``): the reference ZMP, logged only;
-* publishes ``measured`` (``sim/schemas/measured_state.schema.json``) every 5 ms of simulated time;
+* publishes ``measured`` (``config/schemas/measured_state.schema.json``) every 5 ms of simulated time;
 * with ``--publish-clock``: ``clock`` (``config/schemas/clock.schema.json``) at ``t = 0`` and then
   every 100 ms of simulated time, once the simulation has reached ``t``. In ``--lockstep`` the
   simulation never passes the newest received reference, so a producer that answers each tick with
@@ -98,6 +98,7 @@ class NodeOptions:
     realtime: bool = True
     stabiliser: bool = True
     idle_timeout: float = 10.0  # s of wall time without a new reference before stopping (lockstep)
+    pushes: list = field(default_factory=list)  # play.Push: forces on the trunk's CoM
 
 
 class RobotNode:
@@ -160,26 +161,24 @@ class RobotNode:
         if not valid:
             p = com[:2]
         qw = d.qpos[3:7]
+        R = _quat_xyzw_to_mat(np.array([qw[1], qw[2], qw[3], qw[0]]) / np.linalg.norm(qw))
+        v_base = R.T @ d.qvel[0:3]
+        cv = d.subtree_linvel[r.root_body]
+        base = dict(zip(BASE_POSE, [float(v) for v in (*d.qpos[0:3], qw[1], qw[2], qw[3], qw[0])]))
+        base.update(zip(BASE_TWIST, [float(v) for v in (*v_base, *d.qvel[3:6])]))
         return {
             "header": _header(t, self.seq["measured"]),
             "t": float(t),
-            "base": {
-                "position": [float(v) for v in d.qpos[0:3]],
-                "orientation": [float(qw[1]), float(qw[2]), float(qw[3]), float(qw[0])],
-                "linear_velocity": [float(v) for v in d.qvel[0:3]],
-                "angular_velocity": [float(v) for v in d.qvel[3:6]],
-            },
-            "com": {"position": [float(v) for v in com], "velocity": [float(v) for v in d.subtree_linvel[r.root_body]]},
+            "base": base,
+            "com": {"x": float(com[0]), "y": float(com[1]), "z": float(com[2]),
+                    "vx": float(cv[0]), "vy": float(cv[1]), "vz": float(cv[2])},
             "cop": {"x": float(p[0]), "y": float(p[1]), "valid": valid},
             "contacts": {
                 side: {"in_contact": bool(w[s]["fz"] > 20.0), "force": float(w[s]["fz"])}
                 for side, s in (("left", "l_sole"), ("right", "r_sole"))
             },
-            "joints": {
-                "names": list(r.joint_names),
-                "q": [float(v) for v in d.qpos[r.qadr]],
-                "qdot": [float(v) for v in d.qvel[r.vadr]],
-            },
+            "joints": [{"name": n, "q": float(q), "qdot": float(qd)}
+                       for n, q, qd in zip(r.joint_names, d.qpos[r.qadr], d.qvel[r.vadr])],
             "fallen": bool(fallen),
         }
 
@@ -259,6 +258,11 @@ class RobotNode:
                     lag = wall0 + t - time.monotonic()
                     if lag > 0:
                         time.sleep(lag)
+                d.xfrc_applied[self.sim.torso_body, :] = 0.0
+                for p in o.pushes:
+                    if p.t <= t < p.t + p.duration:
+                        d.xfrc_applied[self.sim.torso_body, 0] += p.fx
+                        d.xfrc_applied[self.sim.torso_body, 1] += p.fy
                 mujoco.mj_step1(m, d)
                 d.ctrl[:] = ctl.compute(d, min(t, newest), dt)
                 mujoco.mj_step2(m, d)

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import pytest
 
-SCHEMAS = Path(__file__).resolve().parents[1] / "schemas"
 CONFIG_SCHEMAS = Path(__file__).resolve().parents[2] / "config" / "schemas"
 
 
@@ -19,33 +18,12 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _check_subset(schema, path="$"):
-    """The schemas use only: objects with properties, a type on every field, arrays with one items."""
-    assert "$ref" not in schema and "$defs" not in schema, path
-    t = schema.get("type")
-    assert isinstance(t, str) and t != "null", f"{path}: type {t!r}"
-    if t == "object":
-        assert isinstance(schema.get("properties"), dict) and schema["properties"], path
-        for k, v in schema["properties"].items():
-            _check_subset(v, f"{path}.{k}")
-    if t == "array":
-        assert isinstance(schema.get("items"), dict), path
-        _check_subset(schema["items"], f"{path}[]")
-
-
-@pytest.mark.parametrize("name", ["measured_state"])
-def test_schemas_use_the_simple_subset(name):
-    schema = json.loads((SCHEMAS / f"{name}.schema.json").read_text())
-    assert schema["type"] == "object"
-    _check_subset(schema)
-
-
 def test_robot_node_lockstep(forward_run):
     zenoh = pytest.importorskip("zenoh")
     jsonschema = pytest.importorskip("jsonschema")
     from footfall_sim.node import joints_messages, zenoh_config
 
-    measured_schema = json.loads((SCHEMAS / "measured_state.schema.json").read_text())
+    measured_schema = json.loads((CONFIG_SCHEMAS / "measured_state.schema.json").read_text())
     joints_schema = json.loads((CONFIG_SCHEMAS / "joints.schema.json").read_text())
     for _, payload in joints_messages(forward_run)[:5]:
         jsonschema.validate(json.loads(payload), joints_schema)
@@ -87,7 +65,7 @@ def test_robot_node_lockstep(forward_run):
     for m in got[::50]:
         jsonschema.validate(m, measured_schema)
     last = got[-1]
-    assert not last["fallen"] and last["base"]["position"][2] > 0.6
-    assert last["com"]["position"][0] > 0.15  # it walked forward (reference CoM at 3 s: ~0.5 m)
+    assert not last["fallen"] and last["base"]["z"] > 0.6
+    assert last["com"]["x"] > 0.15  # it walked forward (reference CoM at 3 s: ~0.5 m)
     assert last["contacts"]["left"]["force"] + last["contacts"]["right"]["force"] > 300
     assert len(clocks) >= 25 and clocks[-1]["t"] == pytest.approx(3.0, abs=0.11)

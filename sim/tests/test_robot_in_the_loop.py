@@ -26,18 +26,24 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_the_controller_walks_the_simulated_robot(tmp_path):
+@pytest.mark.parametrize("com_gain", [0.0, 0.1])
+def test_the_controller_walks_the_simulated_robot(tmp_path, com_gain):
+    """Open loop, and with the measured CoM fed back (`[feedback] com_gain`, see docs/topics.md)."""
     zenoh = pytest.importorskip("zenoh")
     exe = controller_binary()
     if not exe.is_file():
         pytest.skip(f"controller binary {exe} not found (cargo build --release -p controller)")
     from footfall_sim.node import zenoh_config
 
+    config = tmp_path / "hrp2.toml"
+    text = (ROOT / "config" / "hrp2.toml").read_text()
+    assert "com_gain = 0.0 " in text
+    config.write_text(text.replace("com_gain = 0.0 ", f"com_gain = {com_gain} "))
     port = _free_port()
     ep = f"tcp/127.0.0.1:{port}"
     ctl_log = open(tmp_path / "controller.err", "wb")
     ctl = subprocess.Popen(
-        [str(exe), "run", "--config", str(ROOT / "config" / "hrp2.toml"), "--mode", "peer", "--listen", ep,
+        [str(exe), "run", "--config", str(config), "--mode", "peer", "--listen", ep,
          "--no-multicast-scouting", "--lockstep", "--filter", "--command-timeout", "30"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=ctl_log)
     session = zenoh.open(zenoh_config([ep], []))
@@ -68,7 +74,10 @@ def test_the_controller_walks_the_simulated_robot(tmp_path):
     assert final["sim_time"] == pytest.approx(DURATION) and not final["fallen"], final
     assert final["rejected"] == 0, final
     assert ctl.returncode == 0, (tmp_path / "controller.err").read_text()
-    assert "dynamic filter failures 0" in ctl_out.decode(), ctl_out.decode()
+    summary = ctl_out.decode()
+    assert "dynamic filter failures 0" in summary, summary
+    taken = int(summary.split("measured-state feedback: ")[1].split(" taken")[0])
+    assert (taken > 0) == (com_gain > 0), summary
 
     # The references came from the controller, every 5 ms, and the robot followed them.
     assert len(joints) >= DURATION / 0.005 * 0.95, len(joints)
@@ -76,10 +85,10 @@ def test_the_controller_walks_the_simulated_robot(tmp_path):
     last = measured[-1]
     assert last["t"] == pytest.approx(DURATION, abs=0.01)
     ref = min(joints, key=lambda j: abs(j["t"] - last["t"]))
-    walked = last["com"]["position"][0]
+    walked = last["com"]["x"]
     print(f"robot in the loop: {len(joints)} joint references, CoM walked {walked:.3f} m in {DURATION} s, "
-          f"final base {last['base']['position'][0]:.3f} m against reference {ref['base']['x']:.3f} m")
+          f"final base {last['base']['x']:.3f} m against reference {ref['base']['x']:.3f} m")
     assert walked > 0.5 * VX * (DURATION - 2.0), f"the robot walked only {walked:.2f} m"
-    drift = math.hypot(last["base"]["position"][0] - ref["base"]["x"], last["base"]["position"][1] - ref["base"]["y"])
+    drift = math.hypot(last["base"]["x"] - ref["base"]["x"], last["base"]["y"] - ref["base"]["y"])
     assert drift < 0.05, f"base {drift * 1e3:.0f} mm from its reference at the end"
-    assert min(m["base"]["position"][2] for m in measured) > 0.5, "the base stays up"
+    assert min(m["base"]["z"] for m in measured) > 0.5, "the base stays up"

@@ -14,7 +14,7 @@ SCHEMAS = pathlib.Path(__file__).resolve().parents[2] / "config" / "schemas"
 NAMES = [
     "velocity_command", "goal", "waypoints", "obstacle_map", "robot_state",
     "footstep_plan", "trajectory", "diagnostics", "clock", "push",
-    "joints",
+    "joints", "measured_state",
 ]
 
 
@@ -78,6 +78,14 @@ VALID = {
                "base": {"x": 0, "y": 0, "z": 0.65, "qx": 0, "qy": 0, "qz": 0, "qw": 1,
                         "vx": 0.2, "vy": 0, "vz": 0, "wx": 0, "wy": 0, "wz": 0},
                "joints": [{"name": "RLEG_JOINT0", "q": 0.01, "qdot": -0.2}]},
+    "measured_state": {"header": HEADER, "t": 0.5,
+                       "base": {"x": 0, "y": 0, "z": 0.65, "qx": 0, "qy": 0, "qz": 0, "qw": 1,
+                                "vx": 0.2, "vy": 0, "vz": 0, "wx": 0, "wy": 0, "wz": 0},
+                       "com": {"x": 0, "y": 0, "z": 0.8, "vx": 0.2, "vy": 0, "vz": 0},
+                       "cop": {"x": 0, "y": 0.09, "valid": True},
+                       "contacts": {"left": {"in_contact": True, "force": 560.0},
+                                    "right": {"in_contact": False, "force": 0.0}},
+                       "joints": [{"name": "RLEG_JOINT0", "q": 0.01, "qdot": -0.2}], "fallen": False},
 }
 
 INVALID = [
@@ -97,6 +105,7 @@ INVALID = [
     ("push", {k: v for k, v in VALID["push"].items() if k != "fy"}),
     ("joints", dict(VALID["joints"], joints=[{"name": "", "q": 0, "qdot": 0}])),
     ("joints", dict(VALID["joints"], base={"x": 0})),
+    ("measured_state", dict(VALID["measured_state"], fallen="no")),
 ]
 
 

@@ -39,10 +39,11 @@ pub enum Topic {
     Clock,
     Push,
     Joints,
+    Measured,
 }
 
 impl Topic {
-    pub const ALL: [Topic; 11] = [
+    pub const ALL: [Topic; 12] = [
         Topic::VelocityCommand,
         Topic::Goal,
         Topic::Waypoints,
@@ -54,6 +55,7 @@ impl Topic {
         Topic::Clock,
         Topic::Push,
         Topic::Joints,
+        Topic::Measured,
     ];
 
     /// Key suffix below `footfall/<robot>/`, e.g. `cmd/velocity`.
@@ -70,6 +72,7 @@ impl Topic {
             Topic::Clock => "clock",
             Topic::Push => "cmd/push",
             Topic::Joints => "joints",
+            Topic::Measured => "measured",
         }
     }
 
@@ -87,6 +90,7 @@ impl Topic {
             Topic::Clock => "clock",
             Topic::Push => "push",
             Topic::Joints => "joints",
+            Topic::Measured => "measured_state",
         }
     }
 
@@ -108,6 +112,7 @@ impl Topic {
             Topic::Clock => include_str!("../../../config/schemas/clock.schema.json"),
             Topic::Push => include_str!("../../../config/schemas/push.schema.json"),
             Topic::Joints => include_str!("../../../config/schemas/joints.schema.json"),
+            Topic::Measured => include_str!("../../../config/schemas/measured_state.schema.json"),
         }
     }
 

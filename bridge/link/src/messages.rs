@@ -689,6 +689,93 @@ impl Validate for Joints {
     }
 }
 
+/// The whole-body CoM of a [`MeasuredState`], world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasuredCom {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub vz: f64,
+}
+
+impl Validate for MeasuredCom {
+    fn validate(&self, at: Path<'_>) -> Result<(), Invalid> {
+        finite_fields!(self, at, x, y, z, vx, vy, vz);
+        Ok(())
+    }
+}
+
+/// The measured CoP of both soles.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasuredCop {
+    pub x: f64,
+    pub y: f64,
+    /// False when no sole is loaded (`x`, `y` are then the CoM's).
+    pub valid: bool,
+}
+
+impl Validate for MeasuredCop {
+    fn validate(&self, at: Path<'_>) -> Result<(), Invalid> {
+        finite_fields!(self, at, x, y);
+        Ok(())
+    }
+}
+
+/// One sole's contact.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Contact {
+    pub in_contact: bool,
+    /// N, vertical.
+    pub force: f64,
+}
+
+impl Validate for Contact {
+    fn validate(&self, at: Path<'_>) -> Result<(), Invalid> {
+        finite(at.field("force"), self.force)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Contacts {
+    pub left: Contact,
+    pub right: Contact,
+}
+
+/// `measured`: the robot's measured state, world frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasuredState {
+    pub header: Header,
+    /// Seconds, `>= 0`.
+    pub t: f64,
+    pub base: BaseState,
+    pub com: MeasuredCom,
+    pub cop: MeasuredCop,
+    pub contacts: Contacts,
+    pub joints: Vec<JointReference>,
+    pub fallen: bool,
+}
+
+impl Validate for MeasuredState {
+    fn validate(&self, at: Path<'_>) -> Result<(), Invalid> {
+        self.header.validate(at.field("header"))?;
+        non_negative(at.field("t"), self.t)?;
+        self.base.validate(at.field("base"))?;
+        self.com.validate(at.field("com"))?;
+        self.cop.validate(at.field("cop"))?;
+        let c = at.field("contacts");
+        self.contacts.left.validate(c.field("left"))?;
+        self.contacts.right.validate(c.field("right"))?;
+        validate_all(at.field("joints"), &self.joints)
+    }
+}
+
 /// A message type bound to its topic.
 pub trait Message: Serialize + serde::de::DeserializeOwned + Validate {
     const TOPIC: Topic;
@@ -745,4 +832,5 @@ messages! {
     Clock => Clock,
     Push => Push,
     Joints => Joints,
+    MeasuredState => Measured,
 }

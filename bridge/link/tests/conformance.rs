@@ -139,6 +139,34 @@ fn examples() -> Vec<AnyMessage> {
             ],
         }
         .into(),
+        MeasuredState {
+            header: header(14),
+            t: 0.5,
+            base: BaseState {
+                x: 0.1,
+                y: 0.0,
+                z: 0.65,
+                qx: 0.0,
+                qy: 0.0,
+                qz: 0.0,
+                qw: 1.0,
+                vx: 0.2,
+                vy: 0.0,
+                vz: 0.0,
+                wx: 0.0,
+                wy: 0.0,
+                wz: 0.1,
+            },
+            com: MeasuredCom { x: 0.1, y: 0.01, z: 0.8, vx: 0.2, vy: -0.05, vz: 0.0 },
+            cop: MeasuredCop { x: 0.1, y: 0.09, valid: true },
+            contacts: Contacts {
+                left: Contact { in_contact: true, force: 560.0 },
+                right: Contact { in_contact: false, force: 0.0 },
+            },
+            joints: vec![JointReference { name: "RLEG_JOINT0".into(), q: 0.01, qdot: -0.2 }],
+            fallen: false,
+        }
+        .into(),
     ]
 }
 

@@ -7,7 +7,7 @@ use footfall::obstacles::Obstacle;
 use footfall::wpg::{IterationReport, Wpg};
 use footfall_link::{Goal, ObstacleMap, VelocityCommand, Waypoints};
 
-use super::inputs::{nmpc_obstacles, Inputs, RateLimitedLog};
+use super::inputs::{nmpc_obstacles, Inputs, Measurement, RateLimitedLog};
 use super::pursuit::{Follower, Gains, Limits, Pose};
 
 /// Where the command of an iteration came from.
@@ -100,7 +100,24 @@ pub struct Controller {
     push_seen: u64,
     forces: Vec<[f64; 2]>,
     pub pushes: u64,
+    /// The CoM reference the robot tracks over the last two periods: `(t, position, velocity)`,
+    /// oldest first (what [`Controller::set_tracked`] was given).
+    tracked: Vec<(f64, [f64; 2], [f64; 2])>,
+    measured_seen: u64,
+    pub feedback: FeedbackCounters,
     log: RateLimitedLog,
+}
+
+/// What the measured-state feedback did (`[feedback]`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FeedbackCounters {
+    /// Iterations whose NMPC state took the measured tracking error.
+    pub applied: u64,
+    /// Measurements refused: error beyond `feedback.max_error`, no reference at their time, or
+    /// the robot reporting a fall.
+    pub refused: u64,
+    /// Largest taken CoM position error (m).
+    pub largest_error: f64,
 }
 
 fn pose(p: &footfall_link::Pose2) -> Pose {
@@ -132,6 +149,9 @@ impl Controller {
             push_seen: 0,
             forces: vec![[0.0; 2]; samples],
             pushes: 0,
+            tracked: Vec::with_capacity(2 * samples),
+            measured_seen: 0,
+            feedback: FeedbackCounters::default(),
             log: RateLimitedLog::new(5),
         }
     }
@@ -207,6 +227,72 @@ impl Controller {
         }
     }
 
+    /// Records the CoM reference of the period just published (position and velocity per sample),
+    /// against which the next measurements are compared; keeps the last two periods.
+    pub fn set_tracked(&mut self, samples: impl Iterator<Item = (f64, [f64; 2], [f64; 2])>) {
+        let keep = self.tracked.capacity() / 2;
+        if self.tracked.len() > keep {
+            self.tracked.drain(..self.tracked.len() - keep);
+        }
+        for s in samples {
+            if self.tracked.len() == self.tracked.capacity() {
+                break;
+            }
+            self.tracked.push(s);
+        }
+    }
+
+    /// [`set_tracked`](Self::set_tracked) with the generator's own output: the reference without
+    /// the dynamic filter.
+    pub fn track_output(&mut self) {
+        let keep = self.tracked.capacity() / 2;
+        if self.tracked.len() > keep {
+            self.tracked.drain(..self.tracked.len() - keep);
+        }
+        for o in self.wpg.output() {
+            if self.tracked.len() == self.tracked.capacity() {
+                break;
+            }
+            self.tracked.push((o.t, [o.com[0], o.com[1]], o.com_vel));
+        }
+    }
+
+    /// The measured-state feedback (`[feedback]`): the NMPC's CoM position and velocity move by
+    /// `com_gain` times the robot's tracking error, the measured CoM against the reference it was
+    /// tracking at the time of the measurement; the acceleration changes so that the NMPC's CoP
+    /// stays where it was (`c'' = (c - z) / (h / g)`), as the online filter's re-initialisation does.
+    fn take_measurement(&mut self, m: Measurement) {
+        let fb = self.wpg.settings().feedback;
+        if fb.com_gain == 0.0 {
+            return;
+        }
+        let half = 0.5 * self.wpg.settings().timing.control_period;
+        let Some(&(_, c, v)) = self.tracked.iter().find(|(t, _, _)| (t - m.t).abs() <= half + 1e-9) else {
+            self.feedback.refused += 1;
+            return;
+        };
+        let e = [m.com[0] - c[0], m.com[1] - c[1]];
+        let ev = [m.com_vel[0] - v[0], m.com_vel[1] - v[1]];
+        let err = e[0].hypot(e[1]);
+        if m.fallen || err > fb.max_error {
+            self.feedback.refused += 1;
+            self.log.log(|| format!("measured CoM {err:.3} m off its reference (fallen: {}): not taken", m.fallen));
+            return;
+        }
+        let hg = self.wpg.formulation().problem().preview.h_over_g;
+        let (mut x, mut y) = self.wpg.com_state();
+        for (axis, s) in [&mut x, &mut y].into_iter().enumerate() {
+            let dp = fb.com_gain * e[axis];
+            s[0] += dp;
+            s[1] += fb.com_gain * ev[axis];
+            s[2] += dp / hg;
+        }
+        if self.wpg.set_com_state(x, y).is_ok() {
+            self.feedback.applied += 1;
+            self.feedback.largest_error = self.feedback.largest_error.max(err);
+        }
+    }
+
     /// Takes the new inputs, sets command and obstacles, runs one NMPC iteration.
     pub fn iterate(&mut self, inputs: &Inputs) -> IterationReport {
         let now = self.wpg.time();
@@ -225,6 +311,9 @@ impl Controller {
         }
         self.command = self.wpg.command();
         self.refresh_obstacles(map_changed);
+        if let Some(m) = inputs.measured.take_newer(&mut self.measured_seen) {
+            self.take_measurement(m);
+        }
         if let Some(p) = inputs.push.take_newer(&mut self.push_seen) {
             self.push = ([p.fx, p.fy], now + p.duration);
             self.pushes += 1;

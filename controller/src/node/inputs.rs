@@ -5,7 +5,7 @@
 use footfall::input::check_command;
 use footfall::obstacles::{self, circumscribed, Obstacle, MAX_RADIUS};
 use footfall::settings::LimitSettings;
-use footfall_link::{decode, Goal, Message, ObstacleMap, Push, Topic, VelocityCommand, Waypoints};
+use footfall_link::{decode, Goal, MeasuredState, Message, ObstacleMap, Push, Topic, VelocityCommand, Waypoints};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{SyncSender, TrySendError};
 use std::sync::Mutex;
@@ -83,6 +83,15 @@ impl RateLimitedLog {
     }
 }
 
+/// What the control loop takes of a `measured` message: the robot's CoM in the ground plane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    pub t: f64,
+    pub com: [f64; 2],
+    pub com_vel: [f64; 2],
+    pub fallen: bool,
+}
+
 /// Everything the callbacks share with the control loop.
 pub struct Inputs {
     pub velocity: Slot<VelocityCommand>,
@@ -91,6 +100,9 @@ pub struct Inputs {
     pub map: Slot<ObstacleMap>,
     /// Pushes on the model (`--pushes`); without it `cmd/push` is not subscribed.
     pub push: Slot<Push>,
+    /// The robot's measured state (`[feedback] com_gain > 0`); without it `measured` is not
+    /// subscribed.
+    pub measured: Slot<Measurement>,
     /// Lockstep ticks (clock times); `None` in real time, where clock messages are ignored.
     clock: Option<SyncSender<f64>>,
     last_clock: Mutex<f64>,
@@ -108,6 +120,7 @@ impl Inputs {
             waypoints: Slot::new(),
             map: Slot::new(),
             push: Slot::new(),
+            measured: Slot::new(),
             clock,
             last_clock: Mutex::new(f64::NEG_INFINITY),
             rejected: AtomicU64::new(0),
@@ -172,6 +185,12 @@ impl Inputs {
                 let m: Push = parse(payload)?;
                 check_push(&m)?;
                 self.push.store(m);
+            }
+            Topic::Measured => {
+                let m: MeasuredState = parse(payload)?;
+                frame_is(&m.header, "world")?;
+                let c = m.com;
+                self.measured.store(Measurement { t: m.t, com: [c.x, c.y], com_vel: [c.vx, c.vy], fallen: m.fallen });
             }
             Topic::Clock => {
                 let m: footfall_link::Clock = parse(payload)?;

@@ -150,6 +150,10 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     if args.pushes {
         topics.push(Topic::Push);
     }
+    let feedback = ctl.wpg.settings().feedback.com_gain > 0.0;
+    if feedback {
+        topics.push(Topic::Measured);
+    }
     for topic in topics {
         let key = zenoh.key(topic);
         let inputs = inputs.clone();
@@ -208,6 +212,21 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         }
         let seq = out.next_seq(Topic::Diagnostics);
         out.send(&publish::diagnostics(&ctl.wpg, &report, solve.quantiles(), node, &ctl.last_fallback, seq));
+        // The CoM reference the robot tracks this period: the filter's corrected CoM, or the
+        // generator's own.
+        if feedback {
+            match filtered {
+                Some(f) => {
+                    let (out, refs) = (f.output(), f.reference());
+                    let k = f.kept().min(out.corrected_com.len());
+                    ctl.set_tracked((0..k).map(|i| {
+                        let (c, v) = (out.corrected_com[i], out.corrected_com_vel[i]);
+                        (refs[i].t, [c[0], c[1]], [v[0], v[1]])
+                    }));
+                }
+                None => ctl.track_output(),
+            }
+        }
         let mode = ctl.wpg.mode().as_str();
         let samples = ctl.wpg.output().to_vec();
         for (i, s) in samples.iter().enumerate() {
@@ -241,6 +260,12 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         median,
         p99,
         worst.as_secs_f64() * 1e3
+    );
+    println!(
+        "  measured-state feedback: {} taken (largest CoM error {:.1} mm), {} refused",
+        ctl.feedback.applied,
+        ctl.feedback.largest_error * 1e3,
+        ctl.feedback.refused
     );
     println!(
         "  fallbacks {}, QP failures {}, deadline misses {} (budget {:.1} ms), schedule resyncs {}, dynamic filter failures {}",
