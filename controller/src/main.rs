@@ -42,9 +42,10 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "out")]
         out: PathBuf,
-        /// Walking pattern generator settings.
-        #[arg(long, default_value = "config/hrp2.toml")]
-        config: PathBuf,
+        /// Walking pattern generator settings [default: $FOOTFALL_CONFIG, else the shipped
+        /// config/hrp2.toml, built in]
+        #[arg(long)]
+        config: Option<PathBuf>,
         /// Override the QP backend of the settings.
         #[arg(long, value_enum)]
         backend: Option<BackendArg>,
@@ -73,7 +74,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Simulate { scenario, out, config, backend, quiet, filter, no_timing } => (|| {
-            let settings = cli::load_settings(&config, backend.map(Into::into))?;
+            let (settings, _) = cli::load_settings(config.as_deref(), backend.map(Into::into))?;
             let scenario = cli::load_scenario(&scenario)?;
             let summary = cli::simulate::simulate(
                 &settings,

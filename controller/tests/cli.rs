@@ -173,3 +173,40 @@ fn simulate_filter_writes_the_online_filter_files() {
     assert!(f["zmp_error_after"]["max"].as_f64().unwrap() < f["zmp_error_before"]["max"].as_f64().unwrap());
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// Run from another directory with no `--config`, the shipped settings are built in and give the
+/// same walk as `--config config/hrp2.toml`; `FOOTFALL_CONFIG` names another file, and a missing
+/// one is a clear error.
+#[test]
+fn settings_are_found_from_any_directory() {
+    let dir = std::env::temp_dir().join(format!("footfall-cli-cwd-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = common::repo().join("config/scenarios/forward.toml");
+    let run = |out: &str, env: Option<&str>, config: Option<&Path>| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_controller"));
+        cmd.current_dir(&dir).env_remove("FOOTFALL_CONFIG").arg("simulate").arg(&scenario);
+        cmd.args(["--quiet", "--no-timing", "--out", out]);
+        if let Some(v) = env {
+            cmd.env("FOOTFALL_CONFIG", v);
+        }
+        if let Some(c) = config {
+            cmd.arg("--config").arg(c);
+        }
+        cmd.output().unwrap()
+    };
+    let built_in = run("built_in", None, None);
+    assert!(built_in.status.success(), "{}", String::from_utf8_lossy(&built_in.stderr));
+    let file = run("file", None, Some(&common::repo().join("config/hrp2.toml")));
+    assert!(file.status.success());
+    assert_eq!(read(&dir.join("built_in/trajectory.csv")), read(&dir.join("file/trajectory.csv")));
+    let slow = dir.join("slow.toml");
+    std::fs::write(&slow, "[limits]\nvx_max = 0.1\n").unwrap();
+    let env = run("env", Some(slow.to_str().unwrap()), None);
+    assert!(env.status.success(), "{}", String::from_utf8_lossy(&env.stderr));
+    let summary: serde_json::Value = serde_json::from_str(&read(&dir.join("env/summary.json"))).unwrap();
+    assert!(summary["rejected_inputs"].as_u64().unwrap() > 0, "FOOTFALL_CONFIG's vx_max 0.1 not used: {summary}");
+    let missing = run("missing", Some("/nonexistent/footfall.toml"), None);
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/footfall.toml"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -12,9 +12,10 @@ use std::path::{Path, PathBuf};
 /// Arguments of `controller push-sweep`.
 #[derive(clap::Args, Debug)]
 pub struct PushSweepArgs {
-    /// Walking pattern generator settings.
-    #[arg(long, default_value = "config/hrp2.toml")]
-    pub config: PathBuf,
+    /// Walking pattern generator settings [default: $FOOTFALL_CONFIG, else the shipped
+    /// config/hrp2.toml, built in]
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// Output directory.
     #[arg(long, default_value = "out/push_sweep")]
     pub out: PathBuf,
@@ -43,7 +44,7 @@ pub struct PushSweepArgs {
 }
 
 pub fn push_sweep(args: &PushSweepArgs) -> Result<(), String> {
-    let settings = super::load_settings(&args.config, None)?;
+    let (settings, _) = super::load_settings(args.config.as_deref(), None)?;
     let cfg = SweepConfig {
         onsets: args.onsets.max(1),
         warmup: args.warmup,

@@ -35,9 +35,10 @@ use pursuit::Gains;
 pub struct RunArgs {
     #[command(flatten)]
     pub zenoh: footfall_link::ZenohArgs,
-    /// Walking pattern generator settings.
-    #[arg(long = "config", id = "wpg_config", value_name = "FILE", default_value = "config/hrp2.toml")]
-    pub wpg_config: PathBuf,
+    /// Walking pattern generator settings [default: $FOOTFALL_CONFIG, else the shipped
+    /// config/hrp2.toml, built in]
+    #[arg(long = "config", id = "wpg_config", value_name = "FILE")]
+    pub wpg_config: Option<PathBuf>,
     /// Run one NMPC iteration per message on `clock` instead of in real time.
     #[arg(long)]
     pub lockstep: bool,
@@ -126,7 +127,8 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     if ![x, y, yaw].iter().all(|v| v.is_finite()) {
         return Err("--start must be finite".into());
     }
-    let settings = crate::cli::load_settings(&args.wpg_config, None)?;
+    let (settings, source) = crate::cli::load_settings(args.wpg_config.as_deref(), None)?;
+    eprintln!("controller: settings from {source}");
     let stance = InitialState::standing(x, y, yaw, settings.robot.feet_distance);
     let period = Duration::from_secs_f64(settings.timing.replan_period);
     let dt = Duration::from_secs_f64(settings.timing.control_period);
