@@ -12,7 +12,7 @@ use thiserror::Error;
 pub enum InputError {
     #[error("command component `{axis}` is not finite ({value})")]
     NonFinite { axis: &'static str, value: f64 },
-    #[error("command component `{axis}` = {value} exceeds the limit {limit}")]
+    #[error("command component `{axis}` = {value} is more than twice the limit {limit}")]
     OutOfRange { axis: &'static str, value: f64, limit: f64 },
     #[error("obstacle {index} is malformed: {reason}")]
     BadObstacle { index: usize, reason: String },
@@ -26,20 +26,26 @@ pub enum InputError {
     NonFiniteComState { component: &'static str, value: f64 },
 }
 
-/// A robot-frame command `[vx, vy, wz]`: finite and within `limits` (beyond them it is refused,
-/// not clamped).
-pub fn check_command(cmd: [f64; 3], limits: &LimitSettings) -> Result<(), InputError> {
+/// Commands up to this many times a limit are saturated to it; beyond, they are refused as a
+/// fault (a unit error, garbage), not a request to walk at full speed.
+pub const SATURATION_BAND: f64 = 2.0;
+
+/// A robot-frame command `[vx, vy, wz]`, finite and within [`SATURATION_BAND`] times `limits`,
+/// saturated to `limits`; with whether it was saturated.
+pub fn check_command(cmd: [f64; 3], limits: &LimitSettings) -> Result<([f64; 3], bool), InputError> {
     let names = ["vx", "vy", "wz"];
     let max = [limits.vx_max, limits.vy_max, limits.wz_max];
+    let mut out = cmd;
     for k in 0..3 {
         if !cmd[k].is_finite() {
             return Err(InputError::NonFinite { axis: names[k], value: cmd[k] });
         }
-        if cmd[k].abs() > max[k] {
+        if cmd[k].abs() > SATURATION_BAND * max[k] {
             return Err(InputError::OutOfRange { axis: names[k], value: cmd[k], limit: max[k] });
         }
+        out[k] = cmd[k].clamp(-max[k], max[k]);
     }
-    Ok(())
+    Ok((out, out != cmd))
 }
 
 /// An obstacle set: at most `max`, each finite with a radius in `(0, MAX_RADIUS]`, none whose

@@ -18,7 +18,7 @@ fn walking_wpg() -> Wpg {
 }
 
 #[test]
-fn nan_and_absurd_commands_are_rejected_and_the_walk_goes_on() {
+fn nan_and_absurd_commands_are_rejected_those_beyond_a_limit_saturated_and_the_walk_goes_on() {
     let mut w = walking_wpg();
     for (cmd, axis) in
         [([f64::NAN, 0.0, 0.0], "vx"), ([0.1, f64::INFINITY, 0.0], "vy"), ([0.0, 0.0, f64::NEG_INFINITY], "wz")]
@@ -33,6 +33,13 @@ fn nan_and_absurd_commands_are_rejected_and_the_walk_goes_on() {
     }
     assert_eq!(w.command(), [0.2, 0.0, 0.0], "a rejected command changed the reference");
     assert_eq!(w.counters().rejected_commands, 6);
+    // Beyond a limit but within twice it: saturated and counted once, however often it is given.
+    for _ in 0..3 {
+        assert_eq!(w.set_command([0.2, 0.3, 0.0]), Ok(true));
+    }
+    assert_eq!(w.command(), [0.2, 0.25, 0.0]);
+    assert_eq!(w.counters().saturated_commands, 1);
+    assert_eq!(w.set_command([0.2, 0.0, 0.0]), Ok(false));
     for _ in 0..30 {
         let r = w.step(&[]);
         assert!(r.fallback.is_none());

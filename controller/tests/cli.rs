@@ -136,7 +136,7 @@ fn malformed_inputs_give_a_clear_error_and_no_panic() {
     let o = simulate(absurd.to_str().unwrap(), &out, None);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
-    assert!(err.contains("exceeds the limit"), "{err}");
+    assert!(err.contains("more than twice the limit"), "{err}");
     let summary: serde_json::Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
     assert_eq!(summary["rejected_inputs"], 1);
     assert_eq!(summary["non_finite_values"], 0);
@@ -204,7 +204,7 @@ fn settings_are_found_from_any_directory() {
     let env = run("env", Some(slow.to_str().unwrap()), None);
     assert!(env.status.success(), "{}", String::from_utf8_lossy(&env.stderr));
     let summary: serde_json::Value = serde_json::from_str(&read(&dir.join("env/summary.json"))).unwrap();
-    assert!(summary["rejected_inputs"].as_u64().unwrap() > 0, "FOOTFALL_CONFIG's vx_max 0.1 not used: {summary}");
+    assert_eq!(summary["saturated_commands"], 1, "FOOTFALL_CONFIG's vx_max 0.1 not used: {summary}");
     let missing = run("missing", Some("/nonexistent/footfall.toml"), None);
     assert!(!missing.status.success());
     assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/footfall.toml"));

@@ -54,9 +54,11 @@ proptest! {
         let before = w.command();
         let lim = [s.limits.vx_max, s.limits.vy_max, s.limits.wz_max];
         match w.set_command(cmd) {
-            Ok(()) => {
-                prop_assert!(cmd.iter().zip(lim).all(|(c, l)| c.abs() <= l));
-                prop_assert_eq!(w.command(), cmd);
+            Ok(saturated) => {
+                prop_assert!(cmd.iter().zip(lim).all(|(c, l)| c.abs() <= 2.0 * l));
+                let clamped = [0, 1, 2].map(|k| cmd[k].clamp(-lim[k], lim[k]));
+                prop_assert_eq!(w.command(), clamped);
+                prop_assert_eq!(saturated, clamped != cmd);
             }
             Err(e) => {
                 let axis = match &e {

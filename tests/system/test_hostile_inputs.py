@@ -18,7 +18,7 @@ HOSTILE = [
     ("cmd/velocity", f'{{"header":{HB},"vx":NaN,"vy":0,"wz":0}}'.encode()),
     ("cmd/velocity", f'{{"header":{HB},"vx":1e400,"vy":0,"wz":0}}'.encode()),
     ("cmd/velocity", f'{{"header":{HB},"vx":1e308,"vy":0,"wz":0}}'.encode()),
-    ("cmd/velocity", f'{{"header":{HB},"vx":0.39,"vy":-0.3,"wz":0}}'.encode()),
+    ("cmd/velocity", f'{{"header":{HB},"vx":0.39,"vy":-0.6,"wz":0}}'.encode()),  # beyond twice vy_max
     ("cmd/velocity", f'{{"header":{HB},"vx":"fast","vy":0,"wz":0}}'.encode()),
     ("cmd/velocity", f'{{"header":{HB},"vx":0.1,"vy":0}}'.encode()),
     ("cmd/velocity", f'{{"header":{HB},"vx":0.1,"vy":0,"wz":0,"extra":1}}'.encode()),

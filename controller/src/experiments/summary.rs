@@ -33,6 +33,8 @@ pub struct Summary {
     pub solve_us_p99: f64,
     pub solve_us_max: f64,
     pub rejected_inputs: usize,
+    /// Commands beyond a limit saturated to it.
+    pub saturated_commands: u64,
     pub non_finite_values: usize,
     /// When the walk was lost (s), and why; null while it went on.
     pub fell_at: Option<f64>,
@@ -77,6 +79,7 @@ impl Summary {
             fell_at: rec.fall.map(|f| f.t),
             fall_reason: rec.fall.map(|f| f.reason.describe()),
             timing_changes: rec.counters.timing_changes,
+            saturated_commands: rec.counters.saturated_commands,
             ..Default::default()
         };
         let mut prev: Option<[f64; 3]> = None;

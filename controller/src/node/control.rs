@@ -306,8 +306,13 @@ impl Controller {
             self.log.log(|| format!("no command, waypoints or goal for {} s: stopping", self.settings.command_timeout));
         }
         self.source = source;
+        let before = self.wpg.counters().saturated_commands;
         if self.wpg.set_command(cmd).is_err() {
             let _ = self.wpg.set_command([0.0; 3]);
+        }
+        if self.wpg.counters().saturated_commands > before {
+            let c = self.wpg.command();
+            self.log.log(|| format!("command {cmd:?} beyond the limits: saturated to {c:?}"));
         }
         self.command = self.wpg.command();
         self.refresh_obstacles(map_changed);

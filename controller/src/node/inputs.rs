@@ -248,12 +248,12 @@ fn count(field: &str, n: usize) -> Result<(), String> {
     }
 }
 
-/// A velocity command in frame `base` within the robot's limits (beyond them it is refused, not
-/// clamped).
+/// A velocity command in frame `base`, finite and within twice the robot's limits (the generator
+/// saturates it to them).
 pub fn check_velocity(m: &VelocityCommand, lim: &Limits) -> Result<(), String> {
     frame_is(&m.header, "base")?;
     let limits = LimitSettings { vx_max: lim.vx, vy_max: lim.vy, wz_max: lim.wz };
-    check_command([m.vx, m.vy, m.wz], &limits).map_err(|e| e.to_string())
+    check_command([m.vx, m.vy, m.wz], &limits).map(|_| ()).map_err(|e| e.to_string())
 }
 
 /// A goal in frame `world` within [`MAX_COORD`].

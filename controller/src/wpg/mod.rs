@@ -68,6 +68,8 @@ pub struct Wpg {
     /// The state the last period's output (and the plan `U`) started from.
     plan_start: GaitState,
     command: [f64; 3],
+    /// The last command given to [`Wpg::set_command`], before saturation.
+    command_given: [f64; 3],
     velocity_bias: VelocityBias,
     /// CoM and heading over the last gait cycle (W + 1 samples, oldest first).
     com_history: Vec<[f64; 3]>,
@@ -185,6 +187,7 @@ impl Wpg {
             gait,
             plan_start: gait,
             command: [0.0; 3],
+            command_given: [0.0; 3],
             velocity_bias: VelocityBias::default(),
             com_history: vec![[com[0], com[1], mean_angle(initial.left.yaw, initial.right.yaw)]; window + 1],
             obstacles: Vec::with_capacity(settings.obstacles.max_obstacles),
@@ -284,14 +287,25 @@ impl Wpg {
         })
     }
 
-    /// Sets the robot-frame reference velocity `[vx, vy, wz]` (the paper's input).
-    pub fn set_command(&mut self, cmd: [f64; 3]) -> Result<(), InputError> {
-        if let Err(e) = check_command(cmd, &self.settings().limits) {
-            self.counters.rejected_commands += 1;
-            return Err(e);
+    /// Sets the robot-frame reference velocity `[vx, vy, wz]` (the paper's input), saturated to
+    /// `limits` (counted in `saturated_commands`); true if it was saturated. A non-finite command,
+    /// or one beyond twice a limit, is refused and the previous one stays.
+    pub fn set_command(&mut self, cmd: [f64; 3]) -> Result<bool, InputError> {
+        match check_command(cmd, &self.settings().limits) {
+            Ok((c, saturated)) => {
+                // Counted once per command given, not per iteration it is given again.
+                if saturated && cmd != self.command_given {
+                    self.counters.saturated_commands += 1;
+                }
+                self.command_given = cmd;
+                self.command = c;
+                Ok(saturated)
+            }
+            Err(e) => {
+                self.counters.rejected_commands += 1;
+                Err(e)
+            }
         }
-        self.command = cmd;
-        Ok(())
     }
 
     /// Replaces the obstacle set. Refused (and the old set kept) if an obstacle is malformed, covers

@@ -56,6 +56,8 @@ pub struct Counters {
     pub safe_mode_iterations: u64,
     pub soft_recoveries: u64,
     pub rejected_commands: u64,
+    /// Commands beyond a limit (within twice it) saturated to it.
+    pub saturated_commands: u64,
     pub rejected_obstacles: u64,
     /// Iterations whose step timing differed from the schedule's (step timing adaptation).
     pub timing_changes: u64,
