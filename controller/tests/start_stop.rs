@@ -30,6 +30,15 @@ fn stops_in_double_support_and_starts_again() {
             .any(|it| it.report.mode == Mode::Standing && it.report.t > t_stop && it.report.t < t_next);
         assert!(standing, "never reported standing between {t_stop} and {t_next}");
     }
+    // The reported mode says `stopping` from the zero command on, while the last steps are walked.
+    for t_stop in [6.0, 15.0] {
+        let after: Vec<_> = rec.iterations.iter().filter(|it| it.report.t >= t_stop - 1e-9).collect();
+        assert_eq!(after[0].report.mode, Mode::Stopping, "t = {:.2}", after[0].report.t);
+        let walking =
+            after.iter().take_while(|it| it.report.t < t_stop + 4.0).find(|it| it.report.mode == Mode::Walking);
+        assert!(walking.is_none(), "reported walking at t = {:.2} after the stop", walking.unwrap().report.t);
+        assert!(rec.steps.iter().any(|st| st.t > t_stop), "steps are still walked after the stop command");
+    }
     // It starts again: steps after the second command.
     assert!(rec.steps.iter().any(|st| st.t > 11.0 && st.t < 15.0), "did not start again");
     let m = mean_velocity(rec, 12.0, 15.0);

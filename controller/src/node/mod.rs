@@ -229,7 +229,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
                 None => ctl.track_output(),
             }
         }
-        let mode = ctl.wpg.mode().as_str();
+        let mode = ctl.wpg.reported_mode().as_str();
         let samples = ctl.wpg.output().to_vec();
         for (i, s) in samples.iter().enumerate() {
             if !pacer.wait_until(due + dt * i as u32, &stop) {
@@ -295,7 +295,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         r.x,
         r.y,
         r.yaw,
-        ctl.wpg.mode().as_str(),
+        ctl.wpg.reported_mode().as_str(),
         ctl.source.as_str(),
         ctl.pushes
     );

@@ -274,7 +274,7 @@ pub fn diagnostics(
         deadline_misses: node.deadline_misses,
         rejected_messages: node.rejected_messages + c.rejected_commands + c.rejected_obstacles,
         last_fallback_reason: last_fallback.clone(),
-        mode: wpg.mode().as_str().to_string(),
+        mode: wpg.reported_mode().as_str().to_string(),
         fell_at: wpg.fall().map(|f| f.t),
         fall_reason: wpg.fall().map(|f| f.reason.describe()),
     }

@@ -39,6 +39,14 @@ use nalgebra::DVector;
 use std::time::Instant;
 use velocity_bias::VelocityBias;
 
+/// What [`Wpg::reported_mode`] says for the gait state's `mode` and whether the command is zero.
+fn reported(mode: Mode, stop_requested: bool) -> Mode {
+    match mode {
+        Mode::Starting | Mode::Walking if stop_requested => Mode::Stopping,
+        m => m,
+    }
+}
+
 /// Recovered after this many consecutive successful solves in safe mode.
 const SAFE_MODE_RECOVERY: usize = 8;
 /// Stopping waits for the feet to be side by side, or for this many steps.
@@ -206,8 +214,14 @@ impl Wpg {
     pub fn settings(&self) -> &WpgSettings {
         &self.formulation.problem().settings
     }
+    /// The walking phase of the gait state (what the mode machine runs on).
     pub fn mode(&self) -> Mode {
         self.gait.mode
+    }
+    /// The mode as reported (iterations, the node's `state` and `diagnostics`): `Stopping` from
+    /// the moment the command is zero, while the gait state is still walking its last steps.
+    pub fn reported_mode(&self) -> Mode {
+        reported(self.gait.mode, self.command_is_zero())
     }
     pub fn time(&self) -> f64 {
         self.gait.t
@@ -544,7 +558,7 @@ impl Wpg {
         let (status, backend, fallback) = self.solve_iteration(feasible);
         let solve_us = started.elapsed().as_secs_f64() * 1e6;
         self.count_outcome(fallback);
-        let (report_mode, report_remaining) = (self.gait.mode, self.gait.remaining);
+        let (report_mode, report_remaining) = (self.reported_mode(), self.gait.remaining);
         self.emit_output(forces);
         let boundary = self.gait.phase + 1 == self.settings().timing.replans_per_sample();
         let landed = self.advance();
