@@ -5,7 +5,7 @@
 #
 #   scripts/demo.sh [--map config/maps/default.toml] [--timeout 180]
 #
-# Environment: CARGO_TARGET_DIR (default target-node), FOOTFALL_DEMO_PORT (default 17680: the
+# Environment: CARGO_TARGET_DIR (default target, the one tests/run_all.sh builds), FOOTFALL_DEMO_PORT (default 17680: the
 # controller listens there, the planner on the next port), FOOTFALL_SEED (planner seed, 1).
 set -euo pipefail
 
@@ -40,7 +40,7 @@ fi
 PY=.venv/bin/python
 
 step "Release build (controller, bridge)"
-export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-target-node}
+export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-target}
 cargo build --release -p controller -p bridge
 BIN=$CARGO_TARGET_DIR/release
 

@@ -22,15 +22,11 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def controller_binary() -> Path:
-    """``$FOOTFALL_CONTROLLER``, else the release build in target-node/ or target/."""
+    """``$FOOTFALL_CONTROLLER``, else the release build in ``$CARGO_TARGET_DIR`` (default target/)."""
     env = os.environ.get("FOOTFALL_CONTROLLER")
     if env:
         return Path(env)
-    for d in ("target-node", "target"):
-        p = REPO / d / "release" / "controller"
-        if p.exists():
-            return p
-    return REPO / "target-node" / "release" / "controller"
+    return REPO / os.environ.get("CARGO_TARGET_DIR", "target") / "release" / "controller"
 
 
 class NonFinite(ValueError):

@@ -216,3 +216,21 @@ fn modules_depend_one_way() {
         }
     }
 }
+
+/// The README's two commands (`scripts/demo.sh`, `tests/run_all.sh`) and every script and test
+/// share one cargo target directory (`$CARGO_TARGET_DIR`, default `target/`): none picks another,
+/// so a fresh machine builds the workspace once.
+#[test]
+fn one_build_serves_the_demo_and_the_tests() {
+    let others = [concat!("target", "-node"), concat!("target", "-sys"), concat!("target", "-bridge")];
+    let mut files = Vec::new();
+    text_files(&repo(), &mut files);
+    let bad: Vec<String> = files
+        .iter()
+        .filter(|p| std::fs::read_to_string(p).is_ok_and(|t| others.iter().any(|o| t.contains(o))))
+        .map(|p| p.strip_prefix(repo()).unwrap().display().to_string())
+        .collect();
+    assert!(bad.is_empty(), "files that build into another target directory: {bad:?}");
+    let demo = std::fs::read_to_string(repo().join("scripts/demo.sh")).unwrap();
+    assert!(demo.contains("CARGO_TARGET_DIR:-target}"), "the demo builds where the tests do");
+}

@@ -1,6 +1,7 @@
 """System tests of the controller node: real processes, real Zenoh on loopback (ports 17600-17699,
 multicast scouting off, explicit endpoints). The controller binary comes from
-``$FOOTFALL_CONTROLLER`` or a release build in target-node/ (built here if missing)."""
+``$FOOTFALL_CONTROLLER`` or the release build in ``$CARGO_TARGET_DIR`` (default target/, the one
+both README commands use; built here if missing)."""
 
 from __future__ import annotations
 
@@ -44,8 +45,7 @@ free_port = port_range(17600 + (os.getpid() % 10) * 10, 17699)
 def binary() -> Path:
     path = controller_binary()
     if not path.exists():
-        env = dict(os.environ, CARGO_TARGET_DIR=str(REPO / "target-node"))
-        subprocess.run(["cargo", "build", "--release", "-p", "controller"], cwd=REPO, env=env, check=True)
+        subprocess.run(["cargo", "build", "--release", "-p", "controller"], cwd=REPO, check=True)
     return path
 
 

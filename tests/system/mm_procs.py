@@ -1,8 +1,8 @@
 """Helpers of the multi-machine and replay system tests (test_multimachine.py, test_replay.py):
 binaries, processes with log files that are always stopped, MCAP reading.
 
-Binaries: ``$FOOTFALL_CONTROLLER`` / ``$FOOTFALL_BRIDGE``, else the first release build found in
-target-sys/, target-node/, target-bridge/, target/ (see README.md)."""
+Binaries: ``$FOOTFALL_CONTROLLER`` / ``$FOOTFALL_BRIDGE``, else the release build in
+``$CARGO_TARGET_DIR`` (default target/, see README.md)."""
 
 from __future__ import annotations
 
@@ -15,29 +15,22 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 PYTHON = os.environ.get("FOOTFALL_PYTHON") or str(REPO / ".venv" / "bin" / "python")
-TARGET_DIRS = ("target-sys", "target-node", "target-bridge", "target")
+TARGET = Path(os.environ.get("CARGO_TARGET_DIR", "target"))
 
 
 def binary(name: str) -> Path:
     env = os.environ.get(f"FOOTFALL_{name.upper()}")
     if env:
         return Path(env)
-    for d in TARGET_DIRS:
-        p = REPO / d / "release" / name
-        if p.exists():
-            return p
-    return REPO / "target-sys" / "release" / name
+    return (REPO / TARGET) / "release" / name
 
 
 def ensure_binaries() -> tuple[Path, Path]:
-    """The controller and bridge binaries, built into target-sys/ if either is missing."""
+    """The controller and bridge binaries, built into ``$CARGO_TARGET_DIR`` (default target/) if
+    either is missing."""
     ctl, br = binary("controller"), binary("bridge")
     if not (ctl.exists() and br.exists()):
-        # Build next to the one that exists (its dependencies are built there), else in target-sys.
-        have = [p for p in (ctl, br) if p.exists() and p.parent.parent.parent == REPO]
-        target = have[0].parent.parent if have else REPO / "target-sys"
-        env = dict(os.environ, CARGO_TARGET_DIR=str(target))
-        subprocess.run(["cargo", "build", "--release", "-p", "controller", "-p", "bridge"], cwd=REPO, env=env, check=True)
+        subprocess.run(["cargo", "build", "--release", "-p", "controller", "-p", "bridge"], cwd=REPO, check=True)
         ctl, br = binary("controller"), binary("bridge")
     return ctl, br
 
