@@ -7,6 +7,7 @@
 2. Lockstep: `clock` tick to its `plan/footsteps` (round trip plus one NMPC iteration).
 
     .venv/bin/python scripts/bench_latency.py [--cycles 40] [--ticks 300] [--port 17695] [--config FILE]
+    .venv/bin/python scripts/bench_latency.py --cpu 30 [--config FILE]   # the node's CPU share walking
 """
 
 from __future__ import annotations
@@ -69,6 +70,38 @@ def real_time(port: int, cycles: int, config: Path | None) -> dict:
         ctl.stop()
 
 
+def cpu_share(port: int, seconds: float, config: Path | None) -> dict:
+    """The controller's CPU time (user + system, all its threads) over wall time while it walks
+    in real time at 0.2 m/s, from /proc/<pid>/stat."""
+    ctl = Controller(port, "--command-timeout", "5", config=config)
+    client = Client([ctl.endpoint])
+    tick = os.sysconf("SC_CLK_TCK")
+
+    def cpu() -> float:
+        fields = Path(f"/proc/{ctl.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / tick
+
+    try:
+        client.subscribe("state")
+        client.wait_connected()
+        client.wait_matching("cmd/velocity")
+        rec = client["state"]
+        send = lambda k: client.put("cmd/velocity", {"header": header(k, stamp=time.time(), frame="base"), "vx": 0.2, "vy": 0.0, "wz": 0.0})  # noqa: E731
+        send(0)
+        if rec.wait_for(lambda m: m["mode"] == "walking", 10.0) is None:
+            raise RuntimeError("the robot did not start walking")
+        c0, w0, k = cpu(), time.monotonic(), 1
+        while time.monotonic() - w0 < seconds:
+            time.sleep(0.25)
+            send(k)
+            k += 1
+        c1, w1 = cpu(), time.monotonic()
+        return {"cpu_s": c1 - c0, "wall_s": w1 - w0, "share": (c1 - c0) / (w1 - w0)}
+    finally:
+        client.close()
+        ctl.stop()
+
+
 def lockstep(port: int, ticks: int) -> dict:
     ctl = Controller(port, "--lockstep")
     client = Client([ctl.endpoint])
@@ -97,8 +130,15 @@ def main(argv=None) -> int:
     p.add_argument("--port", type=int, default=17695, help="controller port (the lockstep one uses the next)")
     p.add_argument("--config", type=Path, help="the controller's settings (default config/hrp2.toml), e.g. with "
                    "timing.replan_period = 0.005")
+    p.add_argument("--cpu", type=float, metavar="SECONDS", help="only measure the controller's CPU share "
+                   "while walking for this long (real time)")
     args = p.parse_args(argv)
     print("load average before: %.2f %.2f %.2f" % os.getloadavg(), flush=True)
+    if args.cpu:
+        r = cpu_share(args.port, args.cpu, args.config)
+        print(f"controller CPU while walking: {r['cpu_s']:.2f} s over {r['wall_s']:.1f} s wall = "
+              f"{100 * r['share']:.1f} % of one core")
+        return 0
     rt = real_time(args.port, args.cycles, args.config)
     print(fmt("command -> applied (real time, state mode)", rt), flush=True)
     ls = lockstep(args.port + 1, args.ticks)
