@@ -1,11 +1,14 @@
-//! Footfall bridge: record a Zenoh namespace to MCAP, replay it, and inspect recordings.
+//! Footfall bridge: record a Zenoh namespace to MCAP, replay it, inspect and recover recordings.
 //!
 //! Recordings follow the Foxglove convention: one channel per key expression, message encoding
 //! `json`, schema encoding `jsonschema` with the schemas of [`footfall_link`]; keys that are not
 //! Footfall topics get a channel without schema. Times are nanoseconds since the Unix epoch.
 
+pub mod guard;
 pub mod info;
+pub mod namespace;
 pub mod record;
+pub mod recover;
 pub mod replay;
 
 use std::time::{SystemTime, UNIX_EPOCH};
@@ -13,6 +16,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 pub use footfall_link::signal::shutdown_signal;
 pub use info::{read_info, ChannelInfo, FileInfo, InfoError};
 pub use record::{record, ChannelStats, RecordError, RecordOptions, RecordStats, Recorder};
+pub use recover::{recover, RecoverError, RecoverOptions, RecoverStats};
 pub use replay::{replay, ReplayError, ReplayOptions, ReplayStats};
 
 /// Channel metadata key holding the Zenoh encoding of the recorded samples.

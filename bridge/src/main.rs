@@ -5,8 +5,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use bridge::{read_info, record, replay, shutdown_signal, RecordOptions, ReplayOptions};
-use clap::{Parser, Subcommand};
+use bridge::{read_info, record, recover, replay, shutdown_signal, RecordOptions, RecoverOptions, ReplayOptions};
+use clap::parser::ValueSource;
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use footfall_link::{robot_key_expr, ZenohArgs};
 
 #[derive(Parser)]
@@ -36,6 +37,12 @@ enum Command {
         zenoh: ZenohArgs,
     },
     /// Republish a recording with its recorded timing.
+    ///
+    /// `--robot NAME` republishes `footfall/<recorded robot>/<suffix>` on `footfall/NAME/<suffix>`
+    /// (other keys unchanged); without it, on the recorded keys. Controller inputs (cmd/velocity,
+    /// goal, plan/waypoints, map/obstacles, cmd/push, clock) are not replayed into a namespace
+    /// whose controller is alive (liveliness token footfall/<robot>/alive/controller) unless
+    /// --allow-inputs is given.
     Replay {
         file: PathBuf,
         /// Speed factor; 0 for as fast as possible.
@@ -50,11 +57,29 @@ enum Command {
         /// Skip the first SECONDS of the recording.
         #[arg(long, value_name = "SECONDS", default_value_t = 0.0)]
         start: f64,
-        /// Wait at most SECONDS for subscribers before the first message.
+        /// Wait at most SECONDS for peers and subscribers before the first message.
         #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
         wait: f64,
+        /// Replay controller inputs even into a namespace with a live controller.
+        #[arg(long)]
+        allow_inputs: bool,
         #[command(flatten)]
         zenoh: ZenohArgs,
+        /// Set from the command line: whether `--robot` was given (it has a default).
+        #[arg(skip)]
+        remap: bool,
+    },
+    /// Rewrite a recording cut short by a crash (no summary) as a well-formed MCAP file.
+    Recover {
+        /// The damaged recording.
+        #[arg(value_name = "IN.mcap")]
+        input: PathBuf,
+        /// The recovered file (written as OUT.partial, then renamed).
+        #[arg(long, value_name = "OUT.mcap")]
+        out: PathBuf,
+        /// Seconds between progress reports on stderr; 0 for none.
+        #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+        progress: f64,
     },
     /// Print channels, schemas, counts and duration; works on files cut short by a crash.
     Info {
@@ -83,8 +108,17 @@ async fn run(command: Command) -> Result<(), String> {
             eprint!("recorded {}: {stats}", opts.out.display());
             let _ = session.close().await;
         }
-        Command::Replay { file, rate, key, looped, start, wait, zenoh } => {
-            let opts = ReplayOptions { file, rate, keys: key, looped, start, wait: seconds(wait)? };
+        Command::Replay { file, rate, key, looped, start, wait, allow_inputs, zenoh, remap } => {
+            let opts = ReplayOptions {
+                file,
+                rate,
+                keys: key,
+                looped,
+                start,
+                wait: seconds(wait)?,
+                robot: remap.then(|| zenoh.robot.clone()),
+                allow_inputs,
+            };
             let session = zenoh.open().await.map_err(|e| e.to_string())?;
             let stats = replay(&session, &opts, stop).await.map_err(|e| e.to_string())?;
             eprintln!("replayed {} messages in {} pass(es)", stats.messages, stats.passes);
@@ -97,7 +131,30 @@ async fn run(command: Command) -> Result<(), String> {
             for topic in &stats.skipped_channels {
                 eprintln!("skipped channel {topic:?}: not a key expression");
             }
+            if !stats.withheld.is_empty() {
+                eprintln!(
+                    "withheld (a controller is alive in {}): {}",
+                    stats.live_controllers.join(", "),
+                    stats.withheld.join(", ")
+                );
+            }
             let _ = session.close().await;
+        }
+        Command::Recover { input, out, progress } => {
+            let mut opts = RecoverOptions::new(input, out);
+            opts.progress_interval = (progress > 0.0).then(|| seconds(progress)).transpose()?;
+            let cancel = opts.cancel.clone();
+            let out = opts.out.clone();
+            let mut job = tokio::task::spawn_blocking(move || recover(&opts));
+            let done = tokio::select! {
+                done = &mut job => done,
+                _ = stop => {
+                    cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+                    job.await
+                }
+            };
+            let stats = done.map_err(|e| format!("recovery thread failed: {e}"))?.map_err(|e| e.to_string())?;
+            eprint!("{}: {stats}", out.display());
         }
         Command::Info { file, json } => {
             let info = read_info(&file).map_err(|e| e.to_string())?;
@@ -115,9 +172,21 @@ async fn run(command: Command) -> Result<(), String> {
     Ok(())
 }
 
+/// Parses the command line; notes whether `replay --robot` was given explicitly.
+fn parse() -> Command {
+    let matches = Cli::command().get_matches();
+    let robot_given =
+        matches.subcommand_matches("replay").is_some_and(|m| m.value_source("robot") == Some(ValueSource::CommandLine));
+    let mut command = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit()).command;
+    if let Command::Replay { remap, .. } = &mut command {
+        *remap = robot_given;
+    }
+    command
+}
+
 #[tokio::main]
 async fn main() -> ExitCode {
-    match run(Cli::parse().command).await {
+    match run(parse()).await {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("bridge: {e}");

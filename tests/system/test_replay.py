@@ -1,6 +1,8 @@
 """Record and replay: a lockstep session is recorded with ``bridge record``; its input channels
 (velocity commands, goals, waypoints, obstacle maps, clock) are replayed with ``bridge replay``
 into a fresh lockstep controller, whose footstep plans must equal the original ones exactly.
+The controller runs before the replay starts, so the replay needs ``--allow-inputs``: without it,
+``bridge replay`` withholds inputs from a namespace with a live controller (tested here too).
 
 Real processes, Zenoh peers on 127.0.0.1:17700-17799, multicast scouting off. The driver listens;
 the controller, the recorder and the replayer connect to it.
@@ -145,17 +147,20 @@ def original(tmp_path_factory):
     return path, plans, messages, time.monotonic() - t0
 
 
-def replay(procs, tmp_path, orig_path, rate: float):
+def replay(procs, tmp_path, orig_path, rate: float, allow_inputs: bool = True):
     """Replays the inputs of ``orig_path`` at ``rate`` into a fresh lockstep controller:
-    ``(replayer, controller stdout, {iteration: plan} recorded, recorded messages, seconds)``."""
+    ``(replayer, controller stdout, {iteration: plan} recorded, recorded messages, seconds)``.
+    The controller is already alive, so inputs are replayed only with ``allow_inputs``."""
     controller_bin, bridge_bin = ensure_binaries()
     t1 = time.monotonic()
     path = tmp_path / "replayed.mcap"
     r = Session(procs, "replay", path, controller_bin, bridge_bin)
     keys = [a for suffix in INPUTS for a in ("--key", f"{ROBOT_KEY}/{suffix}")]
-    rep = procs.start("replayer", [bridge_bin, "replay", orig_path, "--rate", rate, *keys, "--wait", "10", *zenoh_args(r.endpoint)])
+    allow = ["--allow-inputs"] if allow_inputs else []
+    rep = procs.start("replayer", [bridge_bin, "replay", orig_path, "--rate", rate, *keys, *allow, "--wait", "10", *zenoh_args(r.endpoint)])
     assert rep.wait(180) == 0, rep.tail()
-    r.client["plan/footsteps"].wait_for(lambda m: m["iteration"] == ITERATIONS, 10)
+    if allow_inputs:
+        r.client["plan/footsteps"].wait_for(lambda m: m["iteration"] == ITERATIONS, 10)
     time.sleep(0.5)
     r.finish()
     _, messages = read_mcap(path)
@@ -188,3 +193,20 @@ def test_replay_as_fast_as_possible_runs_every_iteration(procs, tmp_path, origin
     assert f"{ITERATIONS} iterations" in ctl_out, ctl_out
     assert f"messages accepted {n_inputs}, rejected 0" in ctl_out, (n_inputs, ctl_out)
     assert replayed, "plans published"
+
+
+def test_replay_withholds_the_inputs_of_a_live_controller(procs, tmp_path, original):
+    """Without ``--allow-inputs`` the replayer sees the controller's liveliness token and sends it
+    none of the recorded inputs: no plan is computed, and stderr names the namespace and keys."""
+    orig_path, _, _, _ = original
+    rep, ctl_out, replayed, replay_messages, _ = replay(procs, tmp_path, orig_path, 0.0, allow_inputs=False)
+    err = rep.stderr()
+    print(err.strip())
+    assert f"a controller is alive in {ROBOT_KEY}/ ({ROBOT_KEY}/alive/controller)" in err, err
+    for suffix in INPUTS:
+        assert f"{ROBOT_KEY}/{suffix}" in err, (suffix, err)
+    assert "--allow-inputs" in err, err
+    assert "replayed 0 messages" in err, err
+    assert input_sequence(replay_messages) == [], "an input reached the live controller"
+    assert not replayed, "the controller planned on replayed inputs"
+    assert " 0 iterations" in ctl_out and "messages accepted 0," in ctl_out, ctl_out

@@ -171,14 +171,21 @@ pub fn rust_messages(file: &Path) -> Vec<Read> {
 
 /// The Python `mcap` reader's view of `file` (`mode`: `indexed` or `stream`).
 pub fn python_dump(file: &Path, mode: &str) -> Value {
+    python_dump_result(file, mode).unwrap_or_else(|e| panic!("mcap_dump.py {mode} failed: {e}"))
+}
+
+/// [`python_dump`], or the Python error if the reader refuses the file.
+pub fn python_dump_result(file: &Path, mode: &str) -> Result<Value, String> {
     let out = Command::new(python())
         .arg(root().join("bridge/tests/py/mcap_dump.py"))
         .arg(file)
         .arg(mode)
         .output()
         .expect("run Python (set FOOTFALL_PYTHON)");
-    assert!(out.status.success(), "mcap_dump.py {mode} failed: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap()
+    if !out.status.success() {
+        return Err(String::from_utf8_lossy(&out.stderr).into_owned());
+    }
+    Ok(serde_json::from_slice(&out.stdout).unwrap())
 }
 
 pub fn hex(bytes: &[u8]) -> String {
