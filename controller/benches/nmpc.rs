@@ -1,6 +1,7 @@
 //! One NMPC iteration (linearise, assemble, solve, update, 5 ms output) at the states of
-//! experiments A and B and of a forward walk pushed every 1.3 s, for each QP backend, and for the
-//! default active set with the paper's fixed step timing as the baseline, in the same run.
+//! experiments A and B and of a forward walk pushed every 1.3 s, for each QP backend, for the
+//! default active set re-planning every 5 ms, and with the paper's fixed step timing as the
+//! baseline, in the same run.
 //!
 //! `cargo bench -p controller --bench nmpc`. Criterion gives the median of batch means; the
 //! per-iteration median and p99 over whole runs are printed too, and the size of the problem each
@@ -41,14 +42,14 @@ impl Walker {
 
     /// One NMPC iteration (with the scenario's pushes); returns its duration in microseconds.
     fn step(&mut self) -> f64 {
-        let period = self.settings.timing.sample_period;
+        let period = self.settings.timing.replan_period;
         if self.k as f64 * period >= self.scenario.duration {
             self.wpg = Self::fresh(&self.settings, &self.scenario);
             self.k = 0;
         }
         let t0 = self.k as f64 * period;
         let _ = self.wpg.set_command(self.scenario.command_at(t0));
-        let sub = self.settings.timing.substeps();
+        let sub = self.settings.timing.replan_substeps();
         let mut forces = [[0.0; 2]; 64];
         for (s, f) in forces.iter_mut().enumerate().take(sub) {
             *f = self.scenario.force_at(t0 + (s + 1) as f64 * period / sub as f64);
@@ -101,26 +102,34 @@ fn bench(c: &mut Criterion) {
         f.rows.total
     );
     print_sizes(&base, &scenarios[0], &f);
+    // (backend, step timing adaptation, re-planning period): the fixed-timing baseline first.
     let variants = [
-        (Backend::ActiveSet, false),
-        (Backend::ActiveSet, true),
-        (Backend::Clarabel, true),
-        (Backend::ClarabelSparse, true),
+        (Backend::ActiveSet, false, 0.1),
+        (Backend::ActiveSet, true, 0.1),
+        (Backend::ActiveSet, true, 0.005),
+        (Backend::Clarabel, true, 0.1),
+        (Backend::ClarabelSparse, true, 0.1),
     ];
-    for (backend, adapt) in variants {
+    for (backend, adapt, replan) in variants {
         let mut settings = base.clone();
         settings.solver.backend = backend;
         settings.step_timing.adapt = adapt;
-        let suffix = if adapt { "" } else { "_fixed_timing" };
+        settings.timing.replan_period = replan;
+        let suffix = match (adapt, replan < settings.timing.sample_period) {
+            (false, _) => "_fixed_timing",
+            (true, true) => "_replan_5ms",
+            (true, false) => "",
+        };
         let name = format!("{backend:?}{suffix}").to_lowercase();
         // Per-iteration figures over whole runs of both experiments.
         let mut times = Vec::new();
         let mut per_scenario = Vec::new();
         for sc in &scenarios {
             let mut w = Walker::new(&settings, sc);
-            let n = (sc.duration / settings.timing.sample_period) as usize;
+            let n = (sc.duration / settings.timing.replan_period) as usize;
+            let laps = if backend == Backend::ActiveSet && replan >= settings.timing.sample_period { 5 } else { 1 };
             let mut per = Vec::new();
-            for _ in 0..n * if backend == Backend::ActiveSet { 5 } else { 1 } {
+            for _ in 0..n * laps {
                 per.push(w.step());
             }
             times.extend_from_slice(&per);
