@@ -27,6 +27,24 @@ fn foot(y: f64) -> FootPose {
     FootPose { x: 0.1, y, z: 0.0, yaw: 0.05 }
 }
 
+fn base() -> BaseState {
+    BaseState {
+        x: 0.1,
+        y: 0.0,
+        z: 0.65,
+        qx: 0.0,
+        qy: 0.0,
+        qz: 0.0,
+        qw: 1.0,
+        vx: 0.2,
+        vy: 0.0,
+        vz: 0.0,
+        wx: 0.0,
+        wy: 0.0,
+        wz: 0.1,
+    }
+}
+
 /// One or more examples of every message, with non-empty arrays and both null and non-null options.
 fn examples() -> Vec<AnyMessage> {
     vec![
@@ -118,21 +136,7 @@ fn examples() -> Vec<AnyMessage> {
         Joints {
             header: header(13),
             t: 0.5,
-            base: BaseState {
-                x: 0.1,
-                y: 0.0,
-                z: 0.65,
-                qx: 0.0,
-                qy: 0.0,
-                qz: 0.0,
-                qw: 1.0,
-                vx: 0.2,
-                vy: 0.0,
-                vz: 0.0,
-                wx: 0.0,
-                wy: 0.0,
-                wz: 0.1,
-            },
+            base: base(),
             joints: vec![
                 JointReference { name: "RLEG_JOINT0".into(), q: 0.01, qdot: -0.2 },
                 JointReference { name: "LLEG_JOINT0".into(), q: -0.02, qdot: 0.0 },
@@ -142,21 +146,7 @@ fn examples() -> Vec<AnyMessage> {
         MeasuredState {
             header: header(14),
             t: 0.5,
-            base: BaseState {
-                x: 0.1,
-                y: 0.0,
-                z: 0.65,
-                qx: 0.0,
-                qy: 0.0,
-                qz: 0.0,
-                qw: 1.0,
-                vx: 0.2,
-                vy: 0.0,
-                vz: 0.0,
-                wx: 0.0,
-                wy: 0.0,
-                wz: 0.1,
-            },
+            base: base(),
             com: MeasuredCom { x: 0.1, y: 0.01, z: 0.8, vx: 0.2, vy: -0.05, vz: 0.0 },
             cop: MeasuredCop { x: 0.1, y: 0.09, valid: true },
             contacts: Contacts {
