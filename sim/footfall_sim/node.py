@@ -110,6 +110,7 @@ class RobotNode:
         self.rejected = 0
         self.zmp_ref: list = []
         self.seq = {"measured": 0, "clock": 0}
+        self.limp_steps = 0
 
     # Zenoh callbacks only decode and queue.
     def _on_joints(self, sample) -> None:
@@ -264,7 +265,13 @@ class RobotNode:
                         d.xfrc_applied[self.sim.torso_body, 0] += p.fx
                         d.xfrc_applied[self.sim.torso_body, 1] += p.fy
                 mujoco.mj_step1(m, d)
-                d.ctrl[:] = ctl.compute(d, min(t, newest), dt)
+                tau = ctl.compute(d, min(t, newest), dt)
+                # Once fallen, or if the low-level controller diverges, the joints go limp: never
+                # a non-finite torque into the simulation (or a NaN into `measured`).
+                if fallen or not np.all(np.isfinite(tau)):
+                    self.limp_steps += 1
+                    tau = np.zeros_like(tau)
+                d.ctrl[:] = tau
                 mujoco.mj_step2(m, d)
                 i += 1
                 t = i * dt
@@ -278,7 +285,8 @@ class RobotNode:
                     tick(next_clock)
                     next_clock += CLOCK_PERIOD
             print(json.dumps({"sim_time": t, "fallen": fallen, "measured": self.seq["measured"],
-                              "references": len(ctl.ref.t), "rejected": self.rejected}), flush=True)
+                              "references": len(ctl.ref.t), "rejected": self.rejected,
+                              "limp_steps": self.limp_steps}), flush=True)
             return 0
         finally:
             token.undeclare()

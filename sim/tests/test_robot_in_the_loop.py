@@ -72,7 +72,7 @@ def test_the_controller_walks_the_simulated_robot(tmp_path, com_gain):
         session.close()
     final = json.loads(out.strip().splitlines()[-1])
     assert final["sim_time"] == pytest.approx(DURATION) and not final["fallen"], final
-    assert final["rejected"] == 0, final
+    assert final["rejected"] == 0 and final["limp_steps"] == 0, final
     assert ctl.returncode == 0, (tmp_path / "controller.err").read_text()
     summary = ctl_out.decode()
     assert "dynamic filter failures 0" in summary, summary
