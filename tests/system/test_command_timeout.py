@@ -46,7 +46,19 @@ def test_robot_stops_without_commands_and_resumes(start_controller, connect):
         teleop.on.clear()
         cut = time.monotonic()
         start = client["state"].count()
-        stopped = client["state"].wait_for(lambda m: m["mode"] in ("stopping", "standing") and speed(m) < 0.02, TIMEOUT + STOP_MARGIN, start=start)
+        # `mode` says stopping from the stop request on; the walk has stopped once the feet stay
+        # put in double support for longer than a walking double support (0.1 s).
+        held = {"since": None}
+
+        def at_rest(m: dict) -> bool:
+            feet = (m["left_foot"], m["right_foot"])
+            if m["mode"] not in ("stopping", "standing") or m["support"] != "double" or (held["since"] and held["since"][1] != feet):
+                held["since"] = None
+            if m["mode"] in ("stopping", "standing") and m["support"] == "double" and held["since"] is None:
+                held["since"] = (m["t"], feet)
+            return held["since"] is not None and m["t"] - held["since"][0] >= 0.3 and speed(m) < 0.02
+
+        stopped = client["state"].wait_for(at_rest, TIMEOUT + STOP_MARGIN, start=start)
         assert stopped is not None, client["state"].last()
         with client["state"].lock:
             t_stop = next(t for t, m in client["state"].items[start:] if m is stopped)

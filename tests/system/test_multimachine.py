@@ -81,6 +81,24 @@ class Observer:
             time.sleep(0.05)
 
 
+def settled(obs, since: float, timeout: float, hold: float = 0.5) -> dict | None:
+    """The first state in mode stopping or standing from which the feet stay where they are for
+    ``hold`` s: the last step has landed (``mode`` says ``stopping`` from the stop request on,
+    while the last steps are walked; a walking double support lasts 0.1 s)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        ms = obs.snapshot(since)
+        for i, m in enumerate(ms):
+            if m["mode"] not in ("stopping", "standing") or ms[-1]["t"] < m["t"] + hold:
+                continue
+            window = [n for n in ms[i:] if n["t"] <= m["t"] + hold]
+            if all(n["feet"] == m["feet"] and n["mode"] in ("stopping", "standing") for n in window):
+                return m
+        if time.monotonic() > deadline:
+            return None
+        time.sleep(0.05)
+
+
 def speed(m: dict) -> float:
     return math.hypot(m["vx"], m["vy"])
 
@@ -165,7 +183,7 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
             assert wait_until(lambda: ctl.stderr().count(STOP_LOG) > timeouts_before, COMMAND_TIMEOUT + 5, step=0.01), procs.logs()
             t_request = time.monotonic()
             figures[f"{label}: command timeout after cut (s)"] = t_request - t_cut
-            stopped = obs_ctl.wait_for(lambda m: m["mode"] in ("stopping", "standing"), STOP_STEPS_MAX + 5, since=t_cut)
+            stopped = settled(obs_ctl, t_cut, STOP_STEPS_MAX + 5)
             assert stopped is not None, f"not stopped within {STOP_STEPS_MAX + 5:.1f} s of the command timeout: last {obs_ctl.last()}\n{procs.logs()}"
             figures[f"{label}: feet at rest (stopping) after cut (s)"] = stopped["t"] - t_cut
             rest = obs_ctl.wait_for(lambda m: speed(m) < 0.02, 5, since=stopped["t"])
