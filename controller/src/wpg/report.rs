@@ -69,7 +69,7 @@ pub struct Counters {
     /// QPs handed to the secondary backend (after an iteration limit or a numerical failure of
     /// the primary; an infeasible QP goes to the recovery at once).
     pub secondary_solves: u64,
-    /// Iterations whose QP went to the recovery without being solved again, because no step
-    /// timing candidate (the planned timing among them) had solved.
+    /// Iterations whose QP went to the recovery without being solved again: no step timing
+    /// candidate solved, and the planned timing's QP, the same, was found infeasible.
     pub known_infeasible: u64,
 }

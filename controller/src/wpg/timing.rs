@@ -21,8 +21,9 @@ impl Wpg {
     /// half-way), all within the step duration bounds. Each candidate's QP is solved from the same
     /// guess; the lowest cost plus `deviation_weight` times the squared changes of the two
     /// durations wins, and one that solves wins over one that does not. The winner is then solved
-    /// again as the iteration's QP (with the recovery if need be). Returns whether a candidate
-    /// solved: if none did, the planned timing's QP, the iteration's, is known to be infeasible.
+    /// again as the iteration's QP (with the recovery if need be). Returns false when the
+    /// iteration's QP is known to be infeasible: no candidate solved, and the planned timing's QP
+    /// (the one the iteration falls back to) was found infeasible by the solver.
     pub(super) fn choose_step_timing(&mut self) -> bool {
         let (st, tm) = {
             let s = &self.formulation.problem().settings;
@@ -31,13 +32,14 @@ impl Wpg {
         let (remaining, steps, next) = (self.gait.remaining, self.gait.step_samples, self.gait.next_step_samples);
         self.u0_saved.copy_from(&self.u0);
         let mut best: Option<(i64, usize, f64)> = None;
+        let mut planned_infeasible = false;
         // If no touchdown works with the next step as planned, try them with the shortest one.
         for n in [next, st.min_step_samples] {
             for d in -(st.max_advance as i64)..=1 {
-                if let Some(cost) = self.timing_candidate(&st, &tm, remaining as i64 + d, steps as i64 + d, n) {
-                    if best.is_none_or(|(_, _, c)| cost < c) {
-                        best = Some((d, n, cost));
-                    }
+                match self.timing_candidate(&st, &tm, remaining as i64 + d, steps as i64 + d, n) {
+                    Ok(cost) if best.is_none_or(|(_, _, c)| cost < c) => best = Some((d, n, cost)),
+                    Err(Some(QpStatus::Infeasible)) if d == 0 && n == next => planned_infeasible = true,
+                    _ => {}
                 }
             }
             if best.is_some() || n == st.min_step_samples {
@@ -50,7 +52,7 @@ impl Wpg {
                 if n == chosen {
                     continue;
                 }
-                if let Some(cost) = self.timing_candidate(&st, &tm, remaining as i64 + d, steps as i64 + d, n) {
+                if let Ok(cost) = self.timing_candidate(&st, &tm, remaining as i64 + d, steps as i64 + d, n) {
                     if best.is_none_or(|(_, _, c)| cost < c) {
                         best = Some((d, n, cost));
                     }
@@ -65,11 +67,12 @@ impl Wpg {
         if d != 0 || n != next {
             self.counters.timing_changes += 1;
         }
-        best.is_some()
+        best.is_some() || !planned_infeasible
     }
 
     /// The cost of one timing candidate (touchdown in `r` samples, the current step `total`
-    /// samples long, the next `next`), or `None` if it is out of bounds or its QP does not solve.
+    /// samples long, the next `next`); else the solver's status if its QP did not solve, or
+    /// `None` if the candidate is out of bounds or its landing out of the swing's reach.
     fn timing_candidate(
         &mut self,
         st: &StepTimingSettings,
@@ -77,10 +80,10 @@ impl Wpg {
         r: i64,
         total: i64,
         next: usize,
-    ) -> Option<f64> {
+    ) -> Result<f64, Option<QpStatus>> {
         let (lo, hi) = (st.min_step_samples as i64, st.max_step_samples as i64);
         if r < 1 || total < lo || total > hi {
-            return None;
+            return Err(None);
         }
         self.gait.remaining = r as usize;
         self.gait.step_samples = total as usize;
@@ -89,18 +92,21 @@ impl Wpg {
         self.prepare();
         self.formulation.build_qp(&self.data, &self.u0, &mut self.qp);
         if !self.bound_landing() {
-            return None;
+            return Err(None);
         }
         let status = self.timing_solver.solve(&self.qp, &mut self.solution);
-        if status != QpStatus::Solved || !self.solution.x.iter().all(|v| v.is_finite()) {
-            return None;
+        if status != QpStatus::Solved {
+            return Err(Some(status));
+        }
+        if !self.solution.x.iter().all(|v| v.is_finite()) {
+            return Err(None);
         }
         self.u_trial.copy_from(&self.u0);
         self.u_trial += &self.solution.x;
         let nominal = tm.samples_per_step as i64;
         let change = |k: i64| (k - nominal) as f64 * tm.sample_period;
         let deviation = change(total).powi(2) + change(next as i64).powi(2);
-        Some(self.formulation.cost_value(&self.data, &self.u_trial) + st.deviation_weight * deviation)
+        Ok(self.formulation.cost_value(&self.data, &self.u_trial) + st.deviation_weight * deviation)
     }
 
     /// Late landing adjustment: while the swing foot can still be redirected (step 0 not pinned),
