@@ -230,31 +230,26 @@ impl Controller {
     /// Records the CoM reference of the period just published (position and velocity per sample),
     /// against which the next measurements are compared; keeps the last two periods.
     pub fn set_tracked(&mut self, samples: impl Iterator<Item = (f64, [f64; 2], [f64; 2])>) {
-        let keep = self.tracked.capacity() / 2;
-        if self.tracked.len() > keep {
-            self.tracked.drain(..self.tracked.len() - keep);
-        }
-        for s in samples {
-            if self.tracked.len() == self.tracked.capacity() {
-                break;
-            }
-            self.tracked.push(s);
-        }
+        Self::keep_tracked(&mut self.tracked, samples);
     }
 
     /// [`set_tracked`](Self::set_tracked) with the generator's own output: the reference without
     /// the dynamic filter.
     pub fn track_output(&mut self) {
-        let keep = self.tracked.capacity() / 2;
-        if self.tracked.len() > keep {
-            self.tracked.drain(..self.tracked.len() - keep);
+        Self::keep_tracked(&mut self.tracked, self.wpg.output().iter().map(|o| (o.t, [o.com[0], o.com[1]], o.com_vel)));
+    }
+
+    /// Appends a period to `tracked` after dropping all but its last period; never grows it.
+    fn keep_tracked(
+        tracked: &mut Vec<(f64, [f64; 2], [f64; 2])>,
+        samples: impl Iterator<Item = (f64, [f64; 2], [f64; 2])>,
+    ) {
+        let keep = tracked.capacity() / 2;
+        if tracked.len() > keep {
+            tracked.drain(..tracked.len() - keep);
         }
-        for o in self.wpg.output() {
-            if self.tracked.len() == self.tracked.capacity() {
-                break;
-            }
-            self.tracked.push((o.t, [o.com[0], o.com[1]], o.com_vel));
-        }
+        let room = tracked.capacity() - tracked.len();
+        tracked.extend(samples.take(room));
     }
 
     /// The measured-state feedback (`[feedback]`): the NMPC's CoM position and velocity move by

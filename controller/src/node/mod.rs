@@ -219,10 +219,10 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         if feedback {
             match filtered {
                 Some(f) => {
-                    let (out, refs) = (f.output(), f.reference());
-                    let k = f.kept().min(out.corrected_com.len());
+                    let (fo, refs) = (f.output(), f.reference());
+                    let k = f.kept().min(fo.corrected_com.len());
                     ctl.set_tracked((0..k).map(|i| {
-                        let (c, v) = (out.corrected_com[i], out.corrected_com_vel[i]);
+                        let (c, v) = (fo.corrected_com[i], fo.corrected_com_vel[i]);
                         (refs[i].t, [c[0], c[1]], [v[0], v[1]])
                     }));
                 }

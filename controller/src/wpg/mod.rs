@@ -39,14 +39,6 @@ use nalgebra::DVector;
 use std::time::Instant;
 use velocity_bias::VelocityBias;
 
-/// What [`Wpg::reported_mode`] says for the gait state's `mode` and whether the command is zero.
-fn reported(mode: Mode, stop_requested: bool) -> Mode {
-    match mode {
-        Mode::Starting | Mode::Walking if stop_requested => Mode::Stopping,
-        m => m,
-    }
-}
-
 /// Recovered after this many consecutive successful solves in safe mode.
 const SAFE_MODE_RECOVERY: usize = 8;
 /// Stopping waits for the feet to be side by side, or for this many steps.
@@ -221,7 +213,10 @@ impl Wpg {
     /// The mode as reported (iterations, the node's `state` and `diagnostics`): `Stopping` from
     /// the moment the command is zero, while the gait state is still walking its last steps.
     pub fn reported_mode(&self) -> Mode {
-        reported(self.gait.mode, self.command_is_zero())
+        match self.gait.mode {
+            Mode::Starting | Mode::Walking if self.command_is_zero() => Mode::Stopping,
+            m => m,
+        }
     }
     pub fn time(&self) -> f64 {
         self.gait.t
@@ -544,8 +539,8 @@ impl Wpg {
         let adapt = self.settings().step_timing.adapt;
         // The timing candidates once per sample, and after an iteration that fell back.
         let decide = self.gait.phase == 0 || self.consecutive_failures > 0;
-        // False when no timing candidate solved: the iteration's QP (the planned timing's) is
-        // known to be infeasible and goes to the recovery at once.
+        // False when no timing candidate solved and the planned timing's QP, the iteration's, was
+        // found infeasible: it goes to the recovery at once.
         let mut feasible = true;
         if adapt && decide && self.gait.swinging() && self.clear_of_obstacles() {
             feasible = self.choose_step_timing();
