@@ -66,7 +66,7 @@ def test_without_feedforward_soft_gains_fall(forward_run, tmp_path):
     assert not s["walked"]
 
 
-PUSH_OK = 100.0  # N for 0.1 s (10 N s; 200 N falls) on the trunk, lateral, at 4.0 s
+PUSH_OK = 100.0  # N for 0.1 s (10 N s; 150 N falls) on the trunk, lateral, at 4.0 s
 
 
 def test_turning_on_the_spot(turn_run, tmp_path):
