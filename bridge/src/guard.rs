@@ -7,7 +7,7 @@
 use std::collections::BTreeSet;
 use std::time::Duration;
 
-use footfall_link::{Topic, KEY_PREFIX};
+use footfall_link::Topic;
 use zenoh::sample::SampleKind;
 use zenoh::Session;
 
@@ -26,10 +26,7 @@ pub fn controller_input(key: &str) -> Option<&str> {
     Topic::parse_key(key).and_then(|(robot, topic)| CONTROLLER_INPUTS.contains(&topic).then_some(robot))
 }
 
-/// The liveliness token a controller declares: `footfall/<robot>/alive/controller`.
-pub fn controller_token(robot: &str) -> String {
-    format!("{KEY_PREFIX}/{robot}/alive/controller")
-}
+pub use footfall_link::controller_token;
 
 /// The robots among `robots` whose controller token some session reachable from `session` holds.
 ///

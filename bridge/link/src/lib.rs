@@ -25,6 +25,11 @@ pub const SCHEMA_ENCODING: &str = "jsonschema";
 /// MCAP message encoding of the payloads.
 pub const MESSAGE_ENCODING: &str = "json";
 
+/// The liveliness token a controller declares while it runs: `footfall/<robot>/alive/controller`.
+pub fn controller_token(robot: &str) -> String {
+    format!("{KEY_PREFIX}/{robot}/alive/controller")
+}
+
 /// A Footfall topic: key suffix, schema name and schema text.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {

@@ -166,7 +166,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
             .map_err(|e| format!("cannot subscribe to {key}: {e}"))?;
         subscribers.push(sub);
     }
-    let alive = format!("{}/{}/alive/controller", footfall_link::KEY_PREFIX, zenoh.robot);
+    let alive = footfall_link::controller_token(&zenoh.robot);
     let token =
         session.liveliness().declare_token(alive.clone()).wait().map_err(|e| format!("cannot declare {alive}: {e}"))?;
     let mut out = Outbox::start(&session, &zenoh.robot)?;
