@@ -11,7 +11,7 @@ step() { printf '\n==> %s\n' "$*"; }
 
 if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
   missing=""
-  for cmd in ip:iproute2 ping:iputils-ping; do
+  for cmd in ip:iproute2 ping:iputils-ping openssl:openssl; do  # openssl: scripts/make_pki.sh
     command -v "${cmd%%:*}" >/dev/null || missing="$missing ${cmd#*:}"
   done
   # EGL for MuJoCo's offscreen rendering in sim/ (its render test).
