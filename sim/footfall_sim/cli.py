@@ -76,7 +76,7 @@ def _robot(a: argparse.Namespace) -> int:
         print(f"footfall-sim robot: {e}", file=sys.stderr)
         return 2
     return run_node(NodeOptions(
-        robot=a.robot, connect=a.connect, listen=a.listen, lockstep=a.lockstep, publish_clock=a.publish_clock,
+        robot=a.robot, connect=a.connect, listen=a.listen, zenoh_config=a.zenoh, lockstep=a.lockstep, publish_clock=a.publish_clock,
         friction=a.friction, com_offset=a.com_offset, duration=a.duration, realtime=not a.fast,
         stabiliser=not a.no_stabiliser, pushes=pushes,
     ))
@@ -85,7 +85,7 @@ def _robot(a: argparse.Namespace) -> int:
 def _feed(a: argparse.Namespace) -> int:
     from .node import run_feed
 
-    return run_feed(Path(a.run_dir), a.robot, a.connect, a.listen, a.lockstep, a.duration)
+    return run_feed(Path(a.run_dir), a.robot, a.connect, a.listen, a.lockstep, a.duration, config=a.zenoh)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -124,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     ro.add_argument("--robot", default="hrp2")
     ro.add_argument("--connect", action="append", default=[], help="Zenoh endpoint to connect to")
     ro.add_argument("--listen", action="append", default=[], help="Zenoh endpoint to listen on")
+    ro.add_argument("-c", "--zenoh", metavar="FILE", help="Zenoh configuration file (JSON5), loaded first "
+                    "(default: a peer without multicast scouting), e.g. config/zenoh/secure/sim.json5")
     ro.add_argument("--lockstep", action="store_true", help="step only as far as the received references")
     ro.add_argument("--publish-clock", action="store_true", help="publish footfall/<robot>/clock every 100 ms of sim time")
     ro.add_argument("--friction", type=float, default=1.0)
@@ -140,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     fe.add_argument("--robot", default="hrp2")
     fe.add_argument("--connect", action="append", default=[])
     fe.add_argument("--listen", action="append", default=[])
+    fe.add_argument("-c", "--zenoh", metavar="FILE", help="Zenoh configuration file (JSON5), loaded first")
     fe.add_argument("--lockstep", action="store_true", help="send the next 100 ms on every clock tick")
     fe.add_argument("--duration", type=float)
     fe.set_defaults(func=_feed)

@@ -39,12 +39,17 @@ CLOCK_PERIOD = 0.1
 MEASURE_PERIOD = 0.005
 
 
-def zenoh_config(connect: list[str], listen: list[str]):
+def zenoh_config(connect: list[str], listen: list[str], config: str | None = None):
+    """A ``zenoh.Config``: the file ``config`` if given (e.g. config/zenoh/secure/sim.json5, mode
+    and TLS from it), else a peer without multicast scouting; then the endpoint flags."""
     import zenoh
 
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("peer"))
-    conf.insert_json5("scouting/multicast/enabled", "false")
+    if config:
+        conf = zenoh.Config.from_file(str(config))
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps("peer"))
+        conf.insert_json5("scouting/multicast/enabled", "false")
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(connect))
     if listen:
@@ -90,6 +95,7 @@ class NodeOptions:
     robot: str = "hrp2"
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
+    zenoh_config: str | None = None  # Zenoh config file, loaded before the endpoint flags
     lockstep: bool = False
     publish_clock: bool = False
     friction: float = 1.0
@@ -188,7 +194,7 @@ class RobotNode:
 
         o = self.o
         pre = f"footfall/{o.robot}"
-        session = zenoh.open(zenoh_config(o.connect, o.listen))
+        session = zenoh.open(zenoh_config(o.connect, o.listen, o.zenoh_config))
         enc = zenoh.Encoding.APPLICATION_JSON
         pub_meas = session.declare_publisher(f"{pre}/measured", encoding=enc)
         pub_clock = session.declare_publisher(f"{pre}/clock", encoding=enc) if o.publish_clock else None
@@ -350,7 +356,7 @@ def trajectory_messages(run_dir: Path) -> list[tuple[float, bytes]]:
 
 
 def run_feed(run_dir: Path, robot: str, connect: list[str], listen: list[str], lockstep: bool,
-             duration: float | None = None, wait: float = 10.0) -> int:
+             duration: float | None = None, wait: float = 10.0, config: str | None = None) -> int:
     import zenoh
 
     pre = f"footfall/{robot}"
@@ -359,7 +365,7 @@ def run_feed(run_dir: Path, robot: str, connect: list[str], listen: list[str], l
     if duration is not None:
         joints = [j for j in joints if j[0] <= duration + 1e-9]
         traj = [j for j in traj if j[0] <= duration + 1e-9]
-    session = zenoh.open(zenoh_config(connect, listen))
+    session = zenoh.open(zenoh_config(connect, listen, config))
     enc = zenoh.Encoding.APPLICATION_JSON
     pj = session.declare_publisher(f"{pre}/joints", encoding=enc)
     pt = session.declare_publisher(f"{pre}/trajectory", encoding=enc)
