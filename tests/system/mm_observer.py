@@ -1,7 +1,9 @@
 """Observer of the multi-machine test: a Zenoh session (``--mode``, ``--connect``, no multicast
 scouting) subscribed to ``footfall/<robot>/state``, printing one JSON line per ``--every``-th state:
 ``{"t": monotonic s, "seq", "x", "y", "vx", "vy", "mode", "feet"}``. ``connected`` once it has a router or
-peer. CLOCK_MONOTONIC is shared by all network namespaces, so ``t`` compares with the test's."""
+peer. CLOCK_MONOTONIC is shared by all network namespaces, so ``t`` compares with the test's.
+``--zenoh FILE`` loads a config file first (the secure profile's TLS); ``--diagnostics`` also prints
+``{"t", "diagnostics": {"iterations", "rejected_messages"}}`` per ``diagnostics`` message."""
 
 import argparse
 import json
@@ -14,7 +16,9 @@ import zenoh
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--mode", default="client")
-ap.add_argument("--connect", action="append", required=True)
+ap.add_argument("--connect", action="append", default=[])
+ap.add_argument("--zenoh", help="Zenoh config file, loaded first")
+ap.add_argument("--diagnostics", action="store_true")
 ap.add_argument("--robot", default="hrp2")
 ap.add_argument("--every", type=int, default=4)
 a = ap.parse_args()
@@ -22,9 +26,10 @@ a = ap.parse_args()
 stop = threading.Event()
 signal.signal(signal.SIGTERM, lambda *_: stop.set())
 signal.signal(signal.SIGINT, lambda *_: stop.set())
-c = zenoh.Config()
+c = zenoh.Config.from_file(a.zenoh) if a.zenoh else zenoh.Config()
 c.insert_json5("mode", json.dumps(a.mode))
-c.insert_json5("connect/endpoints", json.dumps(a.connect))
+if a.connect:
+    c.insert_json5("connect/endpoints", json.dumps(a.connect))
 c.insert_json5("scouting/multicast/enabled", "false")
 session = zenoh.open(c)
 lock = threading.Lock()
@@ -45,7 +50,17 @@ def on_state(sample):
         sys.stdout.flush()
 
 
+def on_diagnostics(sample):
+    t = time.monotonic()
+    m = json.loads(sample.payload.to_bytes())
+    line = json.dumps({"t": t, "diagnostics": {k: m[k] for k in ("iterations", "rejected_messages")}})
+    with lock:
+        sys.stdout.write(line + "\n")
+        sys.stdout.flush()
+
+
 sub = session.declare_subscriber(f"footfall/{a.robot}/state", on_state)
+dsub = session.declare_subscriber(f"footfall/{a.robot}/diagnostics", on_diagnostics) if a.diagnostics else None
 while not stop.is_set():
     if list(session.info.routers_zid()) or list(session.info.peers_zid()):
         break
