@@ -23,14 +23,18 @@ MARGIN = 0.4  # config/hrp2.toml [obstacles] security_margin
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--connect", action="append", required=True, help="endpoint (repeatable)")
+    p.add_argument("--connect", action="append", default=[], help="endpoint (repeatable)")
+    p.add_argument("--zenoh", metavar="FILE", help="Zenoh config file, loaded first (e.g. the secure profile's recorder.json5)")
     p.add_argument("--robot", default="hrp2")
     p.add_argument("--map", required=True, help="map TOML: obstacles and goal")
     p.add_argument("--out", default="out/demo")
     p.add_argument("--timeout", type=float, default=180.0, help="give up after this many seconds")
     p.add_argument("--tolerance", type=float, default=0.15, help="goal reached within this distance (m)")
     p.add_argument("--ready-file", help="touch this file once connected")
-    return p.parse_args(argv)
+    a = p.parse_args(argv)
+    if not (a.connect or a.zenoh):
+        p.error("give --connect ENDPOINT or --zenoh FILE")
+    return a
 
 
 def wrap(a: float) -> float:
@@ -66,7 +70,7 @@ def main(argv=None) -> int:
     goal = world["goal"]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    client = Client(args.connect, robot=args.robot)
+    client = Client(args.connect, robot=args.robot, config=args.zenoh)
     client.subscribe("state", "diagnostics", "plan/footsteps", "plan/waypoints")
     client.wait_connected(30.0)
     if args.ready_file:

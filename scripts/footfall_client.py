@@ -46,11 +46,16 @@ def header(seq: int, stamp: float = 0.0, frame: str = "world") -> dict:
     return {"stamp": stamp, "frame": frame, "seq": seq}
 
 
-def zenoh_config(connect: list[str], listen: list[str] | None = None, mode: str = "peer") -> zenoh.Config:
-    """Explicit endpoints, multicast scouting off."""
-    c = zenoh.Config()
-    c.insert_json5("mode", json.dumps(mode))
-    c.insert_json5("connect/endpoints", json.dumps(connect))
+def zenoh_config(connect: list[str], listen: list[str] | None = None, mode: str | None = None,
+                 config: str | Path | None = None) -> zenoh.Config:
+    """Explicit endpoints, multicast scouting off. ``config``: a Zenoh config file loaded first
+    (e.g. a node's TLS config of the secure profile, config/zenoh/secure/); the endpoints and
+    ``mode`` given override it. Without a file the mode defaults to peer."""
+    c = zenoh.Config.from_file(str(config)) if config else zenoh.Config()
+    if mode or not config:
+        c.insert_json5("mode", json.dumps(mode or "peer"))
+    if connect or not config:
+        c.insert_json5("connect/endpoints", json.dumps(connect))
     if listen:
         c.insert_json5("listen/endpoints", json.dumps(listen))
     c.insert_json5("scouting/multicast/enabled", "false")
@@ -115,10 +120,11 @@ class Received:
 class Client:
     """A Zenoh session publishing and collecting Footfall messages."""
 
-    def __init__(self, connect: list[str], listen: list[str] | None = None, robot: str = "hrp2", mode: str = "peer"):
+    def __init__(self, connect: list[str], listen: list[str] | None = None, robot: str = "hrp2", mode: str | None = None,
+                 config: str | Path | None = None):
         self.prefix = f"footfall/{robot}"
         self.robot = robot
-        self.session = zenoh.open(zenoh_config(connect, listen, mode))
+        self.session = zenoh.open(zenoh_config(connect, listen, mode, config))
         self._subs: list = []
         self._pubs: dict[str, zenoh.Publisher] = {}
         self.received: dict[str, Received] = {}
