@@ -117,8 +117,9 @@ def wait_until(pred, timeout: float, step: float = 0.05):
 
 
 def read_mcap(path: Path) -> tuple[dict, list[tuple[str, int, dict]]]:
-    """``({topic: (schema name, schema encoding, message encoding)}, [(topic, log_time, message)])``;
-    uses the summary if there is one, else a linear scan (NonSeekingReader)."""
+    """``({topic: (schema name, schema encoding, message encoding)}, [(topic, log_time, message)])``,
+    the messages of the JSON channels; uses the summary if there is one, else a linear scan
+    (NonSeekingReader)."""
     from mcap.reader import NonSeekingReader, make_reader
 
     channels: dict = {}
@@ -134,5 +135,6 @@ def read_mcap(path: Path) -> tuple[dict, list[tuple[str, int, dict]]]:
             rows = list(NonSeekingReader(f).iter_messages(log_time_order=False))
     for schema, channel, message in rows:
         channels[channel.topic] = (schema.name if schema else None, schema.encoding if schema else None, channel.message_encoding)
-        messages.append((channel.topic, message.log_time, json.loads(message.data)))
+        if channel.message_encoding == "json":  # not the Foxglove scene's protobuf channels
+            messages.append((channel.topic, message.log_time, json.loads(message.data)))
     return channels, messages
