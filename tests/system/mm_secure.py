@@ -126,10 +126,9 @@ def outcome(watch: Watch, rest: dict, t0: float, settle: float = 1.5) -> dict:
     and how many messages it rejected (a map reaching it counts)."""
     time.sleep(settle)
     states, diags = watch.since(t0)
-    lx, ly, _, rx, ry, _ = rest["feet"]
     moved = [m for m in states if m["mode"] in MOVING or max(abs(a - b) for a, b in zip(m["feet"], rest["feet"])) > 0.005
              or math.hypot(m["x"] - rest["x"], m["y"] - rest["y"]) > 0.03]
-    before = watch_rejected_before(watch, t0)
+    before = _rejected_before(watch, t0)
     after = diags[-1]["diagnostics"]["rejected_messages"] if diags else None
     return {
         "states": len(states),
@@ -140,7 +139,7 @@ def outcome(watch: Watch, rest: dict, t0: float, settle: float = 1.5) -> dict:
     }
 
 
-def watch_rejected_before(watch: Watch, t0: float) -> int | None:
+def _rejected_before(watch: Watch, t0: float) -> int | None:
     with watch.lock:
         prior = [m for m in watch.diags if m["t"] < t0]
     return prior[-1]["diagnostics"]["rejected_messages"] if prior else None

@@ -199,7 +199,7 @@ def test_attacks_neither_move_the_robot_nor_change_its_map(stack):
             f", {seen['rejected_new']} map(s) taken" if seen["rejected_new"] else ", no map taken")
         TABLE.append((attempt, f"{session}; robot {at_robot}"))
         print(f"{attempt}: {session}; robot {at_robot}", flush=True)
-        if seen["moved"] or seen["rejected_new"] != 0 or not seen["iterations_advanced"]:
+        if not seen["states"] or seen["moved"] or seen["rejected_new"] != 0 or not seen["iterations_advanced"]:
             failures.append((attempt, seen, report))
         if expect == REFUSED and connected:
             failures.append((attempt, "got a session", report))
