@@ -63,17 +63,22 @@ def parse_circle(data: dict, where: str) -> Circle:
 
 
 def parse_polygon(data: dict, where: str) -> Polygon:
-    """A convex polygon from ``{points = [[x, y], ...]}`` (the obstacle map message requires convex)."""
+    """A convex polygon from ``{points = [[x, y], ...]}`` (map files) or ``{points = [{x, y}, ...]}``
+    (obstacle map messages, also accepted in map files); the message requires convex."""
     if not isinstance(data, dict):
         raise MapError(f"{where}: expected a table")
     points = data.get("points")
     if not isinstance(points, list) or len(points) < 3:
-        raise MapError(f"{where}.points: expected a list of at least 3 [x, y] pairs")
+        raise MapError(f"{where}.points: expected a list of at least 3 points")
     out = []
     for i, p in enumerate(points):
-        if not isinstance(p, list) or len(p) != 2:
-            raise MapError(f"{where}.points[{i}]: expected [x, y]")
-        out.append((_number(p[0], f"{where}.points[{i}][0]"), _number(p[1], f"{where}.points[{i}][1]")))
+        at = f"{where}.points[{i}]"
+        if isinstance(p, dict) and set(p) == {"x", "y"}:
+            out.append((_number(p["x"], f"{at}.x"), _number(p["y"], f"{at}.y")))
+        elif isinstance(p, list) and len(p) == 2:
+            out.append((_number(p[0], f"{at}[0]"), _number(p[1], f"{at}[1]")))
+        else:
+            raise MapError(f"{at}: expected [x, y] or {{x, y}}")
     polygon = Polygon(tuple(out))
     if not polygon.is_convex():
         raise MapError(f"{where}: polygon is not convex (split it into convex parts)")

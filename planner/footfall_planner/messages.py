@@ -208,5 +208,5 @@ def obstacle_map_message(obstacles: Obstacles, header: dict) -> dict:
     return {
         "header": header,
         "circles": [{"x": c.x, "y": c.y, "radius": c.radius} for c in obstacles.circles],
-        "polygons": [{"points": [[x, y] for x, y in p.points]} for p in obstacles.polygons],
+        "polygons": [{"points": [{"x": x, "y": y} for x, y in p.points]} for p in obstacles.polygons],
     }

@@ -108,7 +108,7 @@ def test_obstacle_map_round_trip(schemas):
 
 def test_non_convex_polygon_in_a_map_message_is_rejected(schemas):
     msg = obstacle_map_message(Obstacles(), Headers().next("map/obstacles"))
-    msg["polygons"] = [{"points": [[0, 0], [2, 0], [1, 0.5], [2, 1], [0, 1]]}]
+    msg["polygons"] = [{"points": [{"x": 0, "y": 0}, {"x": 2, "y": 0}, {"x": 1, "y": 0.5}, {"x": 2, "y": 1}, {"x": 0, "y": 1}]}]
     with pytest.raises(MessageError, match="not convex"):
         obstacles_from_message(schemas.decode("obstacle_map", json.dumps(msg)))
 

@@ -247,7 +247,7 @@ def test_node_rejects_and_counts_malformed_messages(probe, start_node, schemas):
         ("goal", goal_message(Pose(1.0, 2.0, 0.0), {"stamp": 0.0, "frame": "base", "seq": 0})),
         ("goal", b"\xff\xfe\x00"),
         ("map/obstacles", {"header": {"stamp": 0.0, "frame": "world", "seq": 0}, "circles": [{"x": 1, "y": 1, "radius": -1}], "polygons": []}),
-        ("map/obstacles", {"header": {"stamp": 0.0, "frame": "world", "seq": 0}, "circles": [], "polygons": [{"points": [[0, 0], [2, 0], [1, 0.5], [2, 1], [0, 1]]}]}),
+        ("map/obstacles", {"header": {"stamp": 0.0, "frame": "world", "seq": 0}, "circles": [], "polygons": [{"points": [{"x": 0, "y": 0}, {"x": 2, "y": 0}, {"x": 1, "y": 0.5}, {"x": 2, "y": 1}, {"x": 0, "y": 1}]}]}),
         ("map/obstacles", "[]"),
     ]
     for topic, payload in bad:

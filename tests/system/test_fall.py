@@ -46,7 +46,7 @@ def test_a_push_beyond_the_limit_ends_in_fallen_and_is_reported(start_controller
     walk(20)
     diag = client["diagnostics"].wait_for(lambda m: m["iterations"] == step.n, 5.0)
     assert diag is not None
-    assert diag["mode"] == "walking" and diag["fell_at"] is None, diag
+    assert diag["mode"] == "walking" and diag.get("fell_at") is None, diag
     assert diag["rejected_messages"] >= 4, diag
 
     t_push = step.n * PERIOD

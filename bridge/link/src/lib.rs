@@ -266,8 +266,18 @@ mod tests {
     }
 
     #[test]
+    fn numbers_decode_to_the_double_their_text_names() {
+        // Values seen 1 ulp off with serde_json's default parser.
+        for x in [3.540841534474292e-17_f64, 2.830347134099306e-17] {
+            let json = format!(r#"{{"header":{{"stamp":0,"frame":"w","seq":0}},"t":{x:e}}}"#);
+            let t = decode::<Clock>(json.as_bytes()).unwrap().t;
+            assert_eq!(t.to_bits(), x.to_bits(), "{json} gave {t:e}");
+        }
+    }
+
+    #[test]
     fn convexity() {
-        let poly = |pts: &[[f64; 2]]| Polygon { points: pts.to_vec() };
+        let poly = Polygon::from_xy;
         assert!(poly(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]).is_convex());
         assert!(poly(&[[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]]).is_convex());
         assert!(poly(&[[0.0, 0.0], [0.5, 0.0], [1.0, 0.0], [0.0, 1.0]]).is_convex());

@@ -97,10 +97,10 @@ macro_rules! finite_fields {
     };
 }
 
-/// Deserialises a nullable field that must still be present (serde defaults a missing
-/// `Option` to `None` otherwise, which the schema forbids).
-fn required_nullable<'de, D: Deserializer<'de>, T: Deserialize<'de>>(d: D) -> Result<Option<T>, D::Error> {
-    Option::deserialize(d)
+/// Deserialises an optional field that, when present, holds a value (`null` is refused, as the
+/// schema does; a missing field is `None` through `#[serde(default)]`).
+fn present<'de, D: Deserializer<'de>, T: Deserialize<'de>>(d: D) -> Result<Option<T>, D::Error> {
+    T::deserialize(d).map(Some)
 }
 
 /// Largest count: 2^53 - 1, exact in a double (JSON readers in Python and JavaScript).
@@ -323,19 +323,29 @@ impl Validate for Circle {
     }
 }
 
-/// Convex polygon obstacle: at least 3 vertices `[x, y]` in order (either winding).
+/// Convex polygon obstacle: at least 3 vertices `{x, y}` in order (either winding).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Polygon {
-    pub points: Vec<[f64; 2]>,
+    pub points: Vec<Vec2>,
 }
 
 impl Polygon {
+    /// A polygon from `[x, y]` vertices.
+    pub fn from_xy(points: &[[f64; 2]]) -> Self {
+        Self { points: points.iter().map(|&[x, y]| Vec2 { x, y }).collect() }
+    }
+
+    /// The vertices as `[x, y]`.
+    pub fn xy(&self) -> Vec<[f64; 2]> {
+        self.points.iter().map(|p| [p.x, p.y]).collect()
+    }
+
     /// True if the vertices form a simple convex polygon with non-zero area: every turn has
     /// the same sign (collinear and repeated vertices allowed) and the turns add up to one
     /// full revolution.
     pub fn is_convex(&self) -> bool {
-        let mut p: Vec<[f64; 2]> = self.points.clone();
+        let mut p = self.xy();
         p.dedup();
         while p.len() > 1 && p.first() == p.last() {
             p.pop();
@@ -367,8 +377,7 @@ impl Validate for Polygon {
     fn validate(&self, at: Path<'_>) -> Result<(), Invalid> {
         let points = at.field("points");
         for (i, pt) in self.points.iter().enumerate() {
-            finite(points.index(i).index(0), pt[0])?;
-            finite(points.index(i).index(1), pt[1])?;
+            finite_fields!(pt, points.index(i), x, y);
         }
         if self.points.len() < 3 {
             return Err(Invalid::OutOfRange {
@@ -564,16 +573,16 @@ pub struct Diagnostics {
     pub deadline_misses: u64,
     #[serde(deserialize_with = "count")]
     pub rejected_messages: u64,
-    /// Present, `null` if no fallback happened yet.
-    #[serde(deserialize_with = "required_nullable")]
+    /// Omitted until a fallback happens.
+    #[serde(default, deserialize_with = "present", skip_serializing_if = "Option::is_none")]
     pub last_fallback_reason: Option<String>,
     /// Non-empty controller mode.
     pub mode: String,
-    /// Present: when the walk was lost (controller time, s), `null` while it goes on.
-    #[serde(deserialize_with = "required_nullable")]
+    /// When the walk was lost (controller time, s); omitted while it goes on.
+    #[serde(default, deserialize_with = "present", skip_serializing_if = "Option::is_none")]
     pub fell_at: Option<f64>,
-    /// Present: why the walk was lost, `null` while it goes on.
-    #[serde(deserialize_with = "required_nullable")]
+    /// Why the walk was lost; omitted while it goes on.
+    #[serde(default, deserialize_with = "present", skip_serializing_if = "Option::is_none")]
     pub fall_reason: Option<String>,
 }
 

@@ -60,7 +60,7 @@ fn examples() -> Vec<AnyMessage> {
         ObstacleMap {
             header: header(4),
             circles: vec![Circle { x: 2.0, y: 0.5, radius: 0.3 }],
-            polygons: vec![Polygon { points: vec![[1.0, 1.0], [4.0, 1.0], [1.0, 4.0]] }],
+            polygons: vec![Polygon::from_xy(&[[1.0, 1.0], [4.0, 1.0], [1.0, 4.0]])],
         }
         .into(),
         ObstacleMap { header: header(5), circles: vec![], polygons: vec![] }.into(),
@@ -126,9 +126,9 @@ fn examples() -> Vec<AnyMessage> {
             deadline_misses: 0,
             rejected_messages: 0,
             last_fallback_reason: None,
-            mode: "standing".into(),
-            fell_at: None,
-            fall_reason: None,
+            mode: "fallen".into(),
+            fell_at: Some(3.25),
+            fall_reason: Some("not_capturable".into()),
         }
         .into(),
         Clock { header: header(11), t: 0.0 }.into(),
@@ -322,10 +322,10 @@ fn decoding_rejects_what_the_schema_cannot_express() {
     let map = |points: &str| {
         format!(r#"{{"header":{{"stamp":0,"frame":"world","seq":0}},"circles":[],"polygons":[{{"points":{points}}}]}}"#)
     };
-    let dart = map("[[0,0],[2,0],[1,0.5],[2,2],[0,2]]");
+    let dart = map(r#"[{"x":0,"y":0},{"x":2,"y":0},{"x":1,"y":0.5},{"x":2,"y":2},{"x":0,"y":2}]"#);
     let err = decode::<ObstacleMap>(dart.as_bytes()).unwrap_err();
     assert!(matches!(err.invalid(), Some(Invalid::NotConvex { field }) if field == "polygons[0]"), "{err}");
-    let cases = [dart, map("[[0,0],[1,0],[2,0]]")];
+    let cases = [dart, map(r#"[{"x":0,"y":0},{"x":1,"y":0},{"x":2,"y":0}]"#)];
     let checked: Vec<Case> = cases
         .iter()
         .map(|p| Case { topic: Topic::ObstacleMap, what: "non-convex".into(), payload: p.clone() })

@@ -61,7 +61,7 @@ pub mod seeds {
         [
             (0u8, format!(r#"{{{header},"vx":0.2,"vy":0.0,"wz":0.1}}"#)),
             (1, format!(r#"{{{header},"x":1.0,"y":2.0,"yaw":0.5}}"#)),
-            (3, format!(r#"{{{header},"circles":[{{"x":1.0,"y":0.0,"radius":0.2}}],"polygons":[{{"points":[[0,0],[1,0],[0,1]]}}]}}"#)),
+            (3, format!(r#"{{{header},"circles":[{{"x":1.0,"y":0.0,"radius":0.2}}],"polygons":[{{"points":[{{"x":0,"y":0}},{{"x":1,"y":0}},{{"x":0,"y":1}}]}}]}}"#)),
             (8, format!(r#"{{{header},"t":3.0}}"#)),
         ]
         .into_iter()

@@ -309,10 +309,10 @@ pub fn check_map(m: &ObstacleMap) -> Result<(), String> {
     for (i, p) in m.polygons.iter().enumerate() {
         count(&format!("polygons[{i}].points"), p.points.len())?;
         for (j, q) in p.points.iter().enumerate() {
-            coord(&format!("polygons[{i}].points[{j}][0]"), q[0])?;
-            coord(&format!("polygons[{i}].points[{j}][1]"), q[1])?;
+            coord(&format!("polygons[{i}].points[{j}].x"), q.x)?;
+            coord(&format!("polygons[{i}].points[{j}].y"), q.y)?;
         }
-        let c = circumscribed(&p.points);
+        let c = circumscribed(&p.xy());
         if c.radius > MAX_RADIUS {
             return Err(format!("polygons[{i}] spans a circle of radius {:.1} m, more than {MAX_RADIUS} m", c.radius));
         }
@@ -323,7 +323,8 @@ pub fn check_map(m: &ObstacleMap) -> Result<(), String> {
 /// The NMPC's obstacle set from a map ([`obstacles::nearest`]).
 pub fn nmpc_obstacles(map: &ObstacleMap, robot: [f64; 2], reach: f64, max: usize) -> Vec<Obstacle> {
     let circles = map.circles.iter().map(|c| Obstacle { x: c.x, y: c.y, radius: c.radius });
-    obstacles::nearest(circles, map.polygons.iter().map(|p| p.points.as_slice()), robot, reach, max)
+    let polygons: Vec<Vec<[f64; 2]>> = map.polygons.iter().map(footfall_link::Polygon::xy).collect();
+    obstacles::nearest(circles, polygons.iter().map(Vec::as_slice), robot, reach, max)
 }
 
 #[cfg(test)]
@@ -349,7 +350,7 @@ mod tests {
         assert!(check_map(&map(vec![footfall_link::Circle { x: 0.0, y: 0.0, radius: 1e6 }], vec![])).is_err());
         assert!(check_map(&map(
             vec![],
-            vec![footfall_link::Polygon { points: vec![[0.0, 0.0], [500.0, 0.0], [0.0, 500.0]] }]
+            vec![footfall_link::Polygon::from_xy(&[[0.0, 0.0], [500.0, 0.0], [0.0, 500.0]])]
         ))
         .is_err());
     }
