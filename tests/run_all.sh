@@ -11,7 +11,8 @@ step() { printf '\n==> %s\n' "$*"; }
 
 if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
   missing=""
-  for cmd in ip:iproute2 ping:iputils-ping openssl:openssl; do  # openssl: scripts/make_pki.sh
+  # npm, node: Foxglove's published JSON Schemas (@foxglove/schemas) for tests/bridge.
+  for cmd in ip:iproute2 ping:iputils-ping openssl:openssl npm:npm node:nodejs; do  # openssl: scripts/make_pki.sh
     command -v "${cmd%%:*}" >/dev/null || missing="$missing ${cmd#*:}"
   done
   # EGL for MuJoCo's offscreen rendering in sim/ (its render test).
@@ -24,14 +25,18 @@ if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
   fi
 fi
 
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import zenoh, ompl.base, mcap, pinocchio, example_robot_data, jsonschema, pytest, mujoco, footfall_planner, footfall_sim' 2>/dev/null; then
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import zenoh, ompl.base, mcap, pinocchio, example_robot_data, jsonschema, pytest, mujoco, footfall_planner, footfall_sim, google.protobuf, websockets' 2>/dev/null; then
   step "Python environment in .venv"
   python3 -m venv .venv
   .venv/bin/pip install -q --upgrade pip
-  .venv/bin/pip install -q "eclipse-zenoh==1.10.2" ompl mcap pytest jsonschema pin example-robot-data numpy matplotlib "mujoco==4.1.0"
+  .venv/bin/pip install -q "eclipse-zenoh==1.10.2" ompl mcap pytest jsonschema pin example-robot-data numpy matplotlib "mujoco==4.1.0" protobuf websockets
   .venv/bin/pip install -q -e planner -e sim
 fi
 export FOOTFALL_PYTHON="$root/.venv/bin/python"
+if [ ! -f .venv/npm/foxglove-jsonschema.json ]; then
+  step "Foxglove JSON Schemas (npm @foxglove/schemas) in .venv/npm"
+  (cd tests/bridge && "$FOOTFALL_PYTHON" -c 'import foxglove_messages as m; print(m.install_published_schemas())')
+fi
 
 # Run every suite whatever the first gives, and fail if any failed (pytest's 5, "no tests
 # collected", is a failure too).

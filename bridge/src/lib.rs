@@ -1,15 +1,20 @@
-//! Footfall bridge: record a Zenoh namespace to MCAP, replay it, inspect and recover recordings.
+//! Footfall bridge: record a Zenoh namespace to MCAP, replay it, inspect and recover recordings,
+//! serve it live to Foxglove.
 //!
 //! Recordings follow the Foxglove convention: one channel per key expression, message encoding
 //! `json`, schema encoding `jsonschema` with the schemas of [`footfall_link`]; keys that are not
-//! Footfall topics get a channel without schema. Times are nanoseconds since the Unix epoch.
+//! Footfall topics get a channel without schema. Beside them, the Foxglove scene of [`scene`]
+//! (well-known schemas, protobuf) on `/footfall/<robot>/...`. Times are nanoseconds since the
+//! Unix epoch.
 
 pub mod guard;
 pub mod info;
+pub mod live;
 pub mod namespace;
 pub mod record;
 pub mod recover;
 pub mod replay;
+pub mod scene;
 
 use std::time::{SystemTime, UNIX_EPOCH};
 

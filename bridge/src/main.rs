@@ -5,9 +5,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
+use bridge::live::{serve, LiveOptions, LiveView};
+use bridge::scene::SceneOptions;
 use bridge::{read_info, record, recover, replay, shutdown_signal, RecordOptions, RecoverOptions, ReplayOptions};
 use clap::parser::ValueSource;
-use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 use footfall_link::{robot_key_expr, ZenohArgs};
 
 #[derive(Parser)]
@@ -17,9 +19,40 @@ struct Cli {
     command: Command,
 }
 
+/// The Foxglove scene's robot geometry and the live view's address.
+#[derive(Args, Clone)]
+struct SceneArgs {
+    /// Controller config giving the feet, CoP box and security margin drawn in the scene
+    /// (default: $FOOTFALL_CONFIG, else the built-in config/hrp2.toml).
+    // Its own id: ZenohArgs' `--zenoh` field is also named `config`, and a shared id would hand
+    // the Zenoh file to the scene.
+    #[arg(long = "config", id = "scene_config", value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Address of the Foxglove WebSocket server (serve, record --serve).
+    #[arg(long, value_name = "HOST", default_value = "127.0.0.1")]
+    ws_host: String,
+    /// Port of the Foxglove WebSocket server; 0 for any free one.
+    #[arg(long, value_name = "PORT", default_value_t = bridge::live::DEFAULT_PORT)]
+    ws_port: u16,
+}
+
+impl SceneArgs {
+    fn scene(&self) -> Result<SceneOptions, String> {
+        let env = std::env::var_os("FOOTFALL_CONFIG").map(PathBuf::from);
+        SceneOptions::load(self.config.as_deref().or(env.as_deref())).map_err(|e| e.to_string())
+    }
+
+    fn live(&self, keys: Vec<String>) -> Result<LiveOptions, String> {
+        Ok(LiveOptions { keys, host: self.ws_host.clone(), port: self.ws_port, scene: self.scene()? })
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Record samples to an MCAP file until Ctrl-C or SIGTERM.
+    ///
+    /// Beside the raw channels, the file holds a Foxglove scene built from them (SceneUpdate,
+    /// FrameTransforms, Log, PosesInFrame on /footfall/<robot>/...) unless --no-scene.
     Record {
         /// Output file.
         #[arg(long, value_name = "FILE.mcap")]
@@ -33,6 +66,25 @@ enum Command {
         /// Do not count samples that fail footfall-link decoding.
         #[arg(long)]
         no_validate: bool,
+        /// Raw channels only: no Foxglove scene.
+        #[arg(long)]
+        no_scene: bool,
+        /// Also serve the scene live on a Foxglove WebSocket server (see `serve`).
+        #[arg(long)]
+        serve: bool,
+        #[command(flatten)]
+        scene: SceneArgs,
+        #[command(flatten)]
+        zenoh: ZenohArgs,
+    },
+    /// Serve the Foxglove scene live on a WebSocket server (ws://127.0.0.1:8765 by default)
+    /// until Ctrl-C or SIGTERM: Foxglove's "Foxglove WebSocket" connection shows the walk.
+    Serve {
+        /// Key expression to serve (repeatable); default `footfall/<robot>/**`.
+        #[arg(long, value_name = "KEYEXPR")]
+        key: Vec<String>,
+        #[command(flatten)]
+        scene: SceneArgs,
         #[command(flatten)]
         zenoh: ZenohArgs,
     },
@@ -97,15 +149,34 @@ fn seconds(s: f64) -> Result<Duration, String> {
 async fn run(command: Command) -> Result<(), String> {
     let stop = shutdown_signal().map_err(|e| format!("cannot install signal handlers: {e}"))?;
     match command {
-        Command::Record { out, key, progress, no_validate, zenoh } => {
+        Command::Record { out, key, progress, no_validate, no_scene, serve, scene, zenoh } => {
             let keys = if key.is_empty() { vec![robot_key_expr(&zenoh.robot)] } else { key };
-            let mut opts = RecordOptions::new(out, keys);
+            let mut opts = RecordOptions::new(out, keys.clone());
             opts.progress_interval = (progress > 0.0).then(|| seconds(progress)).transpose()?;
             opts.validate = !no_validate;
+            opts.scene = if no_scene { None } else { Some(scene.scene()?) };
             let session = zenoh.open().await.map_err(|e| e.to_string())?;
+            let live = match serve {
+                true => Some(LiveView::start(&session, &scene.live(keys)?).await.map_err(|e| e.to_string())?),
+                false => None,
+            };
+            if let Some(view) = &live {
+                eprintln!("Foxglove WebSocket server on ws://{}:{}", scene.ws_host, view.port());
+            }
             eprintln!("recording {} to {}", opts.keys.join(", "), opts.out.display());
-            let stats = record(&session, &opts, stop).await.map_err(|e| e.to_string())?;
-            eprint!("recorded {}: {stats}", opts.out.display());
+            let stats = record(&session, &opts, stop).await.map_err(|e| e.to_string());
+            if let Some(view) = live {
+                eprintln!("served {} Foxglove messages", view.stop().await);
+            }
+            eprint!("recorded {}: {}", opts.out.display(), stats?);
+            let _ = session.close().await;
+        }
+        Command::Serve { key, scene, zenoh } => {
+            let keys = if key.is_empty() { vec![robot_key_expr(&zenoh.robot)] } else { key };
+            let opts = scene.live(keys)?;
+            let session = zenoh.open().await.map_err(|e| e.to_string())?;
+            let sent = serve(&session, &opts, stop).await.map_err(|e| e.to_string())?;
+            eprintln!("served {sent} Foxglove messages");
             let _ = session.close().await;
         }
         Command::Replay { file, rate, key, looped, start, wait, allow_inputs, zenoh, remap } => {

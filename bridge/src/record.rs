@@ -5,6 +5,10 @@
 //! recorder loses at most that much. Chunks are buffered in memory and written whole (the
 //! writer never seeks back to patch a chunk header), so a killed recorder leaves a file that
 //! ends at a chunk boundary, which linear readers in any language recover.
+//!
+//! Beside the raw channels, the writer thread feeds the decoded messages to a
+//! [`SceneBuilder`](crate::scene::SceneBuilder) and writes its Foxglove messages (protobuf) on
+//! their own channels, `/footfall/<robot>/...`, stamped with the log time of their cause.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -25,6 +29,7 @@ use zenoh::pubsub::Subscriber;
 use zenoh::sample::Sample;
 use zenoh::Session;
 
+use crate::scene::{Output, SceneBuilder, SceneOptions};
 use crate::{now_ns, ZENOH_ENCODING_KEY};
 
 /// What to record and how.
@@ -39,6 +44,8 @@ pub struct RecordOptions {
     pub progress_interval: Option<Duration>,
     /// Decode samples on Footfall topics and count those `footfall-link` rejects.
     pub validate: bool,
+    /// Write the Foxglove scene beside the raw channels; `None` for raw channels only.
+    pub scene: Option<SceneOptions>,
 }
 
 impl RecordOptions {
@@ -49,6 +56,7 @@ impl RecordOptions {
             flush_interval: Duration::from_millis(500),
             progress_interval: None,
             validate: true,
+            scene: Some(SceneOptions::default()),
         }
     }
 }
@@ -71,6 +79,8 @@ pub struct RecordStats {
     pub flushes: u64,
     /// Seconds from the first to the last message.
     pub duration_s: f64,
+    /// The Foxglove channels written from them (not counted in `messages` and `bytes`).
+    pub foxglove: BTreeMap<String, ChannelStats>,
 }
 
 impl std::fmt::Display for RecordStats {
@@ -82,6 +92,9 @@ impl std::fmt::Display for RecordStats {
                 write!(f, "  ({} invalid)", c.invalid)?;
             }
             writeln!(f)?;
+        }
+        for (topic, c) in &self.foxglove {
+            writeln!(f, "  {:>9}  {topic} (foxglove)", c.messages)?;
         }
         Ok(())
     }
@@ -229,6 +242,8 @@ struct Channels {
     ids: HashMap<String, u16>,
     schemas: HashMap<Topic, u16>,
     sequence: HashMap<u16, u32>,
+    foxglove: HashMap<String, u16>,
+    foxglove_schemas: HashMap<String, u16>,
 }
 
 impl Channels {
@@ -260,6 +275,35 @@ impl Channels {
         self.ids.insert(r.key.clone(), id);
         Ok(id)
     }
+
+    fn foxglove_id<W: std::io::Write + std::io::Seek>(
+        &mut self,
+        w: &mut mcap::Writer<W>,
+        out: &Output,
+    ) -> Result<u16, mcap::McapError> {
+        if let Some(&id) = self.foxglove.get(&out.topic) {
+            return Ok(id);
+        }
+        let schema = out.message.schema();
+        let schema_id = match self.foxglove_schemas.get(&schema.name) {
+            Some(&id) => id,
+            None => {
+                let id = w.add_schema(&schema.name, &schema.encoding, &schema.data)?;
+                self.foxglove_schemas.insert(schema.name.clone(), id);
+                id
+            }
+        };
+        let encoding = crate::scene::Foxglove::message_encoding();
+        let id = w.add_channel(schema_id, &out.topic, &encoding, &BTreeMap::new())?;
+        self.foxglove.insert(out.topic.clone(), id);
+        Ok(id)
+    }
+
+    fn next_sequence(&mut self, id: u16) -> u32 {
+        let seq = self.sequence.entry(id).or_insert(0);
+        *seq = seq.wrapping_add(1);
+        *seq
+    }
 }
 
 fn write_loop(
@@ -268,7 +312,14 @@ fn write_loop(
     opts: &RecordOptions,
     shared: &Mutex<RecordStats>,
 ) -> Result<RecordStats, RecordError> {
-    let mut channels = Channels { ids: HashMap::new(), schemas: HashMap::new(), sequence: HashMap::new() };
+    let mut channels = Channels {
+        ids: HashMap::new(),
+        schemas: HashMap::new(),
+        sequence: HashMap::new(),
+        foxglove: HashMap::new(),
+        foxglove_schemas: HashMap::new(),
+    };
+    let mut scene = opts.scene.clone().map(SceneBuilder::new);
     let mut stats = RecordStats::default();
     let (mut first, mut last) = (None::<u64>, 0u64);
     let start = Instant::now();
@@ -280,18 +331,29 @@ fn write_loop(
         match rx.recv_timeout(wait) {
             Ok(Event::Sample(r)) => {
                 let id = channels.id(&mut w, &r)?;
-                let seq = channels.sequence.entry(id).or_insert(0);
-                *seq = seq.wrapping_add(1);
-                let header = MessageHeader {
-                    channel_id: id,
-                    sequence: *seq,
-                    log_time: r.log_time,
-                    publish_time: r.publish_time,
-                };
+                let sequence = channels.next_sequence(id);
+                let header =
+                    MessageHeader { channel_id: id, sequence, log_time: r.log_time, publish_time: r.publish_time };
                 w.write_to_known_channel(&header, &r.payload)?;
                 dirty = true;
-                let invalid = opts.validate
-                    && Topic::parse_key(&r.key).is_some_and(|(_, t)| footfall_link::decode_any(t, &r.payload).is_err());
+                let decoded = (opts.validate || scene.is_some())
+                    .then(|| Topic::parse_key(&r.key))
+                    .flatten()
+                    .map(|(robot, t)| (robot, footfall_link::decode_any(t, &r.payload)));
+                let invalid = opts.validate && matches!(decoded, Some((_, Err(_))));
+                if let (Some(scene), Some((robot, Ok(msg)))) = (scene.as_mut(), &decoded) {
+                    for out in scene.on_message(robot, msg, r.log_time) {
+                        let id = channels.foxglove_id(&mut w, &out)?;
+                        let sequence = channels.next_sequence(id);
+                        let header =
+                            MessageHeader { channel_id: id, sequence, log_time: r.log_time, publish_time: r.log_time };
+                        let data = out.message.encode();
+                        w.write_to_known_channel(&header, &data)?;
+                        let c = stats.foxglove.entry(out.topic).or_default();
+                        c.messages += 1;
+                        c.bytes += data.len() as u64;
+                    }
+                }
                 let c = stats.channels.entry(r.key).or_default();
                 c.messages += 1;
                 c.bytes += r.payload.len() as u64;

@@ -158,6 +158,8 @@ pub async fn replay(
                 Some(Planned { key, encoding })
             }
             Ok(_) => None,
+            // The Foxglove scene is built from the raw channels, not replayed.
+            Err(_) if msg.channel.schema.as_ref().is_some_and(|s| s.name.starts_with("foxglove.")) => None,
             Err(_) => {
                 stats.skipped_channels.push(topic.clone());
                 None

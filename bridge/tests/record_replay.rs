@@ -132,7 +132,7 @@ fn count(sent: &Sent, key: &str) -> u64 {
 async fn record_read_back_and_replay() {
     let dir = tmp_dir("record-replay");
     let file = dir.join("session.mcap");
-    let mut recorder = start_recorder(&file, 17410, &[]);
+    let mut recorder = start_recorder(&file, 17410, &["--no-scene"]);
     let sent = publish_session(17410).await;
     let status = recorder.terminate();
     let stderr = recorder.stderr();
@@ -361,7 +361,7 @@ async fn malformed_payloads_are_recorded_as_is_and_rejected_by_decoding() {
         br#"{"header":{"stamp":1,"frame":"world","#.to_vec(),
         vec![0xff, 0xfe, 0x00, 0x01],
         Vec::new(),
-        br#"{"header":{"stamp":1,"frame":"world","seq":3},"circles":[],"polygons":[{"points":[[0,0],[2,0],[1,0.5],[2,2],[0,2]]}]}"#.to_vec(),
+        br#"{"header":{"stamp":1,"frame":"world","seq":3},"circles":[],"polygons":[{"points":[{"x":0,"y":0},{"x":2,"y":0},{"x":1,"y":0.5},{"x":2,"y":2},{"x":0,"y":2}]}]}"#.to_vec(),
         good,
     ];
     for p in &payloads {
@@ -373,12 +373,14 @@ async fn malformed_payloads_are_recorded_as_is_and_rejected_by_decoding() {
     let stderr = recorder.stderr();
     assert!(stderr.contains("(6 invalid)"), "the recorder should count 6 invalid samples: {stderr}");
 
-    let read = rust_messages(&file);
+    // The scene's obstacles channel holds one message per valid map; the raw channel every payload.
+    let (read, scene): (Vec<_>, Vec<_>) = rust_messages(&file).into_iter().partition(|m| m.topic == key);
     assert_eq!(
         read.iter().map(|m| &m.data).collect::<Vec<_>>(),
         payloads.iter().collect::<Vec<_>>(),
         "bytes not recorded as is"
     );
+    assert_eq!(scene.iter().map(|m| m.topic.as_str()).collect::<Vec<_>>(), ["/footfall/hrp2/scene/obstacles"; 2]);
     let errors: Vec<String> =
         read.iter().map(|m| decode::<ObstacleMap>(&m.data).map_or_else(|e| e.to_string(), |_| "ok".into())).collect();
     assert_eq!(errors[0], "ok");

@@ -56,7 +56,7 @@ struct Run {
 async fn run(port: u16, n: u64, per_ms: u64, cc: CongestionControl) -> Run {
     let dir = tmp_dir(&format!("throughput-{port}"));
     let file = dir.join("t.mcap");
-    let mut recorder = start_recorder(&file, port, &["--no-validate"]);
+    let mut recorder = start_recorder(&file, port, &["--no-validate", "--no-scene"]);
     let session = peer(None, Some(port)).await;
     let pubs = publishers(&session, &[&Topic::State.key_expr(DEFAULT_ROBOT)], cc).await;
     let payloads: Vec<Vec<u8>> = (0..1000).map(state).collect();

@@ -32,7 +32,7 @@ def main() -> None:
                 "metadata": dict(channel.metadata),
                 "schema_name": schema.name if schema else None,
                 "schema_encoding": schema.encoding if schema else None,
-                "schema_data": schema.data.decode() if schema else None,
+                "schema_data": (schema.data.hex() if schema.encoding == "protobuf" else schema.data.decode()) if schema else None,
                 "count": 0,
             })["count"] += 1
             messages.append({
