@@ -94,9 +94,16 @@ pub struct TimingSettings {
     /// NMPC sampling period `T` (s).
     pub sample_period: f64,
     /// The NMPC re-plans this often (s): a whole number of control periods that divides `T`. At
-    /// `T` (the paper) it re-plans on the sample grid; shorter, the preview's first interval
-    /// shrinks from `T` to one re-planning period until the next sample boundary.
+    /// `T` (the paper) it re-plans on the sample grid; shorter, the samples stay on the grid and
+    /// the first one comes nearer until the boundary (`first_jerk_extension`).
     pub replan_period: f64,
+    /// Re-planning `T - first` after a boundary, the executed jerk acts over
+    /// `[0, first + lambda (T - first)]` and the next one over the rest of the next period
+    /// (`Preview::within_sample`). 0: a first interval that shrinks to the boundary, where the
+    /// executed jerk loses its say and the plan lags (the start of `start_walk_stop` drifts
+    /// 0.18 m sideways at 5 ms); 0.25 and more couples the first two samples and QPs near a
+    /// support change turn infeasible. In `[0, 1]`; no effect at `replan_period = T`.
+    pub first_jerk_extension: f64,
     /// Preview length `N` in samples.
     pub horizon: usize,
     /// Samples per step (the first of them is double support in the output).
@@ -110,7 +117,8 @@ impl Default for TimingSettings {
         Self {
             control_period: 0.005,
             sample_period: 0.1,
-            replan_period: 0.1,
+            replan_period: 0.005,
+            first_jerk_extension: 0.1,
             horizon: 16,
             samples_per_step: 8,
             start_double_support_samples: 4,
@@ -470,6 +478,15 @@ impl WpgSettings {
             return Err(invalid(
                 "timing.replan_period",
                 "must be a whole number of control periods that divides sample_period (at most 50 per sample)",
+            ));
+        }
+        if !(0.0..=1.0).contains(&t.first_jerk_extension) {
+            return Err(invalid("timing.first_jerk_extension", "must be in [0, 1]"));
+        }
+        if self.solver.backend == Backend::ClarabelSparse && per_sample.round() != 1.0 {
+            return Err(invalid(
+                "solver.backend",
+                "clarabel_sparse models a preview of equal intervals: it needs timing.replan_period = timing.sample_period",
             ));
         }
         if t.samples_per_step < 2 {

@@ -11,7 +11,7 @@ fn walking_wpg() -> Wpg {
     let s = common::settings();
     let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
     w.set_command([0.2, 0.0, 0.0]).unwrap();
-    for _ in 0..20 {
+    for _ in 0..20 * s.timing.replans_per_sample() {
         w.step(&[]);
     }
     w
@@ -91,8 +91,9 @@ fn an_obstacle_that_appears_over_the_next_footstep_is_avoided_without_panic() {
     w.set_obstacles(&[ob]).unwrap();
     // The step is already under way: the recovery may use the security margin, never the obstacle.
     let on_obstacle = ob.radius + 0.5 * w.settings().robot.foot_length.hypot(w.settings().robot.foot_width);
+    let per_sample = w.settings().timing.replans_per_sample();
     let (mut landed, mut recovered_at) = (0, None);
-    for k in 0..40 {
+    for k in 0..40 * per_sample {
         let r = w.step(&[]);
         assert!(w.output().iter().all(|o| o.is_finite()));
         if matches!(r.fallback, Some(FallbackReason::SoftRecovery { reach_relaxed: false, .. })) {
@@ -101,7 +102,7 @@ fn an_obstacle_that_appears_over_the_next_footstep_is_avoided_without_panic() {
         if let Some(l) = r.landed {
             landed += 1;
             let d = (l.pose.x - ob.x).hypot(l.pose.y - ob.y);
-            let recovered = recovered_at.is_some_and(|j| k - j < 8);
+            let recovered = recovered_at.is_some_and(|j| k - j < 8 * per_sample);
             let bound = if recovered { on_obstacle } else { keep_out };
             assert!(d >= bound - 1e-3, "step landed {d:.3} m from the obstacle centre (recovery: {recovered})");
         }

@@ -141,6 +141,7 @@ fn out_of_range(path: &str) -> Option<&'static [&'static str]> {
         "timing.control_period" => &["0.0", "-0.005", "0.03", "0.2", "nan"],
         "timing.sample_period" => &["0.0", "-0.1", "nan", "inf"],
         "timing.replan_period" => &["0.0", "-0.1", "0.003", "0.03", "0.2", "nan", "inf"],
+        "timing.first_jerk_extension" => &["-0.1", "1.5", "nan", "inf"],
         "timing.horizon" => &["0", "15", "4", "128"],
         "timing.samples_per_step" => &["0", "1", "3", "32"],
         "timing.start_double_support_samples" => &["0", "16", "100"],

@@ -3,9 +3,9 @@
 
 mod common;
 
-use common::recorded::{perturb, recorded_qps};
+use common::recorded::{perturb, recorded_qps_with};
 use common::*;
-use footfall::experiments::run_with;
+use footfall::experiments::{run, run_with};
 use footfall::nmpc::{Problem, Recovery};
 use footfall::qp::kkt::kkt_residuals;
 use footfall::qp::{ClarabelSolver, ClarabelSparseSolver, QpProblem, QpSolution, QpSolver, QpStatus};
@@ -23,8 +23,8 @@ fn sparse_solver(f: &Problem, tol: f64) -> ClarabelSparseSolver {
 
 #[test]
 fn sparse_form_matches_condensed_clarabel() {
-    let f = Problem::new(&settings());
-    let recorded = recorded_qps();
+    let f = Problem::new(&once_per_sample());
+    let recorded = recorded_qps_with(&f.settings);
     let stride = (recorded.len() / 300).max(1);
     let picked: Vec<&QpProblem> = recorded.iter().step_by(stride).collect();
     let mut rng = Rng(0x5BA5);
@@ -94,8 +94,8 @@ fn sparse_form_matches_condensed_clarabel() {
 
 #[test]
 fn sparse_pattern_is_fixed_over_a_run_and_sparser_than_condensed() {
-    let f = Problem::new(&settings());
-    let recorded = recorded_qps();
+    let f = Problem::new(&once_per_sample());
+    let recorded = recorded_qps_with(&f.settings);
     let (mut condensed, mut sparse) = (ClarabelSolver::new(), sparse_solver(&f, 1e-8));
     let qp = &recorded[recorded.len() / 2];
     let mut out = QpSolution::new(qp.n(), qp.m());
@@ -111,7 +111,8 @@ fn sparse_pattern_is_fixed_over_a_run_and_sparser_than_condensed() {
 
 #[test]
 fn experiments_walk_the_same_with_the_sparse_form() {
-    let s = settings();
+    // The sparse form models a preview of equal intervals: re-planning once per sample.
+    let s = once_per_sample();
     let f = Problem::new(&s);
     for name in ["experiment_a", "experiment_b"] {
         let sc = scenario(name);
@@ -119,7 +120,7 @@ fn experiments_walk_the_same_with_the_sparse_form() {
         let wpg = Wpg::with_solver(s.clone(), init, || Box::new(sparse_solver(&f, 1e-11))).unwrap();
         let sparse = run_with(wpg, &sc, |_, _| {}).unwrap();
         assert!(sparse.iterations.iter().all(|i| i.report.backend == "clarabel_sparse"));
-        let active = shipped_run(name);
+        let active = &run(&s, &sc, |_, _| {}).unwrap();
         let worst = largest_difference(active, &sparse);
         println!("{name}: largest difference between the active-set and sparse Clarabel runs {worst:.2e} m");
         assert_eq!(active.samples.len(), sparse.samples.len());

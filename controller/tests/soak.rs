@@ -342,8 +342,10 @@ fn a_command_in_the_first_stopping_iteration_keeps_the_constraints() {
     let s = common::settings();
     let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
     let reach = ConvexPolygon::from_vertices(&s.reachability.vertices).unwrap();
+    // Counted in NMPC samples, whatever the re-planning period.
+    let per_sample = s.timing.replans_per_sample();
     w.set_command([0.2, 0.0, 0.0]).unwrap();
-    for _ in 0..40 {
+    for _ in 0..40 * per_sample {
         w.step(&[]);
     }
     w.set_command([0.0; 3]).unwrap();
@@ -351,11 +353,11 @@ fn a_command_in_the_first_stopping_iteration_keeps_the_constraints() {
     while w.mode() != footfall::wpg::Mode::Stopping {
         w.step(&[]);
         steps += 1;
-        assert!(steps < 100, "never stopped");
+        assert!(steps < 100 * per_sample, "never stopped");
     }
     w.set_command([0.393, 0.092, 0.188]).unwrap();
     let mut soft = 0;
-    for _ in 0..40 {
+    for _ in 0..40 * per_sample {
         let r = w.step(&[]);
         soft += matches!(r.fallback, Some(FallbackReason::SoftRecovery { .. })) as usize;
         for o in w.output() {

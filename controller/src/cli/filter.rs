@@ -15,6 +15,17 @@ pub fn online_filter(settings: &WpgSettings) -> Result<OnlineFilter, String> {
     OnlineFilter::new(hrp2::model(), settings, FilterSettings::default()).map_err(|e| e.to_string())
 }
 
+/// The settings the online filter runs with: it filters whole NMPC samples of the plan (a few
+/// ms per update: too much for every 5 ms), so with it the NMPC re-plans once per sample
+/// whatever `timing.replan_period` says. `None` when `settings` already do.
+pub fn once_per_sample(settings: &WpgSettings) -> Option<WpgSettings> {
+    (settings.timing.replans_per_sample() != 1).then(|| {
+        let mut s = settings.clone();
+        s.timing.replan_period = s.timing.sample_period;
+        s
+    })
+}
+
 /// Writes `joints.csv` (q and qdot per 5 ms, named) and `filter_zmp.csv`.
 pub fn write_files(dir: &Path, f: &FilteredRun) -> std::io::Result<()> {
     let mut s = String::from("t,base_x,base_y,base_z,base_qx,base_qy,base_qz,base_qw");

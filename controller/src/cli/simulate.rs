@@ -85,19 +85,15 @@ pub fn simulate(
     options: SimulateOptions,
 ) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
     let SimulateOptions { progress, filter, timing } = options;
-    // The online filter samples whole NMPC periods of the plan: with it the NMPC re-plans once per
-    // sample, whatever `timing.replan_period` says.
-    let once_per_sample;
-    let settings = if filter && settings.timing.replans_per_sample() != 1 {
-        if progress {
-            eprintln!("simulate --filter: the NMPC re-plans once per sample ({} s)", settings.timing.sample_period);
+    let once_per_sample = if filter { super::filter::once_per_sample(settings) } else { None };
+    let settings = match &once_per_sample {
+        Some(s) => {
+            if progress {
+                eprintln!("simulate --filter: the NMPC re-plans once per sample ({} s)", s.timing.sample_period);
+            }
+            s
         }
-        let mut s = settings.clone();
-        s.timing.replan_period = s.timing.sample_period;
-        once_per_sample = s;
-        &once_per_sample
-    } else {
-        settings
+        None => settings,
     };
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let total = (scenario.duration / settings.timing.replan_period).round() as u64;

@@ -108,40 +108,94 @@ impl Preview {
         Self { n, period, h_over_g: hg, position, velocity, cop, cop_points }
     }
 
-    /// The preview whose first interval lasts `first` (in `(0, period]`) instead of `period`: the
-    /// NMPC re-planned `period - first` after a sample boundary. Sample `i` is then at
-    /// `first + i T`; the first jerk acts over the first interval, jerk `j > 0` over
-    /// `[first + (j - 1) T, first + j T]`. The inner Bézier points of the first period follow its
-    /// length. (`first = period` gives the same matrices as [`Preview::new`] up to rounding.)
-    pub fn with_first_interval(n: usize, period: f64, first: f64, com_height: f64, gravity: f64) -> Self {
+    /// The preview of a re-plan `period - first` after a sample boundary (`docs/formulation.md`, section 6.1,
+    /// "Re-planning within a sample"). The samples stay on the schedule's boundaries, sample `i`
+    /// at `first + i T`. The executed jerk 0 acts over `[0, e]`, `e = first + extension (T -
+    /// first)`, past the boundary, so that it keeps a say in the plan however near the boundary
+    /// (a first interval that shrinks to it leaves the executed jerk none and the plan lags);
+    /// jerk 1 fills the rest of period 1, `[e, first + T]`, and jerk `j >= 2` its period
+    /// `[first + (j - 1) T, first + j T]`.
+    /// `first = period` gives the matrices of [`Preview::new`] up to rounding.
+    pub fn within_sample(n: usize, period: f64, first: f64, extension: f64, com_height: f64, gravity: f64) -> Self {
+        let t = period;
+        let ends: Vec<f64> =
+            (0..n).map(|j| if j == 0 { first + extension * (t - first) } else { first + j as f64 * t }).collect();
+        Self::on_grid(n, period, first, &ends, com_height, gravity)
+    }
+
+    /// The preview for samples at `first + i T` and jerk `j` over `[ends[j - 1], ends[j]]`
+    /// (`ends[-1] = 0`, increasing, `ends[n - 1] >= ` the last sample). A period with one jerk
+    /// gets its CoP cubic's Bézier points; a period with a jerk switch inside, the CoP at 1/3
+    /// and 2/3 of it (the curve is then two cubics: bounded at those points only).
+    pub fn on_grid(n: usize, period: f64, first: f64, ends: &[f64], com_height: f64, gravity: f64) -> Self {
         let t = period;
         let hg = com_height / gravity;
-        let start = |j: usize| if j == 0 { 0.0 } else { first + (j - 1) as f64 * t };
-        let end = |j: usize| first + j as f64 * t;
+        let sample = |i: usize| first + i as f64 * t;
+        let start = |j: usize| if j == 0 { 0.0 } else { ends[j - 1] };
+        // The jerk acting at time `s` (the later one at a switch).
+        let active = |s: f64| (0..n).find(|&j| s < ends[j] - 1e-12).unwrap_or(n - 1);
+        // Rows `x, v, a` at time `s >= 0`: state coefficients, jerk coefficients.
+        let at = |s: f64| {
+            let state = [[1.0, s, s * s / 2.0], [0.0, 1.0, s], [0.0, 0.0, 1.0]];
+            let mut jerk = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+            for j in 0..n {
+                let a = start(j);
+                if s <= a {
+                    break;
+                }
+                let b = ends[j].min(s);
+                let (p, q) = (s - a, s - b);
+                jerk[0][j] = (p * p * p - q * q * q) / 6.0;
+                jerk[1][j] = (p * p - q * q) / 2.0;
+                jerk[2][j] = b - a;
+            }
+            (state, jerk)
+        };
+        // Row `r` of `map` := `x - hg a + w (v - hg j_active)` at time `s`.
+        let set = |map: &mut LinearMap, r: usize, s: f64, w: f64, j_active: Option<usize>| {
+            let ([x, v, a], [xj, vj, aj]) = at(s);
+            for c in 0..3 {
+                map.state[(r, c)] = x[c] - hg * a[c] + w * v[c];
+            }
+            for (j, ((x, v), a)) in xj.iter().zip(&vj).zip(&aj).enumerate() {
+                map.jerk[(r, j)] = x - hg * a + w * v;
+            }
+            if let Some(ja) = j_active {
+                map.jerk[(r, ja)] -= w * hg;
+            }
+        };
         let mut position = LinearMap::zeros(n, n);
         let mut velocity = LinearMap::zeros(n, n);
-        let mut acceleration = LinearMap::zeros(n, n);
         let mut cop = LinearMap::zeros(n, n);
-        // A unit jerk over [a, b], zero after: at time s >= b it has added these to the state.
-        let unit = |a: f64, b: f64, s: f64| {
-            let (p, q) = (s - a, s - b);
-            [(p * p * p - q * q * q) / 6.0, (p * p - q * q) / 2.0, b - a]
-        };
+        let mut cop_points = LinearMap::zeros(3 * n + 1, n);
         for i in 0..n {
-            let k = end(i);
-            position.state.row_mut(i).copy_from_slice(&[1.0, k, k * k / 2.0]);
-            velocity.state.row_mut(i).copy_from_slice(&[0.0, 1.0, k]);
-            acceleration.state.row_mut(i).copy_from_slice(&[0.0, 0.0, 1.0]);
-            cop.state.row_mut(i).copy_from_slice(&[1.0, k, k * k / 2.0 - hg]);
-            for j in 0..=i {
-                let [x, v, a] = unit(start(j), end(j), k);
-                position.jerk[(i, j)] = x;
-                velocity.jerk[(i, j)] = v;
-                acceleration.jerk[(i, j)] = a;
-                cop.jerk[(i, j)] = x - hg * a;
+            let (state, jerk) = at(sample(i));
+            for (map, k) in [(&mut position, 0), (&mut velocity, 1)] {
+                map.state.row_mut(i).copy_from_slice(&state[k]);
+                map.jerk.row_mut(i).copy_from_slice(&jerk[k]);
             }
+            set(&mut cop, i, sample(i), 0.0, None);
+            let (s0, s1) = (if i == 0 { 0.0 } else { sample(i - 1) }, sample(i));
+            let (j0, j1) = (active(s0), active(s1 - 1e-9));
+            if j0 == j1 {
+                // Bézier points of the cubic: P1 = z(s0) + z'(s0) d/3, P2 = z(s1) - z'(s1) d/3.
+                let d = s1 - s0;
+                set(&mut cop_points, 3 * i, s0, d / 3.0, Some(j0));
+                set(&mut cop_points, 3 * i + 1, s1, -d / 3.0, Some(j0));
+            } else {
+                set(&mut cop_points, 3 * i, s0 + (s1 - s0) / 3.0, 0.0, None);
+                set(&mut cop_points, 3 * i + 1, s0 + 2.0 * (s1 - s0) / 3.0, 0.0, None);
+            }
+            set(&mut cop_points, 3 * i + 2, s1, 0.0, None);
         }
-        let cop_points = bezier_points(hg, [&position, &velocity, &acceleration, &cop], |i| end(i) - start(i));
+        // Terminal DCM `xi = c + c' / omega` at the last sample.
+        let w = hg.sqrt();
+        for c in 0..3 {
+            cop_points.state[(3 * n, c)] = position.state[(n - 1, c)] + w * velocity.state[(n - 1, c)];
+        }
+        for j in 0..n {
+            cop_points.jerk[(3 * n, j)] = position.jerk[(n - 1, j)] + w * velocity.jerk[(n - 1, j)];
+        }
         Self { n, period, h_over_g: hg, position, velocity, cop, cop_points }
     }
 
@@ -227,29 +281,48 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_shorter_first_interval_matches_integration() {
+    fn a_re_plan_within_a_sample_matches_integration() {
         let (n, t, first) = (16, 0.1, 0.035);
-        let p = Preview::with_first_interval(n, t, first, 0.814, 9.81);
-        let full = Preview::with_first_interval(n, t, t, 0.814, 9.81);
+        let p = Preview::within_sample(n, t, first, 1.0, 0.814, 9.81);
+        let full = Preview::within_sample(n, t, t, 0.1, 0.814, 9.81);
         let reference = Preview::new(n, t, 0.814, 9.81);
         assert!((&full.cop_points.jerk - &reference.cop_points.jerk).abs().max() < 1e-12);
         assert!((&full.position.state - &reference.position.state).abs().max() < 1e-12);
+        assert!((&full.cop.jerk - &reference.cop.jerk).abs().max() < 1e-12);
         let c0 = [0.1, 0.2, -0.3];
         let jerks: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
-        let mut c = c0;
-        for (i, &jerk) in jerks.iter().enumerate() {
-            let d = if i == 0 { first } else { t };
-            let z = |s: f64| cop(integrate(c, jerk, s * d), p.h_over_g);
-            let bez = |k: usize| p.cop_points.eval(3 * i + k, &c0, &jerks);
-            // The cubic's Bézier points: P1 = z0 + z0' d/3, P2 = P1 + ... checked at the ends and by
-            // the curve at 1/2 (de Casteljau of the four control points).
-            let (b0, b3) = (z(0.0), z(1.0));
-            let mid = (b0 + 3.0 * bez(0) + 3.0 * bez(1) + b3) / 8.0;
-            assert!((mid - z(0.5)).abs() < 1e-12, "period {i}: {mid} against {}", z(0.5));
-            assert!((bez(2) - b3).abs() < 1e-12);
-            c = integrate(c, jerk, d);
-            assert!((p.position.eval(i, &c0, &jerks) - c[0]).abs() < 1e-12);
-            assert!((p.velocity.eval(i, &c0, &jerks) - c[1]).abs() < 1e-12);
+        // The state at time s from now, integrating the grid's jerks period by period.
+        let state_at = |s: f64| {
+            let mut c = c0;
+            let end = |j: usize| if j == 0 { t } else { first + j as f64 * t };
+            for (j, &jerk) in jerks.iter().enumerate() {
+                let a = if j == 0 { 0.0 } else { end(j - 1) };
+                if s > a {
+                    c = integrate(c, jerk, (s.min(end(j)) - a).max(0.0));
+                }
+            }
+            c
+        };
+        for i in 0..n {
+            let s = first + i as f64 * t;
+            let c = state_at(s);
+            assert!((p.position.eval(i, &c0, &jerks) - c[0]).abs() < 1e-9, "sample {i}");
+            assert!((p.velocity.eval(i, &c0, &jerks) - c[1]).abs() < 1e-9);
+            assert!((p.cop.eval(i, &c0, &jerks) - cop(c, p.h_over_g)).abs() < 1e-9);
+            // Period 1 holds the switch from jerk 0 to jerk 1: the CoP at 1/3 and 2/3; the
+            // others one cubic: its Bézier points give the curve (de Casteljau at 1/2).
+            let s0 = if i == 0 { 0.0 } else { s - t };
+            let z = |x: f64| cop(state_at(x), p.h_over_g);
+            let point = |k: usize| p.cop_points.eval(3 * i + k, &c0, &jerks);
+            if i == 1 {
+                for k in 0..2 {
+                    let x = s0 + (k + 1) as f64 * (s - s0) / 3.0;
+                    assert!((point(k) - z(x)).abs() < 1e-9, "period 1 point {k}");
+                }
+            } else {
+                let mid = (z(s0) + 3.0 * point(0) + 3.0 * point(1) + z(s)) / 8.0;
+                assert!((mid - z(0.5 * (s0 + s))).abs() < 1e-9, "period {i}: {mid} against {}", z(0.5 * (s0 + s)));
+            }
         }
     }
 

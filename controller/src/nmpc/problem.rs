@@ -32,7 +32,7 @@ pub struct IterationData {
     /// Step 0 is pinned: it lands where the previous iteration put it (`solver.pin_samples`).
     pub pin_first_step: bool,
     /// Re-planning periods since the last sample boundary (`timing.replan_period`): the first
-    /// interval of the preview lasts `T - phase * replan_period`.
+    /// sample is `T - phase * replan_period` ahead ([`Preview::within_sample`]).
     pub phase: usize,
 }
 
@@ -86,9 +86,9 @@ pub struct Problem {
     /// The velocity J1 tracks at the samples, as a map of the jerks (`velocity.state` on `c^`): the
     /// instantaneous velocity (the paper) or its mean over the velocity window.
     pub tracked_velocity: LinearMap,
-    /// The preview and the tracked velocity for each shorter first interval, by phase `1..k`
+    /// The preview and the tracked velocity of a re-plan within a sample, by phase `1..k`
     /// (`k` re-planning periods per sample; empty when the NMPC re-plans once per sample).
-    first_intervals: Vec<(Preview, LinearMap)>,
+    within_sample: Vec<(Preview, LinearMap)>,
 }
 
 impl Problem {
@@ -113,15 +113,10 @@ impl Problem {
             VelocityTracking::MeanOverStep => p.mean_velocity(settings.velocity_window()),
         };
         let (r, g) = (settings.robot.com_height, settings.robot.gravity);
-        let first_intervals = (1..t.replans_per_sample())
+        let within_sample = (1..t.replans_per_sample())
             .map(|phase| {
-                let p = Preview::with_first_interval(
-                    n,
-                    t.sample_period,
-                    t.sample_period - phase as f64 * t.replan_period,
-                    r,
-                    g,
-                );
+                let first = t.sample_period - phase as f64 * t.replan_period;
+                let p = Preview::within_sample(n, t.sample_period, first, t.first_jerk_extension, r, g);
                 let v = track(&p);
                 (p, v)
             })
@@ -136,7 +131,7 @@ impl Problem {
             reach_left_support,
             reach_right_support,
             tracked_velocity,
-            first_intervals,
+            within_sample,
         }
     }
 
@@ -145,7 +140,7 @@ impl Problem {
         if phase == 0 {
             &self.preview
         } else {
-            &self.first_intervals[phase - 1].0
+            &self.within_sample[phase - 1].0
         }
     }
 
@@ -154,7 +149,7 @@ impl Problem {
         if phase == 0 {
             &self.tracked_velocity
         } else {
-            &self.first_intervals[phase - 1].1
+            &self.within_sample[phase - 1].1
         }
     }
 

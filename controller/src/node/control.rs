@@ -359,14 +359,16 @@ mod tests {
         let (mut c, inputs) = controller(0.5);
         let cmd = br#"{"header":{"stamp":0,"frame":"base","seq":0},"vx":0.2,"vy":0,"wz":0}"#;
         inputs.on_sample(Topic::VelocityCommand, "k", cmd);
+        // The command is 0.5 s old at iteration `last`, one period older at the next.
+        let last = (0.5 / c.wpg.settings().timing.replan_period).round() as usize;
         let mut sources = Vec::new();
-        for _ in 0..10 {
+        for _ in 0..2 * last {
             c.iterate(&inputs);
             sources.push((c.source, c.command[0]));
         }
         assert_eq!(sources[0], (Source::Velocity, 0.2));
-        assert_eq!(sources[5], (Source::Velocity, 0.2), "{sources:?}");
-        assert_eq!(sources[6], (Source::Timeout, 0.0), "{sources:?}");
+        assert_eq!(sources[last], (Source::Velocity, 0.2), "{sources:?}");
+        assert_eq!(sources[last + 1], (Source::Timeout, 0.0), "{sources:?}");
         assert_eq!(c.timeouts, 1);
         inputs.on_sample(Topic::VelocityCommand, "k", cmd);
         c.iterate(&inputs);

@@ -68,8 +68,8 @@ pub struct RunArgs {
     #[arg(long)]
     pub pushes: bool,
     /// Run the dynamic filter (Sec. IV) online on every NMPC iteration and publish its
-    /// whole-body joint references on `joints`, one per 5 ms sample (needs
-    /// `timing.replan_period = timing.sample_period`, the shipped setting).
+    /// whole-body joint references on `joints`, one per 5 ms sample; the NMPC then re-plans once
+    /// per sample (`timing.sample_period`).
     #[arg(long)]
     pub filter: bool,
 }
@@ -127,8 +127,14 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     if ![x, y, yaw].iter().all(|v| v.is_finite()) {
         return Err("--start must be finite".into());
     }
-    let (settings, source) = crate::cli::load_settings(args.wpg_config.as_deref(), None)?;
+    let (mut settings, source) = crate::cli::load_settings(args.wpg_config.as_deref(), None)?;
     eprintln!("controller: settings from {source}");
+    if args.filter {
+        if let Some(s) = crate::cli::filter::once_per_sample(&settings) {
+            eprintln!("controller --filter: the NMPC re-plans once per sample ({} s)", s.timing.sample_period);
+            settings = s;
+        }
+    }
     let stance = InitialState::standing(x, y, yaw, settings.robot.feet_distance);
     let period = Duration::from_secs_f64(settings.timing.replan_period);
     let dt = Duration::from_secs_f64(settings.timing.control_period);

@@ -284,6 +284,8 @@ impl Wpg {
     pub fn planned_steps(&self) -> impl Iterator<Item = (Side, Pose2, f64)> + '_ {
         let tm = &self.settings().timing;
         let (period, n, sps) = (tm.sample_period, tm.horizon, tm.samples_per_step);
+        // Within a sample the next boundary is nearer than a period.
+        let since_boundary = self.gait.phase as f64 * tm.replan_period;
         let walking = matches!(self.gait.mode, Mode::Walking | Mode::Starting);
         // At a sample boundary the shifted guess; within a sample the plan keeps its steps.
         let plan = if self.gait.phase == 0 { &self.u0 } else { &self.u };
@@ -291,7 +293,7 @@ impl Wpg {
         // A step that lands past the preview is only the shift's guess: the QP has not placed it.
         let at = move |j: usize| first + if j == 0 { 0 } else { self.gait.next_step_samples + (j - 1) * sps };
         (0..self.layout.nf).filter(move |&j| walking && at(j) + 1 < n).map(move |j| {
-            let land = at(j) as f64 * period;
+            let land = at(j) as f64 * period - since_boundary;
             (self.gait.step_side(j), self.layout.step(plan, j), self.gait.t + land)
         })
     }

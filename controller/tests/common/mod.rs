@@ -54,6 +54,14 @@ pub fn shipped_run(name: &str) -> &'static RunRecord {
     cell.get_or_init(|| run(&settings(), &scenario(name), |_, _| {}).unwrap())
 }
 
+/// The shipped settings re-planning once per sample (`timing.replan_period = T`), step timing
+/// still adapted: the schedule before 5 ms re-planning became the default.
+pub fn once_per_sample() -> WpgSettings {
+    let mut s = settings();
+    s.timing.replan_period = s.timing.sample_period;
+    s
+}
+
 /// The shipped settings with the paper's schedule: fixed step timing, re-planning once per
 /// sample (the behaviour the golden digests hold).
 pub fn paper_schedule() -> WpgSettings {

@@ -3,14 +3,30 @@
 use super::{scenario, scenario_names, settings, Rng};
 use footfall::experiments::run;
 use footfall::qp::QpProblem;
+use footfall::settings::WpgSettings;
 
-/// Every primary QP of every shipped scenario, in order.
-pub fn recorded_qps() -> Vec<QpProblem> {
+/// One primary QP per NMPC sample of every shipped scenario with `settings`, in order. Re-planning
+/// several times per sample, the kept iteration's phase within the sample cycles from one sample
+/// to the next, so that every within-sample preview is exercised.
+pub fn recorded_qps_with(settings: &WpgSettings) -> Vec<QpProblem> {
+    let per_sample = settings.timing.replans_per_sample();
     let mut qps = Vec::new();
     for name in scenario_names() {
-        run(&settings(), &scenario(&name), |w, _| qps.push(w.last_qp().clone())).unwrap();
+        let mut k = 0usize;
+        run(settings, &scenario(&name), |w, _| {
+            if k % per_sample == (k / per_sample) % per_sample {
+                qps.push(w.last_qp().clone());
+            }
+            k += 1;
+        })
+        .unwrap();
     }
     qps
+}
+
+/// [`recorded_qps_with`] the shipped settings.
+pub fn recorded_qps() -> Vec<QpProblem> {
+    recorded_qps_with(&settings())
 }
 
 /// A perturbed copy: noise on the gradient and on the finite bounds; every fourth one also
