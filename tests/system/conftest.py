@@ -49,13 +49,28 @@ def binary() -> Path:
     return path
 
 
+@pytest.fixture(scope="session")
+def paper_schedule(tmp_path_factory) -> str:
+    """A copy of the shipped config that re-plans once per 0.1 s sample: for the lockstep scripts,
+    whose ticks (one NMPC iteration each) then cover 0.1 s of walking instead of 5 ms. What they
+    test (determinism, avoidance, fall reporting over Zenoh) does not depend on the rate; the
+    5 ms default is walked by the real-time tests here and in ``controller/tests``."""
+    text = (REPO / "config" / "hrp2.toml").read_text()
+    lines = [("replan_period = 0.1" if ln.startswith("replan_period") else ln) for ln in text.splitlines()]
+    assert lines != text.splitlines(), "no replan_period in config/hrp2.toml"
+    path = tmp_path_factory.mktemp("config") / "paper_schedule.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return str(path)
+
+
 @pytest.fixture
 def start_controller(tmp_path):
-    """``start_controller(*args)`` runs a controller node on a fresh port; all are stopped at the end."""
+    """``start_controller(*args, config=None)`` runs a controller node on a fresh port (with the
+    shipped config or ``config``); all are stopped at the end."""
     started: list[Controller] = []
 
-    def start(*args: str) -> Controller:
-        c = Controller(free_port(), *args, log_dir=tmp_path, name=f"controller{len(started)}")
+    def start(*args: str, config: str | None = None) -> Controller:
+        c = Controller(free_port(), *args, log_dir=tmp_path, name=f"controller{len(started)}", config=config)
         started.append(c)
         return c
 

@@ -21,8 +21,8 @@ def clearance(x: float, y: float, margin: float = MARGIN) -> float:
     return math.hypot(x - OBSTACLE["x"], y - OBSTACLE["y"]) - (OBSTACLE["radius"] + margin)
 
 
-def test_goal_and_obstacle_footsteps_avoid_it(start_controller, connect):
-    ctl = start_controller("--lockstep")
+def test_goal_and_obstacle_footsteps_avoid_it(start_controller, connect, paper_schedule):
+    ctl = start_controller("--lockstep", config=paper_schedule)
     client = connect(ctl, "plan/footsteps", "state", "diagnostics")
     client.wait_matching("map/obstacles", "goal")
     assert client.alive("controller")

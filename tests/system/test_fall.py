@@ -9,7 +9,7 @@ import math
 
 from footfall_client import Lockstep, header
 
-PERIOD = 0.1  # lockstep s per tick: the shipped `timing.replan_period`
+PERIOD = 0.1  # lockstep s per tick: `timing.replan_period` of the `paper_schedule` config
 FALL_WITHIN = 2.0  # s after the push
 
 
@@ -21,8 +21,8 @@ def finite(m) -> bool:
     return not isinstance(m, float) or math.isfinite(m)
 
 
-def test_a_push_beyond_the_limit_ends_in_fallen_and_is_reported(start_controller, connect):
-    ctl = start_controller("--lockstep", "--pushes")
+def test_a_push_beyond_the_limit_ends_in_fallen_and_is_reported(start_controller, connect, paper_schedule):
+    ctl = start_controller("--lockstep", "--pushes", config=paper_schedule)
     client = connect(ctl, "plan/footsteps", "diagnostics", "state", "trajectory")
     client.wait_matching("cmd/velocity", "cmd/push")
     step = Lockstep(client, PERIOD)

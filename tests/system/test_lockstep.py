@@ -9,8 +9,8 @@ from footfall_client import Lockstep, header
 MAP = {"circles": [{"x": 1.2, "y": 0.1, "radius": 0.25}, {"x": 2.0, "y": -1.1, "radius": 0.3}], "polygons": []}
 
 
-def run_script(start_controller, connect) -> list[dict]:
-    ctl = start_controller("--lockstep")
+def run_script(start_controller, connect, config: str) -> list[dict]:
+    ctl = start_controller("--lockstep", config=config)
     client = connect(ctl, "plan/footsteps")
     client.wait_matching("map/obstacles", "goal", "cmd/velocity")
     client.put("map/obstacles", {"header": header(0), **MAP})
@@ -27,16 +27,16 @@ def run_script(start_controller, connect) -> list[dict]:
     return plans
 
 
-def test_same_inputs_same_footstep_plans(start_controller, connect):
-    first = run_script(start_controller, connect)
-    second = run_script(start_controller, connect)
+def test_same_inputs_same_footstep_plans(start_controller, connect, paper_schedule):
+    first = run_script(start_controller, connect, paper_schedule)
+    second = run_script(start_controller, connect, paper_schedule)
     assert [p["iteration"] for p in first] == list(range(1, 121))
     assert sum(len(p["steps"]) for p in first) > 100, "the robot walked"
     assert first == second
 
 
-def test_no_clock_no_iteration(start_controller, connect):
-    ctl = start_controller("--lockstep")
+def test_no_clock_no_iteration(start_controller, connect, paper_schedule):
+    ctl = start_controller("--lockstep", config=paper_schedule)
     client = connect(ctl, "plan/footsteps", "state")
     step = Lockstep(client)
     step.tick()
