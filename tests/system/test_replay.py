@@ -24,10 +24,8 @@ ROBOT_KEY = "footfall/hrp2"
 INPUTS = ["cmd/velocity", "goal", "plan/waypoints", "map/obstacles", "clock"]
 ITERATIONS = 120
 PERIOD = 0.1
-# The driver pauses this long after each plan before sending the next inputs, and the replay runs
-# at RATE: a tick is dequeued by the controller before the next inputs arrive with a margin of
-# GAP / RATE (the lockstep node reads its inputs when it starts the iteration, not when the tick
-# arrives; README.md).
+# The driver pauses this long after each plan before sending the next inputs (the replay at 0.5
+# keeps the original's pace).
 GAP = 0.05
 RATE = 0.5
 MAP_A = {"circles": [{"x": 1.2, "y": 0.1, "radius": 0.25}, {"x": 2.0, "y": -1.1, "radius": 0.3}], "polygons": []}
@@ -167,32 +165,22 @@ def replay(procs, tmp_path, orig_path, rate: float, allow_inputs: bool = True):
     return rep, r.ctl.stdout(), recorded_plans(messages), messages, time.monotonic() - t1
 
 
-def test_replay_reproduces_the_footstep_plans_exactly(procs, tmp_path, original):
+@pytest.mark.parametrize("rate", [0.0, RATE, 2.0])
+def test_replay_reproduces_the_footstep_plans_exactly(procs, tmp_path, original, rate):
+    """At any rate, 0 (as fast as possible) included: in lockstep the controller queues the inputs
+    with the ticks in arrival order and takes those received before each tick, and neither the
+    replay nor the controller drops anything (both block)."""
     orig_path, plans, messages, t_orig = original
-    rep, ctl_out, replayed, replay_messages, t_rep = replay(procs, tmp_path, orig_path, RATE)
-    print(f"original session {t_orig:.1f} s, replay at rate {RATE} {t_rep:.1f} s; {rep.stderr().strip()}")
+    rep, ctl_out, replayed, replay_messages, t_rep = replay(procs, tmp_path, orig_path, rate)
+    print(f"original session {t_orig:.1f} s, replay at rate {rate} {t_rep:.1f} s; {rep.stderr().strip()}; {ctl_out.strip()}")
     assert input_sequence(replay_messages) == input_sequence(messages), "the replay sent the recorded inputs in order"
-    assert f"{ITERATIONS} iterations" in ctl_out and "rejected 0" in ctl_out, ctl_out
+    n_inputs = len(input_sequence(messages))
+    assert f"{ITERATIONS} iterations" in ctl_out, ctl_out
+    assert f"messages accepted {n_inputs}, rejected 0" in ctl_out, (n_inputs, ctl_out)
     assert sorted(replayed) == list(range(1, ITERATIONS + 1)), (sorted(replayed)[-3:], rep.tail())
     differ = [k for k in plans if poses(plans[k]) != poses(replayed[k])]
     assert not differ, f"footstep plans differ from iteration {differ[0]} on ({len(differ)} of {ITERATIONS})"
     assert replayed == plans, "whole footstep plan messages equal"
-
-
-def test_replay_as_fast_as_possible_runs_every_iteration(procs, tmp_path, original):
-    """Rate 0 cannot reproduce the plans (see README.md): the controller takes its inputs when it
-    dequeues a tick, so inputs sent after tick k but received before the control loop reaches it
-    are used by iteration k, and a burst of ticks overflows the output queue. What holds: every
-    input arrives in order and is accepted, every tick runs one iteration."""
-    orig_path, plans, messages, _ = original
-    rep, ctl_out, replayed, replay_messages, t_rep = replay(procs, tmp_path, orig_path, 0.0)
-    same = sum(1 for k in replayed if replayed[k] == plans.get(k))
-    n_inputs = len(input_sequence(messages))
-    print(f"rate 0: replay {t_rep:.1f} s, {len(replayed)} plans received, {same} equal to the original; controller: {ctl_out.strip()}")
-    assert input_sequence(replay_messages) == input_sequence(messages), "the replay sent the recorded inputs in order"
-    assert f"{ITERATIONS} iterations" in ctl_out, ctl_out
-    assert f"messages accepted {n_inputs}, rejected 0" in ctl_out, (n_inputs, ctl_out)
-    assert replayed, "plans published"
 
 
 def test_replay_withholds_the_inputs_of_a_live_controller(procs, tmp_path, original):

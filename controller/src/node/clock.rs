@@ -1,6 +1,7 @@
 //! When to run the next NMPC iteration and publish each 5 ms sample: on the wall clock, or one
 //! iteration per received `clock` message (lockstep).
 
+use super::inputs::{Inputs, LockstepEvent};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::time::{Duration, Instant};
@@ -11,8 +12,9 @@ const POLL: Duration = Duration::from_millis(20);
 pub enum Pacer {
     /// Iteration `k` is due at `start + k * period`.
     RealTime { start: Instant, period: Duration, k: u64, resyncs: u64 },
-    /// Iterations run when a clock tick arrives; samples are published at once.
-    Lockstep { ticks: Receiver<f64> },
+    /// Iterations run when a clock tick arrives; samples are published at once. The inputs
+    /// received before the tick are stored on the way.
+    Lockstep { events: Receiver<LockstepEvent> },
 }
 
 impl Pacer {
@@ -20,8 +22,8 @@ impl Pacer {
         Pacer::RealTime { start: Instant::now(), period, k: 0, resyncs: 0 }
     }
 
-    pub fn lockstep(ticks: Receiver<f64>) -> Self {
-        Pacer::Lockstep { ticks }
+    pub fn lockstep(events: Receiver<LockstepEvent>) -> Self {
+        Pacer::Lockstep { events }
     }
 
     /// Times the schedule was reset because an iteration started more than a period late.
@@ -33,8 +35,9 @@ impl Pacer {
     }
 
     /// Waits until the next iteration is due and returns the instant it was due, or `None` if
-    /// `stop` was raised first (or the tick source is gone).
-    pub fn next_iteration(&mut self, stop: &AtomicBool) -> Option<Instant> {
+    /// `stop` was raised first (or the tick source is gone). In lockstep the inputs queued before
+    /// the tick go into their slots of `inputs`.
+    pub fn next_iteration(&mut self, stop: &AtomicBool, inputs: &Inputs) -> Option<Instant> {
         match self {
             Pacer::RealTime { start, period, k, resyncs } => {
                 let mut due = *start + *period * (*k as u32);
@@ -51,12 +54,13 @@ impl Pacer {
                 *k += 1;
                 Some(due)
             }
-            Pacer::Lockstep { ticks } => loop {
+            Pacer::Lockstep { events } => loop {
                 if stop.load(Ordering::Relaxed) {
                     return None;
                 }
-                match ticks.recv_timeout(POLL) {
-                    Ok(_) => return Some(Instant::now()),
+                match events.recv_timeout(POLL) {
+                    Ok(LockstepEvent::Input(r)) => inputs.store(r),
+                    Ok(LockstepEvent::Tick) => return Some(Instant::now()),
                     Err(RecvTimeoutError::Timeout) => {}
                     Err(RecvTimeoutError::Disconnected) => return None,
                 }
@@ -89,31 +93,36 @@ fn sleep_until(at: Instant, stop: &AtomicBool) -> bool {
 
 #[cfg(test)]
 mod tests {
+    use super::super::pursuit::Limits;
     use super::*;
+
+    fn inputs() -> Inputs {
+        Inputs::new(Limits { vx: 0.4, vy: 0.25, wz: 0.4 }, None)
+    }
 
     #[test]
     fn real_time_keeps_the_period_and_resyncs_when_late() {
-        let stop = AtomicBool::new(false);
+        let (stop, inputs) = (AtomicBool::new(false), inputs());
         let mut p = Pacer::real_time(Duration::from_millis(10));
-        let first = p.next_iteration(&stop).unwrap();
-        let second = p.next_iteration(&stop).unwrap();
+        let first = p.next_iteration(&stop, &inputs).unwrap();
+        let second = p.next_iteration(&stop, &inputs).unwrap();
         assert_eq!(second - first, Duration::from_millis(10));
         std::thread::sleep(Duration::from_millis(35));
-        let late = p.next_iteration(&stop).unwrap();
+        let late = p.next_iteration(&stop, &inputs).unwrap();
         assert_eq!(p.resyncs(), 1);
         assert!(late.elapsed() < Duration::from_millis(10));
         stop.store(true, Ordering::Relaxed);
-        assert!(p.next_iteration(&stop).is_none());
+        assert!(p.next_iteration(&stop, &inputs).is_none());
     }
 
     #[test]
     fn lockstep_runs_one_iteration_per_tick() {
         let (tx, rx) = std::sync::mpsc::sync_channel(4);
-        let stop = AtomicBool::new(false);
+        let (stop, inputs) = (AtomicBool::new(false), inputs());
         let mut p = Pacer::lockstep(rx);
-        tx.send(0.1).unwrap();
-        assert!(p.next_iteration(&stop).is_some());
+        tx.send(LockstepEvent::Tick).unwrap();
+        assert!(p.next_iteration(&stop, &inputs).is_some());
         drop(tx);
-        assert!(p.next_iteration(&stop).is_none());
+        assert!(p.next_iteration(&stop, &inputs).is_none());
     }
 }

@@ -1,13 +1,17 @@
 //! Inputs of the node. Zenoh callbacks decode and check a payload and store the newest message of
 //! each topic in a briefly locked [`Slot`]; the control loop takes what changed once per NMPC
 //! iteration. A rejected payload is counted and logged on stderr (rate-limited) and changes nothing.
+//! In lockstep the accepted inputs and the clock ticks go into one queue in the order they
+//! arrived, and the loop stores the inputs into their slots when it reaches them: iteration `k`
+//! sees exactly the inputs received before tick `k`, whatever the rate (a full queue blocks the
+//! sender instead of dropping).
 
 use footfall::input::check_command;
 use footfall::obstacles::{self, circumscribed, Obstacle, MAX_RADIUS};
 use footfall::settings::LimitSettings;
 use footfall_link::{decode, Goal, MeasuredState, Message, ObstacleMap, Push, Topic, VelocityCommand, Waypoints};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{SyncSender, TrySendError};
+use std::sync::mpsc::SyncSender;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -92,6 +96,23 @@ pub struct Measurement {
     pub fallen: bool,
 }
 
+/// An accepted input on its way to its slot.
+pub enum Received {
+    Velocity(VelocityCommand),
+    Goal(Goal),
+    Waypoints(Waypoints),
+    Map(ObstacleMap),
+    Push(Push),
+    Measured(Measurement),
+}
+
+/// What the lockstep loop receives, in arrival order.
+pub enum LockstepEvent {
+    Input(Received),
+    /// A clock tick: one iteration.
+    Tick,
+}
+
 /// Everything the callbacks share with the control loop.
 pub struct Inputs {
     pub velocity: Slot<VelocityCommand>,
@@ -103,8 +124,8 @@ pub struct Inputs {
     /// The robot's measured state (`[feedback] com_gain > 0`); without it `measured` is not
     /// subscribed.
     pub measured: Slot<Measurement>,
-    /// Lockstep ticks (clock times); `None` in real time, where clock messages are ignored.
-    clock: Option<SyncSender<f64>>,
+    /// Lockstep: the queue of inputs and ticks; `None` in real time, where clock messages are ignored.
+    lockstep: Option<SyncSender<LockstepEvent>>,
     last_clock: Mutex<f64>,
     rejected: AtomicU64,
     received: AtomicU64,
@@ -113,7 +134,7 @@ pub struct Inputs {
 }
 
 impl Inputs {
-    pub fn new(limits: Limits, clock: Option<SyncSender<f64>>) -> Self {
+    pub fn new(limits: Limits, lockstep: Option<SyncSender<LockstepEvent>>) -> Self {
         Self {
             velocity: Slot::new(),
             goal: Slot::new(),
@@ -121,7 +142,7 @@ impl Inputs {
             map: Slot::new(),
             push: Slot::new(),
             measured: Slot::new(),
-            clock,
+            lockstep,
             last_clock: Mutex::new(f64::NEG_INFINITY),
             rejected: AtomicU64::new(0),
             received: AtomicU64::new(0),
@@ -146,6 +167,30 @@ impl Inputs {
         self.log.log(|| format!("rejected message on {key}: {reason} (rejected: {n})"));
     }
 
+    /// Stores an accepted input into its slot.
+    pub fn store(&self, r: Received) {
+        match r {
+            Received::Velocity(m) => self.velocity.store(m),
+            Received::Goal(m) => self.goal.store(m),
+            Received::Waypoints(m) => self.waypoints.store(m),
+            Received::Map(m) => self.map.store(m),
+            Received::Push(m) => self.push.store(m),
+            Received::Measured(m) => self.measured.store(m),
+        }
+    }
+
+    /// An accepted input: into its slot now, or in lockstep into the queue behind the ticks
+    /// received before it.
+    fn deliver(&self, r: Received) {
+        match &self.lockstep {
+            Some(tx) => {
+                // Only fails once the loop has ended.
+                let _ = tx.send(LockstepEvent::Input(r));
+            }
+            None => self.store(r),
+        }
+    }
+
     /// Handles one sample received on `topic`'s key `key`.
     pub fn on_sample(&self, topic: Topic, key: &str, payload: &[u8]) {
         match self.accept(topic, payload) {
@@ -164,46 +209,49 @@ impl Inputs {
             Topic::VelocityCommand => {
                 let m: VelocityCommand = parse(payload)?;
                 check_velocity(&m, &self.limits)?;
-                self.velocity.store(m);
+                self.deliver(Received::Velocity(m));
             }
             Topic::Goal => {
                 let m: Goal = parse(payload)?;
                 check_goal(&m)?;
-                self.goal.store(m);
+                self.deliver(Received::Goal(m));
             }
             Topic::Waypoints => {
                 let m: Waypoints = parse(payload)?;
                 check_waypoints(&m)?;
-                self.waypoints.store(m);
+                self.deliver(Received::Waypoints(m));
             }
             Topic::ObstacleMap => {
                 let m: ObstacleMap = parse(payload)?;
                 check_map(&m)?;
-                self.map.store(m);
+                self.deliver(Received::Map(m));
             }
             Topic::Push => {
                 let m: Push = parse(payload)?;
                 check_push(&m)?;
-                self.push.store(m);
+                self.deliver(Received::Push(m));
             }
             Topic::Measured => {
                 let m: MeasuredState = parse(payload)?;
                 frame_is(&m.header, "world")?;
                 let c = m.com;
-                self.measured.store(Measurement { t: m.t, com: [c.x, c.y], com_vel: [c.vx, c.vy], fallen: m.fallen });
+                self.deliver(Received::Measured(Measurement {
+                    t: m.t,
+                    com: [c.x, c.y],
+                    com_vel: [c.vx, c.vy],
+                    fallen: m.fallen,
+                }));
             }
             Topic::Clock => {
                 let m: footfall_link::Clock = parse(payload)?;
-                if let Some(tx) = &self.clock {
+                if let Some(tx) = &self.lockstep {
                     let mut last = self.last_clock.lock().unwrap_or_else(|e| e.into_inner());
                     if m.t < *last {
                         return Err(format!("clock t = {} goes back (last {})", m.t, *last));
                     }
-                    match tx.try_send(m.t) {
-                        Ok(()) => *last = m.t,
-                        Err(TrySendError::Full(_)) => return Err("clock tick queue full: the controller lags".into()),
-                        Err(TrySendError::Disconnected(_)) => {}
-                    }
+                    *last = m.t;
+                    // Blocks while the queue is full; only fails once the loop has ended.
+                    let _ = tx.send(LockstepEvent::Tick);
                 }
             }
             other => return Err(format!("the controller does not subscribe to {other}")),
@@ -353,6 +401,33 @@ mod tests {
             vec![footfall_link::Polygon::from_xy(&[[0.0, 0.0], [500.0, 0.0], [0.0, 500.0]])]
         ))
         .is_err());
+    }
+
+    #[test]
+    fn lockstep_inputs_wait_in_order_behind_the_ticks() {
+        let (tx, rx) = std::sync::mpsc::sync_channel(16);
+        let inputs = Inputs::new(Limits { vx: 0.4, vy: 0.25, wz: 0.4 }, Some(tx));
+        let cmd = |vx: f64| format!(r#"{{"header":{{"stamp":0,"frame":"base","seq":0}},"vx":{vx},"vy":0,"wz":0}}"#);
+        let tick = |t: f64| format!(r#"{{"header":{{"stamp":0,"frame":"world","seq":0}},"t":{t}}}"#);
+        inputs.on_sample(Topic::VelocityCommand, "k", cmd(0.1).as_bytes());
+        inputs.on_sample(Topic::Clock, "k", tick(0.1).as_bytes());
+        inputs.on_sample(Topic::VelocityCommand, "k", cmd(0.2).as_bytes());
+        inputs.on_sample(Topic::Clock, "k", tick(0.2).as_bytes());
+        let mut seen = 0;
+        // Nothing reaches a slot before the loop takes it from the queue.
+        assert!(inputs.velocity.take_newer(&mut seen).is_none());
+        let mut order = Vec::new();
+        while let Ok(e) = rx.try_recv() {
+            match e {
+                LockstepEvent::Input(r) => {
+                    inputs.store(r);
+                    order.push(format!("cmd {}", inputs.velocity.take_newer(&mut seen).unwrap().vx));
+                }
+                LockstepEvent::Tick => order.push("tick".to_string()),
+            }
+        }
+        assert_eq!(order, ["cmd 0.1", "tick", "cmd 0.2", "tick"]);
+        assert_eq!((inputs.received(), inputs.rejected()), (4, 0));
     }
 
     #[test]

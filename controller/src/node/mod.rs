@@ -175,7 +175,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     let alive = footfall_link::controller_token(&zenoh.robot);
     let token =
         session.liveliness().declare_token(alive.clone()).wait().map_err(|e| format!("cannot declare {alive}: {e}"))?;
-    let mut out = Outbox::start(&session, &zenoh.robot)?;
+    let mut out = Outbox::start(&session, &zenoh.robot, args.lockstep)?;
     eprintln!(
         "controller: robot {} at ({x}, {y}, {yaw}), {} mode, command timeout {command_timeout} s, liveliness {alive}",
         zenoh.robot,
@@ -186,7 +186,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     let mut node = NodeCounters::default();
     let mut worst = Duration::ZERO;
     let started = Instant::now();
-    while let Some(due) = pacer.next_iteration(&stop) {
+    while let Some(due) = pacer.next_iteration(&stop, &inputs) {
         if args.duration.is_some_and(|d| ctl.wpg.time() >= d - 1e-9) {
             break;
         }

@@ -35,18 +35,21 @@ pub struct Outbox {
     /// Put errors reported by Zenoh.
     pub failed: Arc<AtomicU64>,
     thread: Option<JoinHandle<()>>,
+    /// Lockstep: a full queue blocks the loop and Zenoh blocks the publisher (nothing dropped).
+    block: bool,
 }
 
 impl Outbox {
-    /// Declares the publishers on `session` and starts the publisher thread.
-    pub fn start(session: &Session, robot: &str) -> Result<Self, String> {
+    /// Declares the publishers on `session` and starts the publisher thread; with `block`
+    /// (lockstep) nothing is dropped: a full queue or link waits.
+    pub fn start(session: &Session, robot: &str, block: bool) -> Result<Self, String> {
         let mut publishers = Vec::with_capacity(OUTPUTS.len());
         for topic in OUTPUTS {
             let key = topic.key_expr(robot);
             let p = session
                 .declare_publisher(key.clone())
                 .encoding(Encoding::APPLICATION_JSON)
-                .congestion_control(CongestionControl::Drop)
+                .congestion_control(if block { CongestionControl::Block } else { CongestionControl::Drop })
                 .wait()
                 .map_err(|e| format!("cannot declare publisher {key}: {e}"))?;
             publishers.push(p);
@@ -67,6 +70,7 @@ impl Outbox {
             refused: 0,
             failed,
             thread: Some(thread),
+            block,
         })
     }
 
@@ -78,7 +82,7 @@ impl Outbox {
         s
     }
 
-    /// Encodes and queues `msg` without blocking.
+    /// Encodes and queues `msg`, without blocking unless in lockstep.
     pub fn send<M: Message>(&mut self, msg: &M) {
         let bytes = match encode(msg) {
             Ok(b) => b,
@@ -88,6 +92,12 @@ impl Outbox {
             }
         };
         if let Some(tx) = &self.tx {
+            if self.block {
+                if tx.send((index(M::TOPIC), bytes)).is_err() {
+                    self.dropped.fetch_add(1, Ordering::Relaxed);
+                }
+                return;
+            }
             match tx.try_send((index(M::TOPIC), bytes)) {
                 Ok(()) => {}
                 Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
