@@ -33,6 +33,34 @@ def fmt(name: str, r: dict) -> str:
     return f"{name}: n={r['n']} p50 {r['p50_ms']:.1f} ms, p99 {r['p99_ms']:.1f} ms, max {r['max_ms']:.1f} ms, mean {r['mean_ms']:.1f} ms; largest {r['largest_ms']}"
 
 
+def command_latencies(client: Client, rec, cycles: int, pause) -> list[float]:
+    """Seconds from each velocity command to the first ``state`` showing it applied (``rec``: the
+    client's ``state`` subscription), the robot brought back to ``standing`` between cycles;
+    ``pause(k)`` s before cycle ``k`` sets its phase against the iterations."""
+    seq = 0
+    lat = []
+    for k in range(cycles):
+        time.sleep(pause(k))
+        start = rec.count()
+        seq += 1
+        sent = time.monotonic()
+        client.put("cmd/velocity", {"header": header(seq, stamp=time.time(), frame="base"), "vx": 0.1, "vy": 0.0, "wz": 0.0})
+        m = rec.wait_for(lambda m: m["mode"] in ("starting", "walking"), 5.0, start=start)
+        if m is None:
+            raise RuntimeError("command not applied within 5 s")
+        with rec.lock:
+            t = next(t for t, x in rec.items[start:] if x is m)
+        lat.append(t - sent)
+        seq += 1
+        client.put("cmd/velocity", {"header": header(seq, stamp=time.time(), frame="base"), "vx": 0.0, "vy": 0.0, "wz": 0.0})
+        start = rec.count()
+        # From `standing` only: a restart while `stopping` may wait for the generator's own
+        # conditions (feet side by side), which is not the node's latency.
+        if rec.wait_for(lambda m: m["mode"] == "standing", 30.0, start=start) is None:
+            raise RuntimeError("did not stop within 30 s")
+    return lat
+
+
 def real_time(port: int, cycles: int, config: Path | None) -> dict:
     ctl = Controller(port, "--command-timeout", "5", config=config)
     client = Client([ctl.endpoint])
@@ -43,28 +71,7 @@ def real_time(port: int, cycles: int, config: Path | None) -> dict:
         rec = client["state"]
         if rec.wait_for(lambda m: True, 10.0) is None:
             raise RuntimeError("no state from the controller")
-        seq = 0
-        lat = []
-        for _ in range(cycles):
-            time.sleep(random.uniform(0.0, 0.1))  # random phase against the iterations
-            start = rec.count()
-            seq += 1
-            sent = time.monotonic()
-            client.put("cmd/velocity", {"header": header(seq, stamp=time.time(), frame="base"), "vx": 0.1, "vy": 0.0, "wz": 0.0})
-            m = rec.wait_for(lambda m: m["mode"] in ("starting", "walking"), 5.0, start=start)
-            if m is None:
-                raise RuntimeError("command not applied within 5 s")
-            with rec.lock:
-                t = next(t for t, x in rec.items[start:] if x is m)
-            lat.append(t - sent)
-            seq += 1
-            client.put("cmd/velocity", {"header": header(seq, stamp=time.time(), frame="base"), "vx": 0.0, "vy": 0.0, "wz": 0.0})
-            start = rec.count()
-            # From `standing` only: a restart while `stopping` may wait for the generator's own
-            # conditions (feet side by side), which is not the node's latency.
-            if rec.wait_for(lambda m: m["mode"] == "standing", 30.0, start=start) is None:
-                raise RuntimeError("did not stop within 30 s")
-        return quantiles(lat)
+        return quantiles(command_latencies(client, rec, cycles, lambda k: random.uniform(0.0, 0.1)))
     finally:
         client.close()
         ctl.stop()

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import zenoh
 
-from bench_latency import fmt, quantiles
+from bench_latency import command_latencies, fmt, quantiles
 from footfall_client import REPO, Client, Lockstep, controller_binary, header
 
 PYTHON = sys.executable
@@ -102,25 +102,7 @@ def real_time(prof: Profile, cycles: int, config: Path | None) -> dict:
         rec = op["state"]
         if rec.wait_for(lambda m: True, 15.0) is None:
             raise RuntimeError("no state from the controller")
-        lat, seq = [], 0
-        for _ in range(cycles):
-            time.sleep(0.05 + 0.1 * (seq % 7) / 7)  # spread the phase against the iterations
-            start = rec.count()
-            seq += 1
-            sent = time.monotonic()
-            op.put("cmd/velocity", {"header": header(seq, stamp=time.time(), frame="base"), "vx": 0.1, "vy": 0.0, "wz": 0.0})
-            m = rec.wait_for(lambda m: m["mode"] in ("starting", "walking"), 5.0, start=start)
-            if m is None:
-                raise RuntimeError("command not applied within 5 s")
-            with rec.lock:
-                t = next(t for t, x in rec.items[start:] if x is m)
-            lat.append(t - sent)
-            seq += 1
-            op.put("cmd/velocity", {"header": header(seq, stamp=time.time(), frame="base"), "vx": 0.0, "vy": 0.0, "wz": 0.0})
-            start = rec.count()
-            if rec.wait_for(lambda m: m["mode"] == "standing", 30.0, start=start) is None:
-                raise RuntimeError("did not stop within 30 s")
-        return quantiles(lat)
+        return quantiles(command_latencies(op, rec, cycles, lambda k: 0.05 + 0.1 * (2 * k % 7) / 7))
     finally:
         op.close()
         stop(ctl)

@@ -5,7 +5,7 @@ mod common;
 
 use common::recorded::{perturb, recorded_qps};
 use common::*;
-use footfall::experiments::run_with;
+use footfall::experiments::{run, run_with};
 use footfall::qp::active_set::ActiveSetSolver;
 use footfall::qp::kkt::{agreement, kkt_residuals};
 use footfall::qp::{ClarabelSolver, QpProblem, QpSolution, QpSolver, QpStatus};
@@ -97,18 +97,18 @@ fn active_set_agrees_with_clarabel_on_recorded_and_perturbed_qps() {
 
 #[test]
 fn whole_runs_match_between_backends() {
-    let s = settings();
+    // Re-planning once per sample: 20 times fewer Clarabel solves than the 5 ms default (whose
+    // QPs the test above compares one by one), and no closed-loop drift beyond the solvers' own.
+    let s = once_per_sample();
     for name in ["forward", "experiment_a", "experiment_b", "turn_on_spot"] {
         let sc = scenario(name);
-        let active = shipped_run(name);
+        let active = run(&s, &sc, |_, _| {}).unwrap();
         let init = InitialState::standing(sc.initial.x, sc.initial.y, sc.initial.yaw, s.robot.feet_distance);
         let wpg = Wpg::with_solver(s.clone(), init, || Box::new(ClarabelSolver::with_tolerance(1e-11))).unwrap();
         let clarabel = run_with(wpg, &sc, |_, _| {}).unwrap();
         assert!(clarabel.iterations.iter().all(|i| i.report.backend == "clarabel"));
-        let worst = largest_difference(active, &clarabel);
+        let worst = largest_difference(&active, &clarabel);
         println!("{name}: largest difference between the active-set and Clarabel runs {worst:.2e} m");
-        // One QP per 5 ms over 40 s: solver-level differences (1e-9) reach 8.4e-6 m in experiment
-        // A through the closed loop (0.1 s re-planning: below 1e-6).
-        assert!(worst < 1e-4, "{name}: runs differ by {worst:.2e} m");
+        assert!(worst < 1e-6, "{name}: runs differ by {worst:.2e} m");
     }
 }

@@ -255,7 +255,9 @@ class RobotNode:
                     if len(tt):
                         ctl.extend(tt, np.array([r[0] for r in rows]), np.array([r[1] for r in rows]))
                 newest = float(ctl.ref.t[-1])
-                if o.lockstep and t + dt > newest + 1e-9:
+                # Interpolation needs two samples: the first message may hold one (a race with the
+                # feed's first burst), and one sample after t = 0 would otherwise pass the check.
+                if len(ctl.ref.t) < 2 or (o.lockstep and t + dt > newest + 1e-9):
                     if time.monotonic() - last_ref_wall > o.idle_timeout:
                         print("footfall-sim robot: references stopped", file=sys.stderr)
                         break
