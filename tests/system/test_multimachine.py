@@ -220,7 +220,12 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
             on = obs_ctl.wait_for(lambda m: math.hypot(m["x"] - x_stop, m["y"] - y_stop) > 0.3, 30, since=t_up)
             assert on is not None, f"did not walk on 0.3 m: last {obs_ctl.last()}\n{procs.logs()}"
             figures[f"{label}: 0.3 m further after restore (s)"] = on["t"] - t_up
-            assert dist_to_goal(on) < dist_to_goal(stopped), "walks on towards the goal"
+            # The planner's path bends around the posts: over 0.3 m it may run across the goal's
+            # direction (CI: 0.3 m walked with the distance 0.01 m longer), so progress is measured
+            # over a longer stretch.
+            closer = obs_ctl.wait_for(lambda m: dist_to_goal(m) < dist_to_goal(stopped) - 0.3, 40, since=t_up)
+            assert closer is not None, f"did not come 0.3 m closer to the goal: last {obs_ctl.last()}\n{procs.logs()}"
+            figures[f"{label}: 0.3 m closer to the goal after restore (s)"] = closer["t"] - t_up
             assert obs_router.wait_for(lambda m: True, 10, since=t_up) is not None, "states cross the restored link"
 
         # 2. Cut the controller's link: it stops by itself; the link comes back: it walks on.
