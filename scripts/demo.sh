@@ -3,7 +3,7 @@
 # waits until the robot stands at the goal, stops everything cleanly, prints a summary and writes
 # out/demo/{walk.png,summary.json,demo.mcap,*.log}.
 #
-#   scripts/demo.sh [--map config/maps/default.toml] [--timeout 180]
+#   scripts/demo.sh [--map config/maps/default.toml] [--timeout 180] [--out out/demo]
 #
 # Environment: CARGO_TARGET_DIR (default target, the one tests/run_all.sh builds), FOOTFALL_DEMO_PORT (default 17680: the
 # controller listens there, the planner on the next port), FOOTFALL_SEED (planner seed, 1).
@@ -12,14 +12,15 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 MAP=config/maps/default.toml
 TIMEOUT=180
+OUT=out/demo
 while [ $# -gt 0 ]; do
     case "$1" in
         --map) MAP=$2; shift 2 ;;
         --timeout) TIMEOUT=$2; shift 2 ;;
-        *) echo "usage: $0 [--map FILE] [--timeout SECONDS]" >&2; exit 2 ;;
+        --out) OUT=$2; shift 2 ;;
+        *) echo "usage: $0 [--map FILE] [--timeout SECONDS] [--out DIR]" >&2; exit 2 ;;
     esac
 done
-OUT=out/demo
 PORT_C=${FOOTFALL_DEMO_PORT:-17680}
 PORT_P=$((PORT_C + 1))
 EP_C=tcp/127.0.0.1:$PORT_C

@@ -7,7 +7,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
 
-step() { printf '\n==> %s\n' "$*"; }
+SECONDS=0
+step() { printf '\n==> %s (at %d s)\n' "$*" "$SECONDS"; }
 
 if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
   missing=""
@@ -62,5 +63,5 @@ for suite in planner/tests tests/bridge tests/system sim/tests; do
   .venv/bin/python -m pytest -q "$suite" || python=1
 done
 set -e
-echo "fmt: exit $fmt; clippy: exit $clippy; rust tests: exit $rust; python tests: exit $python"
+echo "fmt: exit $fmt; clippy: exit $clippy; rust tests: exit $rust; python tests: exit $python; $SECONDS s in all"
 [ "$fmt" = 0 ] && [ "$clippy" = 0 ] && [ "$rust" = 0 ] && [ "$python" = 0 ]

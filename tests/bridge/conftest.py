@@ -1,12 +1,14 @@
 """A real walk for the Foxglove tests: controller, planner (on a small map) and ``bridge record
 --serve`` on loopback (Zenoh peers on 127.0.0.1:17850-17899, multicast scouting off), with a Zenoh
-client and a Foxglove WebSocket client that note when each message arrives.
+client and a Foxglove WebSocket client that note when each message arrives; and the demo itself
+(``scripts/demo.sh --out TMP``, ports 17900-17949), whose recording the same tests read.
 
 Binaries: ``$FOOTFALL_CONTROLLER`` / ``$FOOTFALL_BRIDGE``, else the release build in
 ``$CARGO_TARGET_DIR`` (default target/), built if missing.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -63,18 +65,20 @@ def binary(name: str) -> Path:
     return path
 
 
-def free_port(first: int, last: int) -> int:
-    """A free port of ``first..=last``, tried from an offset of the pid (parallel runs differ)."""
-    n = last - first + 1
+def free_port(first: int, last: int, count: int = 1) -> int:
+    """The first of ``count`` consecutive free ports of ``first..=last``, tried from an offset of
+    the pid (parallel runs differ)."""
+    n = last - first + 2 - count
     for i in range(n):
         port = first + (os.getpid() * 5 + i) % n
-        with socket.socket() as s:
+        with contextlib.ExitStack() as held:
             try:
-                s.bind(("127.0.0.1", port))
+                for p in range(port, port + count):
+                    held.enter_context(socket.socket()).bind(("127.0.0.1", p))
             except OSError:
                 continue
             return port
-    raise RuntimeError(f"no free port in {first}-{last}")
+    raise RuntimeError(f"no {count} free port(s) in {first}-{last}")
 
 
 class Proc:
@@ -110,6 +114,7 @@ class Walk:
     late: FoxgloveClient | None = None
     bridge_stderr: str = ""
     reached_goal: bool = False
+    goal: tuple = GOAL
 
 
 def _wait_port(port: int, timeout: float) -> None:
@@ -188,3 +193,21 @@ def walk(tmp_path_factory) -> Walk:
         if client is not None:
             client.close()
     return w
+
+
+DEMO_GOAL = (4.0, 0.5)  # config/maps/default.toml
+
+
+@pytest.fixture(scope="session")
+def demo(tmp_path_factory) -> Walk:
+    """Runs the README's main command, ``scripts/demo.sh``, into a temporary directory with the
+    binaries under test (their target directory; the demo's build step finds them up to date)."""
+    d = tmp_path_factory.mktemp("demo")
+    controller = binary("controller").resolve()
+    binary("bridge")
+    env = dict(os.environ, CARGO_TARGET_DIR=str(controller.parent.parent),
+               FOOTFALL_DEMO_PORT=str(free_port(17900, 17949, count=2)))
+    with open(d / "demo.out", "wb") as out:
+        status = subprocess.run([REPO / "scripts" / "demo.sh", "--out", d, "--timeout", "150"], cwd=REPO, env=env,
+                                stdout=out, stderr=subprocess.STDOUT, timeout=400).returncode
+    return Walk(mcap=d / "demo.mcap", log_dir=d, reached_goal=status == 0, goal=DEMO_GOAL)

@@ -1,5 +1,5 @@
-"""The recording of a real walk (controller, planner, ``bridge record``; conftest.py), read back
-with Python ``mcap``: every Foxglove channel's messages, decoded from protobuf with the schema in
+"""The recordings of a real walk on a small map and of the demo (controller, planner,
+``bridge record``; conftest.py), read back with Python ``mcap``: every Foxglove channel's messages, decoded from protobuf with the schema in
 the file, validate against Foxglove's published JSON Schemas (``@foxglove/schemas``), and the
 scene says what the raw messages say: footprints where the plans put them, obstacles and their
 margin, transforms onto the feet, the planner's path, logs of the mode changes. Every raw
@@ -32,10 +32,17 @@ MARGIN = 0.4  # config/hrp2.toml [obstacles] security_margin
 FOOT = (0.2172, 0.138)  # [robot] foot_length, foot_width
 
 
+@pytest.fixture(scope="module", params=["walk", "demo"])
+def source(request):
+    """The walk on the small map, or the demo on the default map."""
+    return request.getfixturevalue(request.param)
+
+
 @pytest.fixture(scope="module")
-def recording(walk):
+def recording(source):
     """``(channels, raw, fox)``: channel info by topic, raw messages ``[(topic, log_time, dict)]``,
     Foxglove messages ``[(topic, log_time, JSON form)]``."""
+    walk = source
     assert walk.reached_goal, f"the walk did not reach the goal; logs in {walk.log_dir}"
     channels, raw, fox, decoders = {}, [], [], {}
     with open(walk.mcap, "rb") as f:
@@ -136,7 +143,7 @@ def test_planned_footprints_are_the_plans(recording):
     assert n > 20, f"{n} footstep scenes"
 
 
-def test_landed_footprints_are_the_support_feet(recording):
+def test_landed_footprints_are_the_support_feet(recording, source):
     """The two feet of the initial stance, then every new support foot of the plans, in order."""
     _, raw, fox = recording
     landed_expected = []
@@ -157,7 +164,8 @@ def test_landed_footprints_are_the_support_feet(recording):
     positions = [(c["pose"]["position"]["x"], c["pose"]["position"]["y"]) for c in landed]
     assert len(landed_expected) >= 6, landed_expected
     assert positions == [(s["x"], s["y"]) for s in landed_expected]
-    assert max(x for x, _ in positions) > 1.8, "footprints reach the goal"
+    gx, gy = source.goal
+    assert min(math.hypot(x - gx, y - gy) for x, y in positions) < 0.3, "footprints reach the goal"
 
 
 def _same(a, b):
@@ -175,14 +183,15 @@ def test_obstacles_and_their_margin_are_the_map(recording):
         margins = next(e for e in msg["entities"] if e["id"] == "margins")
         seq = {kv["key"]: kv["value"] for kv in solid["metadata"]}["seq"]
         (m,) = [m for m in maps[lt] if str(m["header"]["seq"]) == seq]
-        assert len(solid["cylinders"]) == len(margins["cylinders"]) == len(m["circles"]) == 1
+        assert len(solid["cylinders"]) == len(margins["cylinders"]) == len(m["circles"]) >= 1
         for cyl, margin, c in zip(solid["cylinders"], margins["cylinders"], m["circles"]):
             assert (cyl["pose"]["position"]["x"], cyl["pose"]["position"]["y"]) == (c["x"], c["y"])
             assert cyl["size"]["x"] == 2 * c["radius"]
             assert abs(margin["size"]["x"] - 2 * (c["radius"] + MARGIN)) < 1e-12
             assert margin["color"]["a"] < 0.5
         loops = [[(p["x"], p["y"]) for p in line["points"]] for line in solid["lines"]]
-        assert loops == [[(q["x"], q["y"]) for q in m["polygons"][0]["points"]]] * 2
+        # Each polygon twice: at the floor and at the obstacles' height.
+        assert loops == [[(q["x"], q["y"]) for q in poly["points"]] for poly in m["polygons"] for _ in range(2)]
         n += 1
     assert n >= 3
 
