@@ -1,9 +1,14 @@
 #!/usr/bin/env bash
-# One-command Footfall demo on loopback: recorder, controller node and planner on the default map;
+# One-command Footfall demo on loopback: recorder, controller node, planner on the default map and
+# the simulated HRP-2 (MuJoCo, footfall-sim robot) walking the controller's whole-body references;
 # waits until the robot stands at the goal, stops everything cleanly, prints a summary and writes
 # out/demo/{walk.png,summary.json,demo.mcap,*.log}.
 #
-#   scripts/demo.sh [--map config/maps/default.toml] [--timeout 180] [--out out/demo]
+#   scripts/demo.sh [--map config/maps/default.toml] [--timeout 180] [--out out/demo] [--no-robot]
+#
+# With the robot the controller runs in lockstep with the simulator's clock (paced to the wall
+# clock) and runs the dynamic filter (`controller run --lockstep --filter`); --no-robot runs the
+# controller alone in real time.
 #
 # Environment: CARGO_TARGET_DIR (default target, the one tests/run_all.sh builds), FOOTFALL_DEMO_PORT (default 17680: the
 # controller listens there, the planner on the next port), FOOTFALL_SEED (planner seed, 1).
@@ -13,12 +18,14 @@ cd "$(dirname "$0")/.."
 MAP=config/maps/default.toml
 TIMEOUT=180
 OUT=out/demo
+ROBOT=1
 while [ $# -gt 0 ]; do
     case "$1" in
         --map) MAP=$2; shift 2 ;;
         --timeout) TIMEOUT=$2; shift 2 ;;
         --out) OUT=$2; shift 2 ;;
-        *) echo "usage: $0 [--map FILE] [--timeout SECONDS] [--out DIR]" >&2; exit 2 ;;
+        --no-robot) ROBOT=0; shift ;;
+        *) echo "usage: $0 [--map FILE] [--timeout SECONDS] [--out DIR] [--no-robot]" >&2; exit 2 ;;
     esac
 done
 PORT_C=${FOOTFALL_DEMO_PORT:-17680}
@@ -38,6 +45,9 @@ if [ ! -x .venv/bin/python ]; then
     .venv/bin/pip install -q -e planner mcap
 fi
 .venv/bin/python -c "import matplotlib" 2>/dev/null || .venv/bin/pip install -q matplotlib
+if [ "$ROBOT" = 1 ] && ! .venv/bin/python -c "import footfall_sim, mujoco" 2>/dev/null; then
+    .venv/bin/pip install -q "mujoco==4.1.0" -e sim
+fi
 PY=.venv/bin/python
 
 step "Release build (controller, bridge)"
@@ -84,7 +94,13 @@ else
 fi
 # The robot starts where the map says (default: the origin, facing +x).
 read -r SX SY SYAW < <("$PY" -c 'import sys, tomllib; s = tomllib.load(open(sys.argv[1], "rb")).get("start", {}); print(s.get("x", 0.0), s.get("y", 0.0), s.get("yaw", 0.0))' "$MAP")
-start controller "$BIN/controller" run "${ZENOH[@]}" --listen "$EP_C" --start "$SX" "$SY" "$SYAW"
+if [ "$ROBOT" = 1 ]; then
+    start controller "$BIN/controller" run "${ZENOH[@]}" --listen "$EP_C" --start "$SX" "$SY" "$SYAW" --lockstep --filter
+    # Sets its initial state from the first reference; publishes the clock the controller steps on.
+    start robot .venv/bin/footfall-sim robot --connect "$EP_C" --lockstep --publish-clock
+else
+    start controller "$BIN/controller" run "${ZENOH[@]}" --listen "$EP_C" --start "$SX" "$SY" "$SYAW"
+fi
 start watcher "$PY" scripts/demo_watch.py --connect "$EP_C" --connect "$EP_P" --map "$MAP" --out "$OUT" \
     --timeout "$TIMEOUT" --ready-file "$OUT/.ready"
 WATCHER=${PIDS[-1]}
@@ -100,8 +116,9 @@ set -e
 cat "$OUT/watcher.log"
 
 step "Stopping"
-# Planner first (the controller then times out its inputs), then the controller, then the recorder.
-order=(planner controller bridge)
+# Planner first (the controller then times out its inputs), the robot, then the controller, then
+# the recorder.
+order=(planner robot controller bridge)
 for name in "${order[@]}"; do
     for i in "${!NAMES[@]}"; do
         [ "${NAMES[$i]}" = "$name" ] || continue
@@ -115,6 +132,10 @@ PIDS=()
 
 step "Controller summary"
 sed -n '/^controller stopped/,$p' "$OUT/controller.log"
+if [ "$ROBOT" = 1 ]; then
+    step "Robot summary (footfall-sim robot)"
+    cat "$OUT/robot.log"
+fi
 if [ "$RECORD" = 1 ]; then
     step "Recording"
     tail -n 20 "$OUT/bridge.log"

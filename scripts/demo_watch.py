@@ -1,9 +1,12 @@
 """Watches a Footfall run until the robot stands at the goal, then prints a summary and writes a
-top-view plot (matplotlib) and the summary as JSON.
+top-view plot (matplotlib) and the summary as JSON. With a simulated robot publishing ``measured``
+(``footfall-sim robot``), the summary has a ``robot`` block: whether it fell, where its measured
+CoM ended, how closely it tracked the controller's CoM.
 
     demo_watch.py --connect tcp/127.0.0.1:17680 --map config/maps/default.toml --out out/demo
 
-Exit status 0 if the robot reached the goal and stopped, 1 on timeout.
+Exit status 0 if the robot reached the goal and stopped (and the simulated robot, if any, did not
+fall), 1 otherwise.
 """
 
 from __future__ import annotations
@@ -71,7 +74,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     client = Client(args.connect, robot=args.robot, config=args.zenoh)
-    client.subscribe("state", "diagnostics", "plan/footsteps", "plan/waypoints")
+    client.subscribe("state", "diagnostics", "plan/footsteps", "plan/waypoints", "measured")
     client.wait_connected(30.0)
     if args.ready_file:
         Path(args.ready_file).touch()
@@ -80,6 +83,8 @@ def main(argv=None) -> int:
     while time.monotonic() - t0 < args.timeout:
         time.sleep(0.2)
         s = client["state"].last()
+        if any(m["fallen"] for m in client["measured"].messages()[-10:]):
+            break
         if s is None or s["mode"] != "standing":
             continue
         walked = any(m["mode"] == "walking" for m in client["state"].messages()[-4000:])
@@ -91,6 +96,7 @@ def main(argv=None) -> int:
     plans = client["plan/footsteps"].messages()
     diag = client["diagnostics"].last() or {}
     waypoints = client["plan/waypoints"].last()
+    measured = client["measured"].messages()
     bad = sum(len(client[t].bad) for t in client.received)
     client.close()
 
@@ -131,14 +137,53 @@ def main(argv=None) -> int:
         "non_finite_or_bad_payloads": bad,
         "states_received": len(states),
     }
+    robot = robot_summary(measured, states, goal, len(landed))
+    summary["robot"] = robot
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    plot(out / "walk.png", world, xy, landed, waypoints, summary)
+    plot(out / "walk.png", world, xy, landed, waypoints, summary, [(m["com"]["x"], m["com"]["y"]) for m in measured])
     for k, v in summary.items():
-        print(f"  {k:34s} {v}")
-    return 0 if reached is not None else 1
+        if k != "robot":
+            print(f"  {k:34s} {v}")
+    for k, v in (robot or {}).items():
+        print(f"  robot {k:28s} {v}")
+    return 0 if reached is not None and not (robot and robot["fallen"]) else 1
 
 
-def plot(path: Path, world: dict, xy, landed, waypoints, summary) -> None:
+def robot_summary(measured: list[dict], states: list[dict], goal: dict, support_changes: int) -> dict | None:
+    """The simulated robot's walk (``measured``) against the controller's (``state``), matched by
+    time (the same clock in lockstep); None without a robot. ``support_changes``: the support feet
+    of the controller's plans, the first (initial) one included; a robot that takes every step has as
+    many touchdowns (a sole's contact coming on; the demo: 33 and 33)."""
+    if not measured:
+        return None
+    touchdowns = 0
+    for side in ("left", "right"):
+        on = [m["contacts"][side]["in_contact"] for m in measured]
+        touchdowns += sum(1 for a, b in zip(on, on[1:]) if b and not a)
+    by_t = {round(m["t"], 3): m for m in states}
+    errors = [math.hypot(m["com"]["x"] - s["com"]["x"], m["com"]["y"] - s["com"]["y"])
+              for m in measured if (s := by_t.get(round(m["t"], 3))) is not None]
+    last = measured[-1]
+    fell = [m["t"] for m in measured if m["fallen"]]
+    return {
+        "fallen": bool(fell),
+        "fell_at_s": fell[0] if fell else None,
+        "measured_messages": len(measured),
+        "sim_time_s": last["t"],
+        "final_com": {"x": last["com"]["x"], "y": last["com"]["y"]},
+        "goal_error_m": math.hypot(last["com"]["x"] - goal["x"], last["com"]["y"] - goal["y"]),
+        "min_base_height_m": min(m["base"]["z"] for m in measured),
+        "com_tracking_matched": len(errors),
+        "com_tracking_rms_m": math.sqrt(sum(e * e for e in errors) / len(errors)) if errors else None,
+        "com_tracking_max_m": max(errors) if errors else None,
+        "final_com_tracking_m": errors[-1] if errors else None,
+        "cop_valid_fraction": sum(m["cop"]["valid"] for m in measured) / len(measured),
+        "touchdowns": touchdowns,
+        "controller_support_changes": support_changes,
+    }
+
+
+def plot(path: Path, world: dict, xy, landed, waypoints, summary, measured_xy=()) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -156,7 +201,10 @@ def plot(path: Path, world: dict, xy, landed, waypoints, summary) -> None:
         r.set_transform(matplotlib.transforms.Affine2D().rotate(yaw).translate(x, y) + ax.transData)
         ax.add_patch(r)
     if xy:
-        ax.plot([p[0] for p in xy], [p[1] for p in xy], color="k", lw=1, label="CoM")
+        ax.plot([p[0] for p in xy], [p[1] for p in xy], color="k", lw=1, label="CoM (controller)")
+    if measured_xy:
+        ax.plot([p[0] for p in measured_xy], [p[1] for p in measured_xy], "--", color="tab:orange", lw=1,
+                label="CoM (simulated robot, measured)")
     if waypoints and waypoints["waypoints"]:
         ax.plot([w["x"] for w in waypoints["waypoints"]], [w["y"] for w in waypoints["waypoints"]], "o:", color="tab:green", ms=4, label="last waypoints")
     g = world["goal"]

@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 import queue
+import signal
 import sys
 import threading
 import time
@@ -117,6 +118,7 @@ class RobotNode:
         self.zmp_ref: list = []
         self.seq = {"measured": 0, "clock": 0}
         self.limp_steps = 0
+        self.stop = threading.Event()  # SIGTERM / SIGINT: the loop ends and the summary is printed
 
     # Zenoh callbacks only decode and queue.
     def _on_joints(self, sample) -> None:
@@ -201,6 +203,9 @@ class RobotNode:
         subs = [session.declare_subscriber(f"{pre}/joints", self._on_joints),
                 session.declare_subscriber(f"{pre}/trajectory", self._on_trajectory)]
         token = session.liveliness().declare_token(f"{pre}/alive/sim")
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                signal.signal(sig, lambda *_: self.stop.set())
 
         def tick(t: float) -> None:
             if pub_clock is not None:
@@ -214,6 +219,8 @@ class RobotNode:
             got = []
             deadline = time.monotonic() + o.idle_timeout
             while not got:
+                if self.stop.is_set():
+                    return 0
                 if o.publish_clock:
                     tick(0.0)
                 got = self._drain(block=0.5)
@@ -242,11 +249,12 @@ class RobotNode:
             mujoco.mj_forward(m, d)
             dt = m.opt.timestep
             i, t, fallen = 0, 0.0, False
+            fell_at = None
             next_clock = CLOCK_PERIOD
             wall0 = time.monotonic()
             last_ref_wall = time.monotonic()
             per_measure = int(round(MEASURE_PERIOD / dt))
-            while o.duration is None or t < o.duration - 1e-9:
+            while (o.duration is None or t < o.duration - 1e-9) and not self.stop.is_set():
                 new = self._drain()
                 if new:
                     last_ref_wall = time.monotonic()
@@ -286,15 +294,18 @@ class RobotNode:
                 if not fallen:
                     zz = d.xmat[self.sim.root_body][8]
                     fallen = d.qpos[2] < 0.5 or math.degrees(math.acos(max(-1.0, min(1.0, zz)))) > 30.0
+                    if fallen:
+                        fell_at = t
+                        print(f"footfall-sim robot: fell at t = {t:.3f} s", file=sys.stderr, flush=True)
                 if i % per_measure == 0:
                     pub_meas.put(json.dumps(self.measured(d, t, fallen)).encode())
                     self.seq["measured"] += 1
                 if t >= next_clock - 1e-9:
                     tick(next_clock)
                     next_clock += CLOCK_PERIOD
-            print(json.dumps({"sim_time": t, "fallen": fallen, "measured": self.seq["measured"],
+            print(json.dumps({"sim_time": t, "fallen": fallen, "fell_at": fell_at, "measured": self.seq["measured"],
                               "references": len(ctl.ref.t), "rejected": self.rejected,
-                              "limp_steps": self.limp_steps}), flush=True)
+                              "limp_steps": self.limp_steps, "base": [float(v) for v in d.qpos[0:3]]}), flush=True)
             return 0
         finally:
             token.undeclare()
