@@ -248,13 +248,17 @@ class RobotNode:
             d.qpos[2] -= min(d.site_xpos[self.sim.sole_site[s]][2] for s in SOLES)
             mujoco.mj_forward(m, d)
             dt = m.opt.timestep
-            i, t, fallen = 0, 0.0, False
+            # In lockstep the simulation's clock is the system's and starts at 0; in real time it
+            # takes the first reference's time (a controller that has been running for a while).
+            t_start = 0.0 if o.lockstep else float(ts[0])
+            i, t, fallen = 0, t_start, False
             fell_at = None
-            next_clock = CLOCK_PERIOD
-            wall0 = time.monotonic()
+            next_clock = t_start + CLOCK_PERIOD
+            wall0 = time.monotonic() - t_start
+            wall_start = time.monotonic()
             last_ref_wall = time.monotonic()
             per_measure = int(round(MEASURE_PERIOD / dt))
-            while (o.duration is None or t < o.duration - 1e-9) and not self.stop.is_set():
+            while (o.duration is None or t - t_start < o.duration - 1e-9) and not self.stop.is_set():
                 new = self._drain()
                 if new:
                     last_ref_wall = time.monotonic()
@@ -290,7 +294,7 @@ class RobotNode:
                 d.ctrl[:] = tau
                 mujoco.mj_step2(m, d)
                 i += 1
-                t = i * dt
+                t = t_start + i * dt
                 if not fallen:
                     zz = d.xmat[self.sim.root_body][8]
                     fallen = d.qpos[2] < 0.5 or math.degrees(math.acos(max(-1.0, min(1.0, zz)))) > 30.0
@@ -303,9 +307,12 @@ class RobotNode:
                 if t >= next_clock - 1e-9:
                     tick(next_clock)
                     next_clock += CLOCK_PERIOD
+            wall = time.monotonic() - wall_start
             print(json.dumps({"sim_time": t, "fallen": fallen, "fell_at": fell_at, "measured": self.seq["measured"],
                               "references": len(ctl.ref.t), "rejected": self.rejected,
-                              "limp_steps": self.limp_steps, "base": [float(v) for v in d.qpos[0:3]]}), flush=True)
+                              "limp_steps": self.limp_steps, "base": [float(v) for v in d.qpos[0:3]],
+                              "wall_time": wall, "real_time_factor": (t - t_start) / wall if wall > 0 else None}),
+                  flush=True)
             return 0
         finally:
             token.undeclare()

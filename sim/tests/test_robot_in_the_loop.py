@@ -86,6 +86,9 @@ def test_the_controller_walks_the_simulated_robot(tmp_path, com_gain):
     assert last["t"] == pytest.approx(DURATION, abs=0.01)
     ref = min(joints, key=lambda j: abs(j["t"] - last["t"]))
     walked = last["com"]["x"]
+    # Lockstep, unpaced (--fast): the robot and the controller go as fast as the slower of the two.
+    print(f"robot in the loop: real-time factor {final['real_time_factor']:.2f} (controller --filter and MuJoCo together)")
+    assert final["real_time_factor"] > 0
     print(f"robot in the loop: {len(joints)} joint references, CoM walked {walked:.3f} m in {DURATION} s, "
           f"final base {last['base']['x']:.3f} m against reference {ref['base']['x']:.3f} m")
     assert walked > 0.5 * VX * (DURATION - 2.0), f"the robot walked only {walked:.2f} m"

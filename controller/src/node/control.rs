@@ -22,6 +22,9 @@ pub enum Source {
     Arrived,
     /// No input for longer than the command timeout (or none yet).
     Timeout,
+    /// `--robot-timeout`: no measured state from the robot for longer than the timeout (or none
+    /// yet): stop, whatever the inputs say.
+    RobotLost,
 }
 
 impl Source {
@@ -33,6 +36,7 @@ impl Source {
             Source::Goal => "goal",
             Source::Arrived => "arrived",
             Source::Timeout => "timeout",
+            Source::RobotLost => "robot_lost",
         }
     }
 }
@@ -45,6 +49,9 @@ pub struct ControlSettings {
     /// Obstacles whose edge is within this distance of the robot go to the NMPC (m).
     pub obstacle_reach: f64,
     pub gains: Gains,
+    /// Seconds without a measured state before commanding zero; `None`: the measured state is
+    /// not required.
+    pub robot_timeout: Option<f64>,
 }
 
 /// Newest value of an input and the simulated time it was first seen.
@@ -104,6 +111,10 @@ pub struct Controller {
     /// oldest first (what [`Controller::set_tracked`] was given).
     tracked: Vec<(f64, [f64; 2], [f64; 2])>,
     measured_seen: u64,
+    /// Simulated time the newest measured state was taken in.
+    measured_at: f64,
+    /// Times the robot's measured state stopped for longer than `robot_timeout`.
+    pub robot_timeouts: u64,
     pub feedback: FeedbackCounters,
     log: RateLimitedLog,
 }
@@ -151,6 +162,8 @@ impl Controller {
             pushes: 0,
             tracked: Vec::with_capacity(2 * samples),
             measured_seen: 0,
+            measured_at: f64::NEG_INFINITY,
+            robot_timeouts: 0,
             feedback: FeedbackCounters::default(),
             log: RateLimitedLog::new(5),
         }
@@ -295,10 +308,23 @@ impl Controller {
         self.goal.poll(&inputs.goal, now);
         self.waypoints.poll(&inputs.waypoints, now);
         let map_changed = self.map.poll(&inputs.map, now);
-        let (cmd, source) = self.select_command(now);
+        let measured = inputs.measured.take_newer(&mut self.measured_seen);
+        if measured.is_some() {
+            self.measured_at = now;
+        }
+        let lost = self.settings.robot_timeout.is_some_and(|to| now - self.measured_at > to + 1e-9);
+        let (cmd, source) = if lost { ([0.0; 3], Source::RobotLost) } else { self.select_command(now) };
         if source == Source::Timeout && self.source != Source::Timeout && self.wpg.time() > 0.0 {
             self.timeouts += 1;
             self.log.log(|| format!("no command, waypoints or goal for {} s: stopping", self.settings.command_timeout));
+        }
+        if lost && self.source != Source::RobotLost && self.measured_at.is_finite() {
+            self.robot_timeouts += 1;
+            let to = self.settings.robot_timeout.unwrap_or_default();
+            self.log.log(|| format!("no measured state from the robot for {to} s: stopping"));
+        }
+        if !lost && self.source == Source::RobotLost {
+            self.log.log(|| format!("measured state from the robot at t = {now:.3} s: inputs obeyed again"));
         }
         self.source = source;
         let before = self.wpg.counters().saturated_commands;
@@ -311,7 +337,7 @@ impl Controller {
         }
         self.command = self.wpg.command();
         self.refresh_obstacles(map_changed);
-        if let Some(m) = inputs.measured.take_newer(&mut self.measured_seen) {
+        if let Some(m) = measured {
             self.take_measurement(m);
         }
         if let Some(p) = inputs.push.take_newer(&mut self.push_seen) {
@@ -335,12 +361,17 @@ impl Controller {
 
 #[cfg(test)]
 mod tests {
+    use super::super::inputs::Received;
     use super::*;
     use footfall::settings::WpgSettings;
     use footfall::wpg::InitialState;
     use footfall_link::Topic;
 
     fn controller(timeout: f64) -> (Controller, Inputs) {
+        controller_with(timeout, None)
+    }
+
+    fn controller_with(timeout: f64, robot_timeout: Option<f64>) -> (Controller, Inputs) {
         let s = WpgSettings::from_toml_str(
             &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/hrp2.toml")).unwrap(),
         )
@@ -348,7 +379,7 @@ mod tests {
         let wpg = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
         let c = Controller::new(
             wpg,
-            ControlSettings { command_timeout: timeout, obstacle_reach: 3.0, gains: Gains::default() },
+            ControlSettings { command_timeout: timeout, obstacle_reach: 3.0, gains: Gains::default(), robot_timeout },
         );
         let lim = c.limits();
         (c, Inputs::new(lim, None))
@@ -373,6 +404,34 @@ mod tests {
         inputs.on_sample(Topic::VelocityCommand, "k", cmd);
         c.iterate(&inputs);
         assert_eq!((c.source, c.command[0]), (Source::Velocity, 0.2));
+    }
+
+    #[test]
+    fn without_the_robots_measured_state_it_stops_and_with_it_obeys_again() {
+        let (mut c, inputs) = controller_with(30.0, Some(0.2));
+        let measured = || Received::Measured(Measurement { t: 0.0, com: [0.0; 2], com_vel: [0.0; 2], fallen: false });
+        let cmd = br#"{"header":{"stamp":0,"frame":"base","seq":0},"vx":0.2,"vy":0,"wz":0}"#;
+        inputs.on_sample(Topic::VelocityCommand, "k", cmd);
+        c.iterate(&inputs);
+        assert_eq!((c.source, c.command[0]), (Source::RobotLost, 0.0), "no robot yet: no walking");
+        assert_eq!(c.robot_timeouts, 0, "a robot not yet heard from has not been lost");
+        let period = c.wpg.settings().timing.replan_period;
+        let within = (0.2 / period).round() as usize;
+        inputs.store(measured());
+        let mut sources = Vec::new();
+        for _ in 0..2 * within {
+            c.iterate(&inputs);
+            sources.push((c.source, c.command[0]));
+        }
+        // The state arrived at the first of these iterations: 0.2 s old `within` iterations later.
+        assert_eq!(sources[0], (Source::Velocity, 0.2));
+        assert_eq!(sources[within], (Source::Velocity, 0.2), "{sources:?}");
+        assert_eq!(sources[within + 1], (Source::RobotLost, 0.0), "{sources:?}");
+        assert_eq!(c.robot_timeouts, 1);
+        inputs.store(measured());
+        c.iterate(&inputs);
+        assert_eq!((c.source, c.command[0]), (Source::Velocity, 0.2), "a robot back: walks on");
+        assert_eq!(c.timeouts, 0, "the velocity command never timed out");
     }
 
     #[test]

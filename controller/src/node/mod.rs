@@ -45,6 +45,11 @@ pub struct RunArgs {
     /// Without velocity command, waypoints or goal for this long, command zero (stop).
     #[arg(long, value_name = "SECONDS", default_value_t = 1.0)]
     pub command_timeout: f64,
+    /// Without a measured state from the robot (`measured`) for this long, or before the first,
+    /// command zero (stop) whatever the inputs say; walk on when it comes back. Meant for real
+    /// time: in lockstep on the robot's own clock, a robot that stops also stops time.
+    #[arg(long, value_name = "SECONDS")]
+    pub robot_timeout: Option<f64>,
     /// Stop after this much simulated time.
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
@@ -123,6 +128,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     if let Some(d) = args.duration {
         positive("duration", d)?;
     }
+    let robot_timeout = args.robot_timeout.map(|t| positive("robot-timeout", t)).transpose()?;
     let [x, y, yaw] = [args.start[0], args.start[1], args.start[2]];
     if ![x, y, yaw].iter().all(|v| v.is_finite()) {
         return Err("--start must be finite".into());
@@ -143,7 +149,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         false => None,
     };
     let wpg = Wpg::new(settings, stance).map_err(|e| e.to_string())?;
-    let mut ctl = Controller::new(wpg, ControlSettings { command_timeout, obstacle_reach, gains });
+    let mut ctl = Controller::new(wpg, ControlSettings { command_timeout, obstacle_reach, gains, robot_timeout });
 
     let stop = Arc::new(AtomicBool::new(false));
     watch_signals(stop.clone())?;
@@ -159,7 +165,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         topics.push(Topic::Push);
     }
     let feedback = ctl.wpg.settings().feedback.com_gain > 0.0;
-    if feedback {
+    if feedback || robot_timeout.is_some() {
         topics.push(Topic::Measured);
     }
     for topic in topics {
@@ -177,9 +183,10 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         session.liveliness().declare_token(alive.clone()).wait().map_err(|e| format!("cannot declare {alive}: {e}"))?;
     let mut out = Outbox::start(&session, &zenoh.robot, args.lockstep)?;
     eprintln!(
-        "controller: robot {} at ({x}, {y}, {yaw}), {} mode, command timeout {command_timeout} s, liveliness {alive}",
+        "controller: robot {} at ({x}, {y}, {yaw}), {} mode, command timeout {command_timeout} s, {}, liveliness {alive}",
         zenoh.robot,
-        if args.lockstep { "lockstep" } else { "real-time" }
+        if args.lockstep { "lockstep" } else { "real-time" },
+        robot_timeout.map_or("measured state not required".into(), |t| format!("robot timeout {t} s"))
     );
 
     let mut solve = SolveTimes::new();
@@ -285,11 +292,12 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         node.filter_failures
     );
     println!(
-        "  messages accepted {}, rejected {} (+{} obstacle sets refused), command timeouts {}, publications dropped {} refused {} failed {}",
+        "  messages accepted {}, rejected {} (+{} obstacle sets refused), command timeouts {}, robot timeouts {}, publications dropped {} refused {} failed {}",
         inputs.received(),
         inputs.rejected(),
         ctl.refused_obstacle_sets,
         ctl.timeouts,
+        ctl.robot_timeouts,
         out.dropped.load(Ordering::Relaxed),
         out.refused,
         out.failed.load(Ordering::Relaxed)
