@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 
 from .controller import Controller, ControllerSettings, sole_wrenches, total_cop
+from .metrics import CopMetrics
 from .model import SOLES, ModelOptions, build
 from .reference import Reference, Steps, _quat_xyzw_to_mat
 
@@ -115,7 +116,8 @@ class RobotNode:
         self.nominal = build(ModelOptions())
         self.inbox: queue.Queue = queue.Queue(maxsize=100000)
         self.rejected = 0
-        self.zmp_ref: list = []
+        self.zmp_ref: list = []  # (t, x, y) of the `trajectory` samples, in time order
+        self._zk = 0
         self.seq = {"measured": 0, "clock": 0}
         self.limp_steps = 0
         self.stop = threading.Event()  # SIGTERM / SIGINT: the loop ends and the summary is printed
@@ -134,6 +136,28 @@ class RobotNode:
                 self.zmp_ref.append((float(s["t"]), float(s["cop"]["x"]), float(s["cop"]["y"])))
         except (ValueError, TypeError, KeyError):
             self.rejected += 1
+
+    def _zmp_at(self, t: float) -> np.ndarray | None:
+        """The reference ZMP at ``t``, between two received samples at most 10 ms apart; else None."""
+        z, k = self.zmp_ref, self._zk
+        while k + 1 < len(z) and z[k + 1][0] <= t:
+            k += 1
+        self._zk = k
+        if k + 1 >= len(z) or z[k][0] > t or z[k + 1][0] - z[k][0] > 0.0101:
+            return None
+        (t0, x0, y0), (t1, x1, y1) = z[k], z[k + 1]
+        w = (t - t0) / (t1 - t0)
+        return np.array([x0 + w * (x1 - x0), y0 + w * (y1 - y0)])
+
+    def end_drift(self, ctl: Controller, d: mujoco.MjData, t: float) -> float:
+        """The simulated soles against the reference's (forward kinematics of the nominal model at
+        the reference configuration of ``t``), the larger of the two, m."""
+        r, n = self.sim, self.nominal
+        dn = mujoco.MjData(n.model)
+        dn.qpos[:] = ctl.ref.qpos_at(min(t, float(ctl.ref.t[-1])))
+        mujoco.mj_kinematics(n.model, dn)
+        mujoco.mj_kinematics(r.model, d)
+        return max(float(np.linalg.norm(d.site_xpos[r.sole_site[s]][:2] - dn.site_xpos[n.sole_site[s]][:2])) for s in SOLES)
 
     def _to_mujoco(self, bp, bt, q, qd):
         r = self.nominal
@@ -238,6 +262,7 @@ class RobotNode:
                 steps=Steps(np.zeros(0), [], np.zeros((0, 2)), np.zeros(0)), run_dir=Path("."),
             )
             ctl = Controller(self.nominal, ref, ControllerSettings(stabiliser=o.stabiliser))
+            cop = CopMetrics(ctl.foot_center, ctl.foot_size)
             if len(ts) > 1:
                 ctl.extend(ts[1:], qpos[1:], qvel[1:])
             m = self.sim.model
@@ -296,6 +321,9 @@ class RobotNode:
                 i += 1
                 t = t_start + i * dt
                 if not fallen:
+                    w = sole_wrenches(self.sim, d)
+                    cop.add(w, total_cop(w, 1e-6)[0], self._zmp_at(t))
+                if not fallen:
                     zz = d.xmat[self.sim.root_body][8]
                     fallen = d.qpos[2] < 0.5 or math.degrees(math.acos(max(-1.0, min(1.0, zz)))) > 30.0
                     if fallen:
@@ -311,7 +339,10 @@ class RobotNode:
             print(json.dumps({"sim_time": t, "fallen": fallen, "fell_at": fell_at, "measured": self.seq["measured"],
                               "references": len(ctl.ref.t), "rejected": self.rejected,
                               "limp_steps": self.limp_steps, "base": [float(v) for v in d.qpos[0:3]],
-                              "wall_time": wall, "real_time_factor": (t - t_start) / wall if wall > 0 else None}),
+                              "wall_time": wall, "real_time_factor": (t - t_start) / wall if wall > 0 else None,
+                              "cop_in_sole_fraction": cop.in_sole_fraction(), "cop_vs_zmp_rms": cop.rms("zmp"),
+                              "cop_vs_zmp_samples": cop.n["zmp"], "cop_samples": cop.steps,
+                              "end_drift_feet": self.end_drift(ctl, d, t)}),
                   flush=True)
             return 0
         finally:

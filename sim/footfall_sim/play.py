@@ -19,8 +19,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from . import geometry
 from .controller import Controller, ControllerSettings, sole_wrenches, total_cop
+from .metrics import CopMetrics
 from .model import SOLES, ModelOptions, Robot, build
 from .reference import Reference, load
 
@@ -191,7 +191,7 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
 
     csv_every = max(1, int(round(opts.csv_period / dt)))
     rows = []
-    cop_err2, cop_err2_mb, n_cop, inside_n, total_n = 0.0, 0.0, 0, 0, 0
+    cop = CopMetrics(ctl.foot_center, ctl.foot_size, opts.liftoff_force, opts.cop_tolerance)
     peak_tau = np.zeros(sim.nu)
     fell_at, fall_reason = None, None
     t = 0.0
@@ -215,21 +215,9 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
         w = sole_wrenches(sim, d)
         p_meas, fz = total_cop(w, 1e-6)
         mon.update(t, w)
-        pts = [geometry.sole_rectangle(w[s]["pos"][:2], math.atan2(w[s]["R"][1, 0], w[s]["R"][0, 0]),
-                                       ctl.foot_center, ctl.foot_size)
-               for s in SOLES if w[s]["fz"] > opts.liftoff_force]
-        total_n += 1
-        if pts and np.all(np.isfinite(p_meas)):
-            hull = geometry.convex_hull(np.vstack(pts))
-            if geometry.inside(hull, p_meas, 0.0) or np.linalg.norm(geometry.project(hull, p_meas) - p_meas) <= opts.cop_tolerance:
-                inside_n += 1
         tr = min(t, ref.duration)
         zref = ref.lerp(ref.zmp, tr)
-        zmb = ref.lerp(ctl.zmp_mb, tr)
-        if np.all(np.isfinite(p_meas)):
-            cop_err2 += float(np.sum((p_meas - zref) ** 2))
-            cop_err2_mb += float(np.sum((p_meas - zmb) ** 2))
-            n_cop += 1
+        cop.add(w, p_meas, zref, ref.lerp(ctl.zmp_mb, tr))
         base_z = float(d.xpos[sim.root_body][2])
         tilt = _tilt_deg(d, sim.root_body)
         if (i + 1) % csv_every == 0:
@@ -275,10 +263,10 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
             right=drift["r_sole"],
             base_vs_reference=float(np.linalg.norm(d.qpos[:2] - ref.qpos_at(min(t_sim, ref.duration))[:2])),
         ),
-        cop_in_sole_fraction=inside_n / max(total_n, 1),
-        cop_vs_zmp_rms=math.sqrt(cop_err2 / max(n_cop, 1) / 2) if n_cop else None,
-        cop_vs_zmp_rms_2d=math.sqrt(cop_err2 / max(n_cop, 1)) if n_cop else None,
-        cop_vs_multibody_zmp_rms=math.sqrt(cop_err2_mb / max(n_cop, 1) / 2) if n_cop else None,
+        cop_in_sole_fraction=cop.in_sole_fraction(),
+        cop_vs_zmp_rms=cop.rms("zmp"),
+        cop_vs_zmp_rms_2d=cop.rms("zmp", per_axis=False),
+        cop_vs_multibody_zmp_rms=cop.rms("multibody"),
         peak_torque=float(peak_tau.max()),
         peak_torque_joint=sim.joint_names[int(np.argmax(peak_tau))],
         wall_time=wall,

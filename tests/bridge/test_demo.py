@@ -38,6 +38,12 @@ def test_the_robot_summary_is_what_the_simulator_printed(demo):
     line = [ln for ln in (demo.log_dir / "robot.log").read_text().splitlines() if ln.startswith("{")][-1]
     sim = json.loads(line)
     assert sim["fallen"] is False and sim["limp_steps"] == 0 and sim["rejected"] == 0, sim
+    # The robot-in-the-loop criteria (the simulator's 1 ms steps): CoP in the loaded soles, CoP
+    # against the controller's reference ZMP (its `trajectory`), the soles at the end.
+    assert sim["cop_in_sole_fraction"] >= 0.99, sim
+    assert sim["cop_vs_zmp_samples"] > 0.9 * sim["cop_samples"], sim
+    assert sim["cop_vs_zmp_rms"] < 0.015, sim
+    assert sim["end_drift_feet"] < 0.05, sim
     assert sim["sim_time"] >= s["sim_time_s"] - 1e-9
     assert math.hypot(sim["base"][0] - s["final_com"]["x"], sim["base"][1] - s["final_com"]["y"]) < 0.05
 
