@@ -325,7 +325,8 @@ pub struct DynamicFilterSettings {
 /// Closing the loop on the robot's measured state (`controller run`, topic `measured`): before
 /// each NMPC iteration the CoM state the NMPC plans from is moved towards the measured one by
 /// `com_gain` times the robot's tracking error, the measured CoM against the reference it was
-/// tracking at the same time (`docs/topics.md`, "Closing the loop").
+/// tracking at the same time, and by the whole error when the robot's DCM is more than
+/// `dcm_threshold` off its reference's (`docs/topics.md`, "Closing the loop").
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FeedbackSettings {
@@ -335,11 +336,22 @@ pub struct FeedbackSettings {
     /// A measured position error larger than this (m) is not taken (counted as refused): a
     /// sensor fault or a fall, not a tracking error.
     pub max_error: f64,
+    /// Re-initialise the NMPC's CoM state from the measured one when the DCM error
+    /// `|(c - c_ref) + (c' - c'_ref) / omega|` exceeds this (m): the robot's stabiliser handles
+    /// small errors, the NMPC (its steps and timing) a push. 0 (the default): never.
+    pub dcm_threshold: f64,
 }
 
 impl Default for FeedbackSettings {
     fn default() -> Self {
-        Self { com_gain: 0.0, max_error: 0.1 }
+        Self { com_gain: 0.0, max_error: 0.1, dcm_threshold: 0.0 }
+    }
+}
+
+impl FeedbackSettings {
+    /// Whether the controller takes the measured state at all.
+    pub fn enabled(&self) -> bool {
+        self.com_gain > 0.0 || self.dcm_threshold > 0.0
     }
 }
 
@@ -554,6 +566,9 @@ impl WpgSettings {
         }
         if !(fb.max_error.is_finite() && fb.max_error > 0.0 && fb.max_error <= 1.0) {
             return Err(invalid("feedback.max_error", "must be in (0, 1] m"));
+        }
+        if !(fb.dcm_threshold.is_finite() && (0.0..=1.0).contains(&fb.dcm_threshold)) {
+            return Err(invalid("feedback.dcm_threshold", "must be in [0, 1] m"));
         }
         let st = &self.step_timing;
         if st.min_step_samples < 2 || st.min_step_samples > t.samples_per_step {

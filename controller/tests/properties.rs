@@ -163,6 +163,7 @@ fn out_of_range(path: &str) -> Option<&'static [&'static str]> {
         "fall.com_bound" => &["0.0", "-0.1", "11.0", "nan", "inf"],
         "feedback.com_gain" => &["-0.1", "1.5", "nan", "inf"],
         "feedback.max_error" => &["0.0", "-0.1", "2.0", "nan", "inf"],
+        "feedback.dcm_threshold" => &["-0.01", "1.5", "nan", "inf"],
         "step_timing.min_step_samples" => &["1", "9", "-1"],
         "step_timing.max_step_samples" => &["7", "33", "-1"],
         "step_timing.max_advance" => &["5", "-1"],

@@ -8,7 +8,9 @@ Keys (prefix ``footfall/<robot>/``, JSON payloads, encoding ``application/json``
 * publishes ``measured`` (``config/schemas/measured_state.schema.json``) every 5 ms of simulated time;
 * with ``--publish-clock``: ``clock`` (``config/schemas/clock.schema.json``) at ``t = 0`` and then
   every 100 ms of simulated time, once the simulation has reached ``t``. In ``--lockstep`` the
-  simulation never passes the newest received reference, so a producer that answers each tick with
+  simulation never passes the newest received reference (or the newest controller ``state``: a
+  controller that has given up, mode ``fallen``, publishes states but no references, and the robot
+  then goes on with its last reference), so a producer that answers each tick with
   the next 100 ms of references (``footfall-sim feed --lockstep``, or a controller in
   ``--lockstep``) and the robot advance together.
 
@@ -118,6 +120,8 @@ class RobotNode:
         self.rejected = 0
         self.zmp_ref: list = []  # (t, x, y) of the `trajectory` samples, in time order
         self._zk = 0
+        self.state_t = -math.inf  # the newest controller `state` sample's time
+        self.controller_fallen_at: float | None = None
         self.seq = {"measured": 0, "clock": 0}
         self.limp_steps = 0
         self.stop = threading.Event()  # SIGTERM / SIGINT: the loop ends and the summary is printed
@@ -127,6 +131,16 @@ class RobotNode:
         try:
             self.inbox.put_nowait(decode_joints(sample.payload.to_bytes(), self.nominal.joint_names))
         except (ValueError, TypeError, KeyError, queue.Full):
+            self.rejected += 1
+
+    def _on_state(self, sample) -> None:
+        try:
+            msg = json.loads(sample.payload.to_bytes())
+            t = float(msg["t"])
+            self.state_t = max(self.state_t, t)
+            if msg["mode"] == "fallen" and self.controller_fallen_at is None:
+                self.controller_fallen_at = t
+        except (ValueError, TypeError, KeyError):
             self.rejected += 1
 
     def _on_trajectory(self, sample) -> None:
@@ -225,7 +239,8 @@ class RobotNode:
         pub_meas = session.declare_publisher(f"{pre}/measured", encoding=enc)
         pub_clock = session.declare_publisher(f"{pre}/clock", encoding=enc) if o.publish_clock else None
         subs = [session.declare_subscriber(f"{pre}/joints", self._on_joints),
-                session.declare_subscriber(f"{pre}/trajectory", self._on_trajectory)]
+                session.declare_subscriber(f"{pre}/trajectory", self._on_trajectory),
+                session.declare_subscriber(f"{pre}/state", self._on_state)]
         token = session.liveliness().declare_token(f"{pre}/alive/sim")
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGTERM, signal.SIGINT):
@@ -294,7 +309,7 @@ class RobotNode:
                 newest = float(ctl.ref.t[-1])
                 # Interpolation needs two samples: the first message may hold one (a race with the
                 # feed's first burst), and one sample after t = 0 would otherwise pass the check.
-                if len(ctl.ref.t) < 2 or (o.lockstep and t + dt > newest + 1e-9):
+                if len(ctl.ref.t) < 2 or (o.lockstep and t + dt > max(newest, self.state_t) + 1e-9):
                     if time.monotonic() - last_ref_wall > o.idle_timeout:
                         print("footfall-sim robot: references stopped", file=sys.stderr)
                         break
@@ -339,6 +354,7 @@ class RobotNode:
             print(json.dumps({"sim_time": t, "fallen": fallen, "fell_at": fell_at, "measured": self.seq["measured"],
                               "references": len(ctl.ref.t), "rejected": self.rejected,
                               "limp_steps": self.limp_steps, "base": [float(v) for v in d.qpos[0:3]],
+                              "controller_fallen_at": self.controller_fallen_at,
                               "wall_time": wall, "real_time_factor": (t - t_start) / wall if wall > 0 else None,
                               "cop_in_sole_fraction": cop.in_sole_fraction(), "cop_vs_zmp_rms": cop.rms("zmp"),
                               "cop_vs_zmp_samples": cop.n["zmp"], "cop_samples": cop.steps,

@@ -95,3 +95,54 @@ def test_the_controller_walks_the_simulated_robot(tmp_path, com_gain):
     drift = math.hypot(last["base"]["x"] - ref["base"]["x"], last["base"]["y"] - ref["base"]["y"])
     assert drift < 0.05, f"base {drift * 1e3:.0f} mm from its reference at the end"
     assert min(m["base"]["z"] for m in measured) > 0.5, "the base stays up"
+
+
+def test_a_controller_that_gives_up_does_not_stall_the_robot(tmp_path):
+    """A 600 N push on the controller's own model (``--pushes``) makes it fall (mode ``fallen``):
+    it stops publishing references but goes on with its states; the robot in lockstep goes on
+    with its last reference up to its duration instead of waiting for references, and says when
+    the controller gave up."""
+    zenoh = pytest.importorskip("zenoh")
+    exe = controller_binary()
+    if not exe.is_file():
+        pytest.skip(f"controller binary {exe} not found (cargo build --release -p controller)")
+    from footfall_sim.node import zenoh_config
+
+    duration, push_at = 6.0, 3.0
+    ep = f"tcp/127.0.0.1:{_free_port()}"
+    ctl = subprocess.Popen(
+        [str(exe), "run", "--mode", "peer", "--listen", ep, "--no-multicast-scouting", "--lockstep", "--filter",
+         "--pushes", "--command-timeout", "30"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=open(tmp_path / "controller.err", "wb"))
+    session = zenoh.open(zenoh_config([ep], []))
+    robot = None
+    try:
+        pushed = []
+
+        def on_measured(sample):
+            m = json.loads(sample.payload.to_bytes())
+            if m["t"] >= push_at and not pushed:
+                pushed.append(m["t"])
+                push.put(json.dumps({"header": {"stamp": 0.0, "frame": "world", "seq": 0},
+                                     "fx": 0.0, "fy": 600.0, "duration": 0.1}))
+
+        push = session.declare_publisher("footfall/hrp2/cmd/push")
+        session.declare_subscriber("footfall/hrp2/measured", on_measured)
+        cmd = session.declare_publisher("footfall/hrp2/cmd/velocity")
+        time.sleep(1.0)
+        cmd.put(json.dumps({"header": {"stamp": 0.0, "frame": "base", "seq": 0}, "vx": VX, "vy": 0.0, "wz": 0.0}))
+        time.sleep(0.3)
+        robot = subprocess.run(
+            [sys.executable, "-m", "footfall_sim.cli", "robot", "--connect", ep, "--lockstep", "--publish-clock",
+             "--fast", "--duration", str(duration)],
+            capture_output=True, text=True, timeout=300)
+        assert robot.returncode == 0, robot.stderr
+    finally:
+        ctl.terminate()
+        out, _ = ctl.communicate(timeout=20)
+        session.close()
+    final = json.loads(robot.stdout.strip().splitlines()[-1])
+    assert pushed, "no measured state reached the push time"
+    assert "mode fallen" in out.decode(), out.decode()
+    assert final["controller_fallen_at"] is not None and push_at <= final["controller_fallen_at"] <= push_at + 1.5, final
+    assert final["sim_time"] == pytest.approx(duration), f"the robot stalled: {final}"

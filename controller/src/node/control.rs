@@ -129,6 +129,8 @@ pub struct FeedbackCounters {
     pub refused: u64,
     /// Largest taken CoM position error (m).
     pub largest_error: f64,
+    /// Of the applied ones, re-initialisations (DCM error beyond `feedback.dcm_threshold`).
+    pub reinitialised: u64,
 }
 
 fn pose(p: &footfall_link::Pose2) -> Pose {
@@ -271,7 +273,7 @@ impl Controller {
     /// stays where it was (`c'' = (c - z) / (h / g)`), as the online filter's re-initialisation does.
     fn take_measurement(&mut self, m: Measurement) {
         let fb = self.wpg.settings().feedback;
-        if fb.com_gain == 0.0 {
+        if !fb.enabled() {
             return;
         }
         let half = 0.5 * self.wpg.settings().timing.control_period;
@@ -288,16 +290,28 @@ impl Controller {
             return;
         }
         let hg = self.wpg.formulation().problem().preview.h_over_g;
+        // The DCM error, xi = c + c' / omega with omega = sqrt(g / h).
+        let inv_omega = hg.sqrt();
+        let dcm = (e[0] + inv_omega * ev[0]).hypot(e[1] + inv_omega * ev[1]);
+        let reinitialise = fb.dcm_threshold > 0.0 && dcm > fb.dcm_threshold;
+        let gain = if reinitialise { 1.0 } else { fb.com_gain };
+        if gain == 0.0 {
+            return;
+        }
         let (mut x, mut y) = self.wpg.com_state();
         for (axis, s) in [&mut x, &mut y].into_iter().enumerate() {
-            let dp = fb.com_gain * e[axis];
+            let dp = gain * e[axis];
             s[0] += dp;
-            s[1] += fb.com_gain * ev[axis];
+            s[1] += gain * ev[axis];
             s[2] += dp / hg;
         }
         if self.wpg.set_com_state(x, y).is_ok() {
             self.feedback.applied += 1;
             self.feedback.largest_error = self.feedback.largest_error.max(err);
+            if reinitialise {
+                self.feedback.reinitialised += 1;
+                self.log.log(|| format!("DCM {dcm:.3} m off its reference: NMPC re-initialised from the measured CoM"));
+            }
         }
     }
 

@@ -164,7 +164,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     if args.pushes {
         topics.push(Topic::Push);
     }
-    let feedback = ctl.wpg.settings().feedback.com_gain > 0.0;
+    let feedback = ctl.wpg.settings().feedback.enabled();
     if feedback || robot_timeout.is_some() {
         topics.push(Topic::Measured);
     }
@@ -277,8 +277,9 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         worst.as_secs_f64() * 1e3
     );
     println!(
-        "  measured-state feedback: {} taken (largest CoM error {:.1} mm), {} refused",
+        "  measured-state feedback: {} taken ({} re-initialisations, largest CoM error {:.1} mm), {} refused",
         ctl.feedback.applied,
+        ctl.feedback.reinitialised,
         ctl.feedback.largest_error * 1e3,
         ctl.feedback.refused
     );
