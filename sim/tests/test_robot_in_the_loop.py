@@ -26,6 +26,17 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def walk_command_then_robot(session, ep: str, duration: float) -> list[str]:
+    """Commands VX (the controller then walks as soon as it has a clock); returns the command line
+    of a lockstep robot that drives the clock, unpaced, for ``duration`` s."""
+    cmd = session.declare_publisher("footfall/hrp2/cmd/velocity")
+    time.sleep(1.0)
+    cmd.put(json.dumps({"header": {"stamp": 0.0, "frame": "base", "seq": 0}, "vx": VX, "vy": 0.0, "wz": 0.0}))
+    time.sleep(0.3)
+    return [sys.executable, "-m", "footfall_sim.cli", "robot", "--connect", ep, "--lockstep", "--publish-clock",
+            "--fast", "--duration", str(duration)]
+
+
 @pytest.mark.parametrize("com_gain", [0.0, 0.1])
 def test_the_controller_walks_the_simulated_robot(tmp_path, com_gain):
     """Open loop, and with the measured CoM fed back (`[feedback] com_gain`, see docs/topics.md)."""
@@ -52,14 +63,8 @@ def test_the_controller_walks_the_simulated_robot(tmp_path, com_gain):
     try:
         session.declare_subscriber("footfall/hrp2/measured", lambda s: measured.append(json.loads(s.payload.to_bytes())))
         session.declare_subscriber("footfall/hrp2/joints", lambda s: joints.append(json.loads(s.payload.to_bytes())))
-        cmd = session.declare_publisher("footfall/hrp2/cmd/velocity")
-        time.sleep(1.0)
-        cmd.put(json.dumps({"header": {"stamp": 0.0, "frame": "base", "seq": 0}, "vx": VX, "vy": 0.0, "wz": 0.0}))
-        time.sleep(0.3)
-        robot = subprocess.Popen(
-            [sys.executable, "-m", "footfall_sim.cli", "robot", "--connect", ep, "--lockstep", "--publish-clock",
-             "--fast", "--duration", str(DURATION)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        robot = subprocess.Popen(walk_command_then_robot(session, ep, DURATION),
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         out, err = robot.communicate(timeout=300)
         assert robot.returncode == 0, err
         time.sleep(0.5)
@@ -128,14 +133,7 @@ def test_a_controller_that_gives_up_does_not_stall_the_robot(tmp_path):
 
         push = session.declare_publisher("footfall/hrp2/cmd/push")
         session.declare_subscriber("footfall/hrp2/measured", on_measured)
-        cmd = session.declare_publisher("footfall/hrp2/cmd/velocity")
-        time.sleep(1.0)
-        cmd.put(json.dumps({"header": {"stamp": 0.0, "frame": "base", "seq": 0}, "vx": VX, "vy": 0.0, "wz": 0.0}))
-        time.sleep(0.3)
-        robot = subprocess.run(
-            [sys.executable, "-m", "footfall_sim.cli", "robot", "--connect", ep, "--lockstep", "--publish-clock",
-             "--fast", "--duration", str(duration)],
-            capture_output=True, text=True, timeout=300)
+        robot = subprocess.run(walk_command_then_robot(session, ep, duration), capture_output=True, text=True, timeout=300)
         assert robot.returncode == 0, robot.stderr
     finally:
         ctl.terminate()

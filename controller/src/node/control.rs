@@ -399,6 +399,16 @@ mod tests {
         (c, Inputs::new(lim, None))
     }
 
+    /// `n` iterations: the command source and forward speed of each.
+    fn iterate(c: &mut Controller, inputs: &Inputs, n: usize) -> Vec<(Source, f64)> {
+        (0..n)
+            .map(|_| {
+                c.iterate(inputs);
+                (c.source, c.command[0])
+            })
+            .collect()
+    }
+
     #[test]
     fn velocity_command_times_out_then_resumes() {
         let (mut c, inputs) = controller(0.5);
@@ -406,11 +416,7 @@ mod tests {
         inputs.on_sample(Topic::VelocityCommand, "k", cmd);
         // The command is 0.5 s old at iteration `last`, one period older at the next.
         let last = (0.5 / c.wpg.settings().timing.replan_period).round() as usize;
-        let mut sources = Vec::new();
-        for _ in 0..2 * last {
-            c.iterate(&inputs);
-            sources.push((c.source, c.command[0]));
-        }
+        let sources = iterate(&mut c, &inputs, 2 * last);
         assert_eq!(sources[0], (Source::Velocity, 0.2));
         assert_eq!(sources[last], (Source::Velocity, 0.2), "{sources:?}");
         assert_eq!(sources[last + 1], (Source::Timeout, 0.0), "{sources:?}");
@@ -432,11 +438,7 @@ mod tests {
         let period = c.wpg.settings().timing.replan_period;
         let within = (0.2 / period).round() as usize;
         inputs.store(measured());
-        let mut sources = Vec::new();
-        for _ in 0..2 * within {
-            c.iterate(&inputs);
-            sources.push((c.source, c.command[0]));
-        }
+        let sources = iterate(&mut c, &inputs, 2 * within);
         // The state arrived at the first of these iterations: 0.2 s old `within` iterations later.
         assert_eq!(sources[0], (Source::Velocity, 0.2));
         assert_eq!(sources[within], (Source::Velocity, 0.2), "{sources:?}");
