@@ -26,18 +26,21 @@ if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
   fi
 fi
 
+# The Python environment installs (mostly downloads) while the Rust steps build; its log is
+# .venv-install.log, shown if it fails.
+venv_pid=""
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import zenoh, ompl.base, mcap, pinocchio, example_robot_data, jsonschema, pytest, mujoco, footfall_planner, footfall_sim, google.protobuf, websockets' 2>/dev/null; then
-  step "Python environment in .venv"
-  python3 -m venv .venv
-  .venv/bin/pip install -q --upgrade pip
-  .venv/bin/pip install -q "eclipse-zenoh==1.10.2" ompl mcap pytest jsonschema pin example-robot-data numpy matplotlib "mujoco==4.1.0" protobuf websockets
-  .venv/bin/pip install -q -e planner -e sim
+  step "Python environment in .venv (in the background)"
+  (
+    set -e
+    python3 -m venv .venv
+    .venv/bin/pip install -q --upgrade pip
+    .venv/bin/pip install -q "eclipse-zenoh==1.10.2" ompl mcap pytest jsonschema pin example-robot-data numpy matplotlib "mujoco==4.1.0" protobuf websockets
+    .venv/bin/pip install -q -e planner -e sim
+  ) >.venv-install.log 2>&1 &
+  venv_pid=$!
 fi
 export FOOTFALL_PYTHON="$root/.venv/bin/python"
-if [ ! -f .venv/npm/foxglove-jsonschema.json ]; then
-  step "Foxglove JSON Schemas (npm @foxglove/schemas) in .venv/npm"
-  (cd tests/bridge && "$FOOTFALL_PYTHON" -c 'import foxglove_messages as m; print(m.install_published_schemas())')
-fi
 
 # Run every suite whatever the first gives, and fail if any failed (pytest's 5, "no tests
 # collected", is a failure too).
@@ -48,6 +51,19 @@ fmt=$?
 step "Lints (cargo clippy --workspace --all-targets -- -D warnings)"
 cargo clippy --release --workspace --all-targets -q -- -D warnings
 clippy=$?
+python=0
+if [ -n "$venv_pid" ]; then
+  step "Waiting for the Python environment"
+  if ! wait "$venv_pid"; then
+    cat .venv-install.log
+    echo "the Python environment failed to install"
+    python=1
+  fi
+fi
+if [ ! -f .venv/npm/foxglove-jsonschema.json ]; then
+  step "Foxglove JSON Schemas (npm @foxglove/schemas) in .venv/npm"
+  (cd tests/bridge && "$FOOTFALL_PYTHON" -c 'import foxglove_messages as m; print(m.install_published_schemas())') || python=1
+fi
 step "Rust tests (cargo test --release --workspace --no-fail-fast)"
 cargo test --release --workspace --no-fail-fast
 rust=$?
@@ -57,7 +73,6 @@ target_dir=${CARGO_TARGET_DIR:-target}
 case "$target_dir" in /*) ;; *) target_dir="$root/$target_dir" ;; esac
 export FOOTFALL_CONTROLLER="$target_dir/release/controller" FOOTFALL_BRIDGE="$target_dir/release/bridge"
 # One pytest per suite: each has its own conftest.py, imported by name.
-python=0
 for suite in planner/tests tests/bridge tests/system sim/tests; do
   step "Python tests: $suite"
   .venv/bin/python -m pytest -q "$suite" || python=1
