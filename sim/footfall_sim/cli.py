@@ -87,6 +87,28 @@ def _feed(a: argparse.Namespace) -> int:
     return run_feed(Path(a.run_dir), a.robot, a.connect, a.listen, a.lockstep, a.duration, config=a.zenoh)
 
 
+def _push_table(a: argparse.Namespace) -> int:
+    from .push_table import TableOptions, run_table, write
+
+    o = TableOptions(first_onset=a.first_onset, cycle=a.cycle, onsets=a.onsets, duration=a.push_duration,
+                     settle=a.settle, max_force=a.max_force, resolution=a.resolution, friction=a.friction,
+                     com_offset=a.com_offset)
+    run_dir = Path(a.run_dir)
+    if not (run_dir / "joints.csv").is_file():
+        print(f"footfall-sim push-table: {run_dir / 'joints.csv'} not found (controller simulate --filter)", file=sys.stderr)
+        return 2
+    try:
+        table = run_table(run_dir, o, a.direction or None, a.jobs, progress=not a.quiet)
+    except ValueError as e:
+        print(f"footfall-sim push-table: {e}", file=sys.stderr)
+        return 2
+    write(Path(a.out), table)
+    for d, s in table["summary"].items():
+        print(f"{d}: guaranteed {s['guaranteed']:.0f} N, best {s['best']:.0f} N")
+    print(f"wrote {Path(a.out) / 'push_table.json'} and push_table.png ({table['wall_time']:.0f} s)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="footfall-sim", description=__doc__)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -135,6 +157,23 @@ def main(argv: list[str] | None = None) -> int:
     ro.add_argument("--push", action="append", default=[], metavar="t,fx,fy,duration",
                     help="a force (N, world frame) on the trunk's CoM at simulated time t for duration s; repeatable")
     ro.set_defaults(func=_robot)
+
+    pt = sub.add_parser("push-table", help="largest trunk push survived per direction and onset (open loop)")
+    pt.add_argument("--run-dir", required=True, help="a `controller simulate --filter` output directory")
+    pt.add_argument("--out", required=True, help="directory for push_table.json and push_table.png")
+    pt.add_argument("--first-onset", type=float, default=4.0, help="s, the first push onset")
+    pt.add_argument("--cycle", type=float, default=1.6, help="s, the gait cycle the onsets cover")
+    pt.add_argument("--onsets", type=int, default=8)
+    pt.add_argument("--direction", action="append", choices=["+x", "-x", "+y", "-y"], help="repeatable (write --direction=-x); default all four")
+    pt.add_argument("--push-duration", type=float, default=0.1)
+    pt.add_argument("--settle", type=float, default=3.0, help="s after the push without a fall")
+    pt.add_argument("--max-force", type=float, default=600.0)
+    pt.add_argument("--resolution", type=float, default=10.0, help="N, the bisection's resolution")
+    pt.add_argument("--friction", type=float, default=1.0)
+    pt.add_argument("--com-offset", type=float, default=0.0)
+    pt.add_argument("--jobs", type=int, default=2, help="parallel simulations")
+    pt.add_argument("--quiet", action="store_true")
+    pt.set_defaults(func=_push_table)
 
     fe = sub.add_parser("feed", help="publish a run directory's joints.csv/trajectory.csv on Zenoh")
     fe.add_argument("--run-dir", required=True)

@@ -71,6 +71,7 @@ class PlayOptions:
     render_frames: int = 8
     render_size: tuple[int, int] = (320, 240)  # width, height of one frame
     csv_period: float = 0.005
+    write_outputs: bool = True  # sim_summary.json, sim.csv, sim.png in the output directory
 
 
 @dataclass
@@ -164,7 +165,8 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
     settings = settings or ControllerSettings()
     run_dir = Path(run_dir)
     out_dir = Path(out_dir) if out_dir else run_dir
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if opts.write_outputs:
+        out_dir.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
     sim = build(ModelOptions(timestep=opts.timestep, friction=opts.friction,
                              com_offset=(opts.com_offset, opts.com_offset_y, 0.0)))
@@ -283,6 +285,8 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
             cop_in_sole_fraction="1 ms samples whose measured CoP is inside the convex hull of the loaded soles",
         ),
     )
+    if not opts.write_outputs:
+        return summary
     (out_dir / "sim_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     with open(out_dir / "sim.csv", "w", newline="") as f:
         wr = csv.writer(f)
