@@ -190,6 +190,25 @@ class Controller:
         ref.zmp = np.vstack([ref.zmp, np.full((len(t), 2), np.nan)])
         self._precompute_from(k0)
 
+    _PER_SAMPLE = ("tau_ff", "com_mb", "comvel_mb", "zmp_mb", "sole_share", "sole_cop", "base_residual", "sole_pos",
+                   "sole_R")
+
+    def trim(self, before: float) -> int:
+        """Streaming use: forgets the reference samples older than ``before`` (s), keeping the one
+        just before it for interpolation and at least two; returns how many were dropped. What
+        ``compute`` gives from ``before`` on does not change."""
+        ref = self.ref
+        drop = int(np.searchsorted(ref.t, before, side="right")) - 1
+        drop = min(drop, len(ref.t) - 2)
+        if drop <= 0:
+            return 0
+        ref.t = ref.t[drop:]
+        ref.qpos, ref.qvel, ref.qacc, ref.zmp = ref.qpos[drop:], ref.qvel[drop:], ref.qacc[drop:], ref.zmp[drop:]
+        ref.support = ref.support[drop:]
+        for name in self._PER_SAMPLE:
+            setattr(self, name, getattr(self, name)[drop:])
+        return drop
+
     def _precompute_from(self, k0: int) -> None:
         r, ref, m = self.robot, self.ref, self.robot.model
         d = self._d_ref
@@ -198,8 +217,7 @@ class Controller:
         if grow <= 0:
             return
         pad = lambda a: np.concatenate([a, np.zeros((grow,) + a.shape[1:])])  # noqa: E731
-        for name in ("tau_ff", "com_mb", "comvel_mb", "zmp_mb", "sole_share", "sole_cop", "base_residual",
-                     "sole_pos", "sole_R"):
+        for name in self._PER_SAMPLE:
             setattr(self, name, pad(getattr(self, name)))
         arm = m.dof_armature
         rne = np.zeros(m.nv)

@@ -41,6 +41,7 @@ from .reference import Reference, Steps, _quat_xyzw_to_mat
 
 CLOCK_PERIOD = 0.1
 MEASURE_PERIOD = 0.005
+REFERENCE_KEPT = 2.0  # s of past reference samples the node keeps
 
 
 def zenoh_config(connect: list[str], listen: list[str], config: str | None = None):
@@ -306,6 +307,11 @@ class RobotNode:
                     tt = np.array([g[0] for g in new if g[0] > ctl.ref.t[-1] + 1e-9])
                     if len(tt):
                         ctl.extend(tt, np.array([r[0] for r in rows]), np.array([r[1] for r in rows]))
+                        # Bounded memory and time per sample over long runs: the last 2 s are kept.
+                        ctl.trim(t - REFERENCE_KEPT)
+                        if self._zk > 1000:
+                            del self.zmp_ref[: self._zk - 1]
+                            self._zk = 1
                 newest = float(ctl.ref.t[-1])
                 # Interpolation needs two samples: the first message may hold one (a race with the
                 # feed's first burst), and one sample after t = 0 would otherwise pass the check.
