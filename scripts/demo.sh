@@ -11,7 +11,8 @@
 # controller alone in real time.
 #
 # Environment: CARGO_TARGET_DIR (default target, the one tests/run_all.sh builds), FOOTFALL_DEMO_PORT (default 17680: the
-# controller listens there, the planner on the next port), FOOTFALL_SEED (planner seed, 1).
+# controller listens there, the planner on the next port), FOOTFALL_SEED (planner seed, 1),
+# FOOTFALL_BIN_DIR (take controller and bridge from there instead of building them).
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
@@ -50,10 +51,15 @@ if [ "$ROBOT" = 1 ] && ! .venv/bin/python -c "import footfall_sim, mujoco" 2>/de
 fi
 PY=.venv/bin/python
 
-step "Release build (controller, bridge)"
 export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-target}
-cargo build --release -p controller -p bridge
-BIN=$CARGO_TARGET_DIR/release
+if [ -n "${FOOTFALL_BIN_DIR:-}" ]; then
+    BIN=$FOOTFALL_BIN_DIR
+    step "Binaries from $BIN (FOOTFALL_BIN_DIR, no build)"
+else
+    step "Release build (controller, bridge)"
+    cargo build --release -p controller -p bridge
+    BIN=$CARGO_TARGET_DIR/release
+fi
 
 PIDS=()
 NAMES=()

@@ -67,8 +67,11 @@ fi
 step "Rust tests (cargo test --release --workspace --no-fail-fast)"
 cargo test --release --workspace --no-fail-fast
 rust=$?
+# The binaries the Rust tests have just built, with the same features (a `-p controller -p bridge`
+# build resolves the dependencies' features without the dev-dependencies' and rebuilds zenoh and
+# everything above it: about 3 min on 2 cores).
 step "Release binaries for the system tests"
-cargo build --release -p controller -p bridge
+cargo build --release --workspace --all-targets
 target_dir=${CARGO_TARGET_DIR:-target}
 case "$target_dir" in /*) ;; *) target_dir="$root/$target_dir" ;; esac
 export FOOTFALL_CONTROLLER="$target_dir/release/controller" FOOTFALL_BRIDGE="$target_dir/release/bridge"

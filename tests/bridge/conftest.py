@@ -201,11 +201,11 @@ DEMO_GOAL = (4.0, 0.5)  # config/maps/default.toml
 @pytest.fixture(scope="session")
 def demo(tmp_path_factory) -> Walk:
     """Runs the README's main command, ``scripts/demo.sh``, into a temporary directory with the
-    binaries under test (their target directory; the demo's build step finds them up to date)."""
+    binaries under test (``FOOTFALL_BIN_DIR``: no build)."""
     d = tmp_path_factory.mktemp("demo")
-    controller = binary("controller").resolve()
-    binary("bridge")
-    env = dict(os.environ, CARGO_TARGET_DIR=str(controller.parent.parent),
+    controller, bridge = binary("controller").resolve(), binary("bridge").resolve()
+    assert controller.parent == bridge.parent, "the demo takes both binaries from one directory"
+    env = dict(os.environ, FOOTFALL_BIN_DIR=str(controller.parent),
                FOOTFALL_DEMO_PORT=str(free_port(17900, 17949, count=2)))
     with open(d / "demo.out", "wb") as out:
         status = subprocess.run([REPO / "scripts" / "demo.sh", "--out", d, "--timeout", "150"], cwd=REPO, env=env,
