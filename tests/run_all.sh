@@ -71,7 +71,7 @@ rust=$?
 # build resolves the dependencies' features without the dev-dependencies' and rebuilds zenoh and
 # everything above it: about 3 min on 2 cores).
 step "Release binaries for the system tests"
-cargo build --release --workspace --all-targets
+cargo test --release --workspace --no-run
 target_dir=${CARGO_TARGET_DIR:-target}
 case "$target_dir" in /*) ;; *) target_dir="$root/$target_dir" ;; esac
 export FOOTFALL_CONTROLLER="$target_dir/release/controller" FOOTFALL_BRIDGE="$target_dir/release/bridge"
