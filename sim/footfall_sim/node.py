@@ -8,9 +8,9 @@ Keys (prefix ``footfall/<robot>/``, JSON payloads, encoding ``application/json``
 * publishes ``measured`` (``config/schemas/measured_state.schema.json``) every 5 ms of simulated time;
 * with ``--publish-clock``: ``clock`` (``config/schemas/clock.schema.json``) at ``t = 0`` and then
   every 100 ms of simulated time, once the simulation has reached ``t``. In ``--lockstep`` the
-  simulation never passes the newest received reference (or the newest controller ``state``: a
-  controller that has given up, mode ``fallen``, publishes states but no references, and the robot
-  then goes on with its last reference), so a producer that answers each tick with
+  simulation never passes the newest received reference (once the controller has given up, mode
+  ``fallen`` in its ``state``, it publishes states but no references: then the newest state, and the
+  robot goes on with its last reference), so a producer that answers each tick with
   the next 100 ms of references (``footfall-sim feed --lockstep``, or a controller in
   ``--lockstep``) and the robot advance together.
 
@@ -315,7 +315,9 @@ class RobotNode:
                 newest = float(ctl.ref.t[-1])
                 # Interpolation needs two samples: the first message may hold one (a race with the
                 # feed's first burst), and one sample after t = 0 would otherwise pass the check.
-                if len(ctl.ref.t) < 2 or (o.lockstep and t + dt > max(newest, self.state_t) + 1e-9):
+                # A controller that gave up sends states only: the robot then goes by those.
+                horizon = newest if self.controller_fallen_at is None else max(newest, self.state_t)
+                if len(ctl.ref.t) < 2 or (o.lockstep and t + dt > horizon + 1e-9):
                     if time.monotonic() - last_ref_wall > o.idle_timeout:
                         print("footfall-sim robot: references stopped", file=sys.stderr)
                         break

@@ -111,7 +111,7 @@ pub struct Controller {
     /// oldest first (what [`Controller::set_tracked`] was given).
     tracked: Vec<(f64, [f64; 2], [f64; 2])>,
     measured_seen: u64,
-    /// Simulated time the newest measured state was taken in.
+    /// Controller time at which the newest measured state arrived.
     measured_at: f64,
     /// Times the robot's measured state stopped for longer than `robot_timeout`.
     pub robot_timeouts: u64,
