@@ -295,7 +295,6 @@ class RobotNode:
             i, t, fallen = 0, t_start, False
             fell_at = None
             next_clock = t_start + CLOCK_PERIOD
-            wall0 = time.monotonic() - t_start
             wall_start = time.monotonic()
             last_ref_wall = time.monotonic()
             per_measure = int(round(MEASURE_PERIOD / dt))
@@ -324,7 +323,7 @@ class RobotNode:
                     self._drain_wait(ctl)
                     continue
                 if o.realtime:
-                    lag = wall0 + t - time.monotonic()
+                    lag = wall_start + (t - t_start) - time.monotonic()
                     if lag > 0:
                         time.sleep(lag)
                 d.xfrc_applied[self.sim.torso_body, :] = 0.0
@@ -346,7 +345,6 @@ class RobotNode:
                 if not fallen:
                     w = sole_wrenches(self.sim, d)
                     cop.add(w, total_cop(w, 1e-6)[0], self._zmp_at(t))
-                if not fallen:
                     zz = d.xmat[self.sim.root_body][8]
                     fallen = d.qpos[2] < 0.5 or math.degrees(math.acos(max(-1.0, min(1.0, zz)))) > 30.0
                     if fallen:
