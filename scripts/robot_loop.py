@@ -152,7 +152,7 @@ def main(argv=None) -> int:
         not result["fallen"] and taken == len(landed) > 0
         and result["end_drift_feet"] is not None and result["end_drift_feet"] < 0.05
         and result["cop_in_sole_fraction"] >= 0.99 and result["cop_vs_zmp_rms"] < 0.015
-        and (clearance is None or clearance >= 0.4)
+        and (clearance is None or clearance >= 0.4 - 1e-9)  # steps on the circle: an active constraint
     )
     print(f"controller log: {config.parent / 'controller.err'}")
     print(json.dumps(result))
