@@ -60,11 +60,16 @@ impl Default for RobotSettings {
 pub struct SupportPolygonSettings {
     pub half_length: f64,
     pub half_width: f64,
+    /// The executed period's CoP rows are this much (m) inside the polygon, so that a disturbance
+    /// the plan cannot know of keeps the CoP inside: a force `F` acting during a period of `dt`
+    /// moves the CoM, and with it the CoP, `F dt^2 / (2 m)` off the plan, 0.13 mm for 600 N over
+    /// 5 ms (`docs/formulation.md`, section 5.1).
+    pub executed_margin: f64,
 }
 
 impl Default for SupportPolygonSettings {
     fn default() -> Self {
-        Self { half_length: 0.0186, half_width: 0.019 }
+        Self { half_length: 0.0186, half_width: 0.019, executed_margin: 2e-4 }
     }
 }
 
@@ -454,6 +459,15 @@ impl WpgSettings {
             if v < 1e-3 {
                 return Err(invalid(key, format!("must be at least 1 mm, got {v}")));
             }
+        }
+        if !(p.executed_margin.is_finite()
+            && p.executed_margin >= 0.0
+            && p.executed_margin < p.half_length.min(p.half_width) / 2.0)
+        {
+            return Err(invalid(
+                "support_polygon.executed_margin",
+                "must be finite, >= 0 and under half the smaller half size",
+            ));
         }
         if p.half_length > r.foot_length / 2.0 {
             return Err(invalid("support_polygon.half_length", "larger than half the foot length"));

@@ -130,6 +130,7 @@ fn out_of_range(path: &str) -> Option<&'static [&'static str]> {
         | "robot.feet_distance" => &["0.0", "-1.0", "nan", "inf", "-inf"],
         "support_polygon.half_length" => &["0.0", "-0.01", "0.2", "nan", "inf"],
         "support_polygon.half_width" => &["0.0", "-0.01", "0.1", "nan"],
+        "support_polygon.executed_margin" => &["-1e-4", "0.01", "nan", "inf"],
         "reachability.vertices" => &[
             "[]",
             "[[0.0, 0.0], [1.0, 0.0]]",

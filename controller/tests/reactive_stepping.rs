@@ -198,6 +198,26 @@ fn replanning_every_5_ms_catches_a_lateral_push_that_100_ms_cannot() {
 }
 
 #[test]
+fn a_push_just_before_touchdown_keeps_the_cop_in_its_box() {
+    // Walking forward, +x 60 N from 4.3 s, the last sample before a touchdown, where the plan's CoP
+    // rides its box's edge: the push moves the CoM, and the CoP with it, F dt^2 / (2 m) = 13 um
+    // off the plan in each 5 ms period, out of the box unless the executed period keeps a margin.
+    let sc = pushed_walk([0.2, 0.0, 0.0], &[(4.3, [60.0, 0.0])], 8.0);
+    let mut no_margin = common::settings();
+    no_margin.support_polygon.executed_margin = 0.0;
+    let s = common::settings();
+    let (a, b) = (run(&no_margin, &sc, |_, _| {}).unwrap(), run(&s, &sc, |_, _| {}).unwrap());
+    let (without, with) = (Summary::of(&no_margin, &sc, &a), Summary::of(&s, &sc, &b));
+    println!(
+        "CoP outside its box: {:.2e} m without the margin, {:.2e} m with it",
+        without.max_cop_violation, with.max_cop_violation
+    );
+    assert!(without.max_cop_violation > 5e-6, "no excursion without the margin: the push is too weak for this test");
+    assert!(with.max_cop_violation <= 1e-9, "CoP {:.2e} m outside", with.max_cop_violation);
+    assert!(b.fall.is_none() && with.fallbacks == 0, "{:?}, {} fallbacks", b.fall, with.fallbacks);
+}
+
+#[test]
 fn an_infeasible_qp_goes_to_the_recovery_without_the_secondary_backend() {
     // +y 65 N at 5.1 s walking at 0.2 m/s: the planned timing is infeasible at some iterations and
     // the walk recovers (soft recoveries, then solved again; 55 N needs none, 80 N falls).

@@ -174,7 +174,8 @@ fn table_md(cells: &[Cell], cfg: &SweepConfig, settings: &WpgSettings, trials: u
         settings.support_polygon.half_length,
         settings.support_polygon.half_width,
     );
-    let (m, t) = (settings.robot.mass, cfg.duration);
+    let (m, dt) = (settings.robot.mass, settings.timing.replan_period.min(cfg.duration));
+    let margin = settings.support_polygon.executed_margin;
     let hl = settings.support_polygon.half_length;
     let hw = settings.support_polygon.half_width;
     let outside: Vec<String> = cells
@@ -191,19 +192,19 @@ fn table_md(cells: &[Cell], cfg: &SweepConfig, settings: &WpgSettings, trials: u
          (docs/recovery.md) takes over; with more than {} fallbacks the walk counts as lost. Allowed any number of fallbacks (last \
          column), the walk mostly ends with the CoP out of its support polygon (`cop`): the recovery keeps every step in its \
          reachable polygon, and no reachable step captures that state (the hard QP was right).\n\
-         - Worst onsets: a push in the iteration before the next step is pinned (`solver.pin_samples`, docs/departures.md, section 9) can only be \
-         caught by the step after next, about 1 s later. There the guaranteed force is what the ankles alone absorb: its \
-         capture-point offset F T / (m omega) (column 6) is of the order of the CoP box half size ({:.1} x {:.1} mm).\n\
-         - Ceiling of the sweep: the NMPC replans every {:.0} ms and the push lasts as long, so during the push the CoM moves \
-         F T^2 / (2 m) off the plan while the planned CoM acceleration stays; the CoP leaves its box within the push iteration \
-         itself from 2 m half-size / T^2 = {:.0} N (x) and {:.0} N (y), whatever the controller.\n\
+         - Worst onsets: column 5; `push_onsets.csv` has, for every onset, the support foot, the samples left on it, the \
+         limit and what ended the walk just above it.\n\
+         - Within one re-planning period (dt = {:.0} ms) the push moves the CoM, and with it the CoP, F dt^2 / (2 m) off the \
+         plan while the planned CoM acceleration stays. The executed period's CoP keeps {:.2} mm from its box's edges \
+         (`support_polygon.executed_margin`), so within the period the CoP can leave its box from {:.0} N where the plan \
+         had it on that margin, and from 2 m half-size / dt^2 = {:.0} N (x) and {:.0} N (y) wherever it had it.\n\
          - The paper gives one value per cell and not its onset; it lies between Footfall's guaranteed and best values {}.\n",
         cfg.max_fallbacks,
-        hl * 1e3,
-        hw * 1e3,
-        t * 1e3,
-        2.0 * m * hl / (t * t),
-        2.0 * m * hw / (t * t),
+        dt * 1e3,
+        margin * 1e3,
+        2.0 * m * margin / (dt * dt),
+        2.0 * m * hl / (dt * dt),
+        2.0 * m * hw / (dt * dt),
         outside,
     );
     if trials > 0 {

@@ -496,7 +496,9 @@ mod tests {
 
     #[test]
     fn a_push_above_the_one_iteration_ceiling_puts_the_cop_out_within_the_push() {
-        let (s, cfg) = (settings(), SweepConfig::default());
+        // Re-planning once per push duration: within it the CoM moves F T^2 / (2 m) off the plan.
+        let (mut s, cfg) = (settings(), SweepConfig::default());
+        s.timing.replan_period = cfg.duration;
         let ceiling = 2.0 * s.robot.mass * s.support_polygon.half_length / (cfg.duration * cfg.duration);
         let onset = cfg.warmup;
         let t = trial(&s, Situation::OnTheSpot, [1.5 * ceiling, 0.0], onset, &cfg);

@@ -37,7 +37,10 @@ pub fn rows(
         c.free(r);
     }
     let mut transfer_used = false;
+    let executed_margin = pb.settings.support_polygon.executed_margin;
     for i in 0..n {
+        // The executed period's rows hold a margin against disturbances within it.
+        let margin = if i == 0 { executed_margin } else { 0.0 };
         let (s0, s1) = (sched.period_start(i), sched.sample(i));
         let transfer = s0 != s1;
         let fixed = |s: Support| !matches!(s, Support::Step(_));
@@ -53,7 +56,7 @@ pub fn rows(
                 for e in 0..hull.edges().min(TRANSFER_EDGES) {
                     let r = rows.transfer + k * TRANSFER_EDGES + e;
                     let nrm = hull.normals[e];
-                    c.at_most(r, nrm[0] * zx + nrm[1] * zy, hull.offsets[e]);
+                    c.at_most(r, nrm[0] * zx + nrm[1] * zy, hull.offsets[e] - margin);
                     if let Some(jm) = jac.as_deref_mut() {
                         jerk_columns(jm, &l, points, r, point, nrm);
                     }
@@ -78,7 +81,7 @@ pub fn rows(
                 };
                 match step {
                     None => {
-                        c.at_most(r, normal[0] * zx + normal[1] * zy, offset);
+                        c.at_most(r, normal[0] * zx + normal[1] * zy, offset - margin);
                         if let Some(jm) = jac.as_deref_mut() {
                             jerk_columns(jm, &l, points, r, point, normal);
                         }
@@ -87,7 +90,7 @@ pub fn rows(
                         let f = l.step(u, j);
                         let d = [zx - f.x, zy - f.y];
                         let nw = rotate_to_world(f.yaw, normal);
-                        c.at_most(r, nw[0] * d[0] + nw[1] * d[1], offset);
+                        c.at_most(r, nw[0] * d[0] + nw[1] * d[1], offset - margin);
                         if let Some(jm) = jac.as_deref_mut() {
                             jerk_columns(jm, &l, points, r, point, nw);
                             // The full derivative in the yaw, with the state's part of z.
