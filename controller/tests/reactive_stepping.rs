@@ -218,6 +218,36 @@ fn a_push_just_before_touchdown_keeps_the_cop_in_its_box() {
 }
 
 #[test]
+fn a_push_is_not_integrated_into_the_velocity_bias() {
+    // Walking forward, -x 110 N at the first sample of a step: counted into the offset-free
+    // velocity bias, the push's slow gait cycle made the walk catch up at 0.220 m/s 6 s later, 10 %
+    // over the command (the sweep's first failing force there); the bias now holds for a velocity
+    // window after a push.
+    use footfall::experiments::push::{trial, Situation, SweepConfig};
+    use footfall::wpg::{InitialState, Wpg};
+    let (s, cfg) = (common::settings(), SweepConfig::default());
+    let t = trial(&s, Situation::Forward, [-110.0, 0.0], 4.4, &cfg);
+    assert!(t.survived(), "{:?}", t.failure);
+    // The bias does not move while the window holds the push.
+    let mut w = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
+    w.set_command([0.2, 0.0, 0.0]).unwrap();
+    let period = s.timing.replan_period;
+    let window = s.velocity_window() as f64 * s.timing.sample_period;
+    let mut at_push = None;
+    for k in 0..((4.4 + window + 1.0) / period).round() as usize {
+        let t = k as f64 * period;
+        let f = if t >= 4.4 - 1e-9 && t < 4.5 - 1e-9 { [-130.0, 0.0] } else { [0.0; 2] };
+        w.step(&[f]);
+        if (t - 4.4).abs() < 1e-9 {
+            at_push = Some(w.velocity_bias());
+        }
+        if let Some(b) = at_push.filter(|_| t > 4.4 && t < 4.5 + window - 0.1) {
+            assert_eq!(w.velocity_bias(), b, "the bias moved at t = {t:.3} s");
+        }
+    }
+}
+
+#[test]
 fn an_infeasible_qp_goes_to_the_recovery_without_the_secondary_backend() {
     // +y 65 N at 5.1 s walking at 0.2 m/s: the planned timing is infeasible at some iterations and
     // the walk recovers (soft recoveries, then solved again; 55 N needs none, 80 N falls).

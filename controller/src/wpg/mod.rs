@@ -84,7 +84,14 @@ pub struct Wpg {
     /// Scratch for the step timing candidates: the guess and a trial plan.
     u0_saved: DVector<f64>,
     u_trial: DVector<f64>,
+    /// When the state last left the plan by more than the plan knew of: an external force, or a
+    /// corrected CoM state more than [`DISTURBANCE_DCM_JUMP`] off. The velocity bias does not
+    /// integrate for a velocity window after it (a push is not a steady deficit).
+    disturbed_at: f64,
 }
+
+/// A corrected CoM state whose DCM is this far (m) from the planned one is a disturbance.
+const DISTURBANCE_DCM_JUMP: f64 = 0.005;
 
 impl Wpg {
     pub fn new(settings: WpgSettings, initial: InitialState) -> Result<Self, ConfigError> {
@@ -199,6 +206,7 @@ impl Wpg {
             fall: None,
             u0_saved: DVector::zeros(nv),
             u_trial: DVector::zeros(nv),
+            disturbed_at: f64::NEG_INFINITY,
         })
     }
 
@@ -378,7 +386,12 @@ impl Wpg {
             return;
         }
         let s = &self.formulation.problem().settings;
-        let active = self.gait.mode == Mode::Walking && !self.safe_mode && self.consecutive_failures == 0;
+        // The history holds the velocity window: a disturbance in it is not integrated.
+        let window = s.velocity_window() as f64 * s.timing.sample_period;
+        let active = self.gait.mode == Mode::Walking
+            && !self.safe_mode
+            && self.consecutive_failures == 0
+            && self.gait.t >= self.disturbed_at + window;
         self.velocity_bias.update(
             self.command,
             s.gains.velocity_integral,
@@ -587,6 +600,9 @@ impl Wpg {
         let jerk = [self.u[self.layout.jerk_x(0)], self.u[self.layout.jerk_y(0)]];
         let target = self.layout.step(&self.u, 0);
         let step_time = self.gait.step_time(&s.timing);
+        if forces.iter().any(|f| f[0] != 0.0 || f[1] != 0.0) {
+            self.disturbed_at = self.gait.t;
+        }
         let end = output::sample_period(&self.gait, step_time, s, hg, jerk, target, forces, &mut self.output);
         self.gait.com = end.com;
         self.gait.swing = end.swing;
@@ -673,6 +689,12 @@ impl Wpg {
             if let Some(k) = state.iter().position(|v| !v.is_finite()) {
                 return Err(InputError::NonFiniteComState { component: NAMES[axis][k], value: state[k] });
             }
+        }
+        let omega = (self.settings().robot.gravity / self.settings().robot.com_height).sqrt();
+        let [cx, cy] = self.gait.com;
+        let jump = (x[0] - cx[0] + (x[1] - cx[1]) / omega).hypot(y[0] - cy[0] + (y[1] - cy[1]) / omega);
+        if jump > DISTURBANCE_DCM_JUMP {
+            self.disturbed_at = self.gait.t;
         }
         self.gait.com = [x, y];
         if let Some(now) = self.com_history.last_mut() {
