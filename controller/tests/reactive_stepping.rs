@@ -236,7 +236,7 @@ fn a_push_is_not_integrated_into_the_velocity_bias() {
     let mut at_push = None;
     for k in 0..((4.4 + window + 1.0) / period).round() as usize {
         let t = k as f64 * period;
-        let f = if t >= 4.4 - 1e-9 && t < 4.5 - 1e-9 { [-130.0, 0.0] } else { [0.0; 2] };
+        let f = if (4.4 - 1e-9..4.5 - 1e-9).contains(&t) { [-110.0, 0.0] } else { [0.0; 2] };
         w.step(&[f]);
         if (t - 4.4).abs() < 1e-9 {
             at_push = Some(w.velocity_bias());
