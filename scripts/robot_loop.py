@@ -132,8 +132,16 @@ def main(argv=None) -> int:
                   if b["contacts"][side]["in_contact"] and not a_["contacts"][side]["in_contact"]]
     end = measured[-1]["t"] if measured else 0.0
     lo, hi = TOUCHDOWN_WINDOW
-    landed = [(t, side) for t, side, *_ in supports[1:] if t <= end - hi]
-    taken = sum(1 for t, side in landed if any(s == side and t + lo <= u <= t + hi for u, s in touchdowns))
+    # A new support foot is a landing only if that foot has moved since it was last down (walking
+    # starts from standing by choosing a stance foot, not by a step).
+    down = {side: (states[0][f"{side}_foot"]["x"], states[0][f"{side}_foot"]["y"]) for side in ("left", "right")} if states else {}
+    landed = []
+    for t, side, x, y in supports:
+        if side in down and math.dist(down[side], (x, y)) > 1e-3 and t <= end - hi:
+            landed.append((t, side))
+        down[side] = (x, y)
+    missed = [(t, side) for t, side in landed if not any(s == side and t + lo <= u <= t + hi for u, s in touchdowns)]
+    taken = len(landed) - len(missed)
     result = {
         "scenario": scenario.get("name", "forward 0.2 m/s"), "gain": a.gain, "dcm_threshold": a.dcm_threshold,
         "push": [a.push_at, a.push_fx, a.push_fy] if (a.push_fx or a.push_fy) else None,
@@ -141,6 +149,9 @@ def main(argv=None) -> int:
         "fallen": final["fallen"], "fell_at": final["fell_at"], "controller_fallen_at": final.get("controller_fallen_at"),
         "sim_time": final["sim_time"], "limp_steps": final["limp_steps"],
         "steps_landed": len(landed), "steps_taken": taken, "touchdowns": len(touchdowns),
+        # A missed step: the plan's landing time and side, and the nearest touchdowns of that side.
+        "steps_missed": [{"t": t, "side": side, "touchdowns_near": [round(u - t, 3) for u, s in touchdowns if s == side and abs(u - t) < 1.0]}
+                         for t, side in missed],
         "end_drift_feet": final["end_drift_feet"], "cop_in_sole_fraction": final["cop_in_sole_fraction"],
         "cop_vs_zmp_rms": final["cop_vs_zmp_rms"], "real_time_factor": final["real_time_factor"],
         "com_tracking_rms": rs["com_tracking_rms_m"] if rs else None, "com_tracking_max": rs["com_tracking_max_m"] if rs else None,
@@ -149,7 +160,7 @@ def main(argv=None) -> int:
     }
     # The bar for a walk in the loop.
     result["passes"] = bool(
-        not result["fallen"] and taken == len(landed) > 0
+        not result["fallen"] and result["sim_time"] >= duration - 0.01 and taken == len(landed) > 0
         and result["end_drift_feet"] is not None and result["end_drift_feet"] < 0.05
         and result["cop_in_sole_fraction"] >= 0.99 and result["cop_vs_zmp_rms"] < 0.015
         and (clearance is None or clearance >= 0.4 - 1e-9)  # steps on the circle: an active constraint

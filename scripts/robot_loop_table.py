@@ -3,7 +3,7 @@ experiments A and B, the long sequence; each nominal, at friction 0.5 and with t
 trunk's CoM 2 cm off the controller's model. Runs `scripts/robot_loop.py` for each (two at a time
 by default), writes one JSON per run and `table.md` into OUT, prints progress.
 
-    .venv/bin/python scripts/robot_loop_table.py --out out/robot_loop [--jobs 2]
+    .venv/bin/python scripts/robot_loop_table.py --out out/robot_loop [--jobs 2] [--reuse]
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", type=Path, default=REPO / "out" / "robot_loop")
     p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--reuse", action="store_true", help="keep the results already in OUT, run only the missing ones")
     a = p.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     runs = [(w, c, wa + ca) for c, ca in CONDITIONS for w, wa in WALKS]
@@ -40,6 +41,9 @@ def main(argv=None) -> int:
         nonlocal done
         walk, cond, args = run
         path = a.out / f"{walk}-{cond}.json".replace(" ", "_").replace("+", "p")
+        if a.reuse and path.exists():
+            done += 1
+            return walk, cond, json.loads(path.read_text())
         r = subprocess.run([sys.executable, str(REPO / "scripts" / "robot_loop.py"), *args, "--json", str(path)],
                            capture_output=True, text=True, cwd=REPO)
         done += 1
@@ -47,7 +51,7 @@ def main(argv=None) -> int:
         verdict = "no result" if result is None else ("passes" if result["passes"] else "FAILS")
         print(f"[{done}/{len(runs)}, {time.monotonic() - start:.0f} s] {walk}, {cond}: {verdict}", flush=True)
         if result is None:
-            print(r.stderr[-2000:], file=sys.stderr)
+            print(r.stdout[-2000:] + r.stderr[-2000:], file=sys.stderr)
         return walk, cond, result
 
     with ThreadPoolExecutor(a.jobs) as pool:
