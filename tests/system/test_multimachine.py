@@ -8,6 +8,11 @@ router namespace down): without waypoints the controller stops by itself within 
 timeout plus the stopping steps; the link comes back: it walks on. The recorder's MCAP file then
 holds the topics with their schemas.
 
+The MuJoCo robot (`footfall-sim robot`, real time) runs on the controller's machine, as a
+humanoid's onboard computer runs both: it walks from the controller's joint references
+(`controller run --filter`), rides through both cuts without falling, and its CoP stays in its
+soles.
+
 The controller runs in peer mode (connecting to the router and listening on its namespace's
 loopback) so that an observer on the same "machine" sees it while its link is down; Zenoh clients
 do not accept connections. The planner and the recorder are clients. Needs root and iproute2.
@@ -148,9 +153,11 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
         ctl = procs.start("controller", star.exec(
             ctl_h.ns, controller_bin, "run", "--config", REPO / "config/hrp2.toml",
             "--mode", "peer", "--connect", f"tcp/{ctl_h.router_addr}:7447", "--listen", "tcp/127.0.0.1:7450",
-            "--no-multicast-scouting", "--command-timeout", COMMAND_TIMEOUT,
+            "--no-multicast-scouting", "--command-timeout", COMMAND_TIMEOUT, "--filter",
         ))
         assert wait_until(lambda: "liveliness" in ctl.stderr() or not ctl.running(), 20), procs.logs()
+        robot = procs.start("robot", star.exec(ctl_h.ns, PYTHON, "-m", "footfall_sim.cli", "robot", "--connect", "tcp/127.0.0.1:7450"))
+        assert wait_until(lambda: "footfall-sim robot:" in robot.stderr() or not robot.running(), 30), procs.logs()
         obs_ctl = Observer(procs.start("observer-controller", star.exec(ctl_h.ns, PYTHON, HERE / "mm_observer.py", "--connect", "tcp/127.0.0.1:7450"), stdout_pipe=True))
         rec = procs.start("recorder", star.exec(
             rec_h.ns, bridge_bin, "record", "--out", mcap_path, "--key", f"{ROBOT_KEY}/**",
@@ -235,8 +242,9 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
         cut("long cut", LEASE + 2.0)
 
         # Orderly shutdown: the recorder writes its summary on SIGTERM.
-        for p in (planner, ctl, rec):
+        for p in (planner, ctl, rec, robot):
             assert p.running(), procs.logs()
+        assert robot.stop() == 0, robot.tail()
         assert planner.stop() == 0, planner.tail()
         assert ctl.stop() == 0, ctl.tail()
         time.sleep(0.3)
@@ -247,6 +255,15 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
         signal.signal(signal.SIGALRM, old)
         procs.stop_all()
         print("figures:", json.dumps({k: round(v, 3) for k, v in figures.items()}, indent=1))
+
+    # The robot: its summary line (on SIGTERM).
+    summary = json.loads(robot.stdout().strip().splitlines()[-1])
+    print("robot:", summary)
+    assert not summary["fallen"] and summary["limp_steps"] == 0, summary
+    # Paced to the wall clock, the robot lives through both cuts only if it keeps up (0.95 on an
+    # idle 2-core machine; 0.6 reaches well into the long cut).
+    assert summary["wall_time"] > 25.0 and summary["real_time_factor"] >= 0.6, summary
+    assert summary["cop_in_sole_fraction"] >= 0.99 and summary["cop_vs_zmp_rms"] < 0.015, summary
 
     # The recording.
     channels, messages = read_mcap(mcap_path)
