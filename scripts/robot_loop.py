@@ -63,6 +63,7 @@ def main(argv=None) -> int:
     duration = a.duration or scenario.get("duration", 12.0)
     controller = os.environ.get("FOOTFALL_CONTROLLER", str(REPO / os.environ.get("CARGO_TARGET_DIR", "target") / "release" / "controller"))
     text = (REPO / "config" / "hrp2.toml").read_text()
+    keep_out = tomllib.loads(text)["obstacles"]["security_margin"]  # R + m: the margin m
     config = Path(tempfile.mkdtemp()) / "hrp2.toml"
     assert "com_gain = 0.0 " in text and "dcm_threshold = 0.0 " in text
     config.write_text(text.replace("com_gain = 0.0 ", f"com_gain = {a.gain} ")
@@ -155,7 +156,7 @@ def main(argv=None) -> int:
         "end_drift_feet": final["end_drift_feet"], "cop_in_sole_fraction": final["cop_in_sole_fraction"],
         "cop_vs_zmp_rms": final["cop_vs_zmp_rms"], "real_time_factor": final["real_time_factor"],
         "com_tracking_rms": rs["com_tracking_rms_m"] if rs else None, "com_tracking_max": rs["com_tracking_max_m"] if rs else None,
-        "min_step_clearance_to_keep_out": None if clearance is None else clearance - 0.4,
+        "min_step_clearance_to_keep_out": None if clearance is None else clearance - keep_out,
         "feedback": feedback, "controller": final_pose,
     }
     # The bar for a walk in the loop.
@@ -163,7 +164,7 @@ def main(argv=None) -> int:
         not result["fallen"] and result["sim_time"] >= duration - 0.01 and taken == len(landed) > 0
         and result["end_drift_feet"] is not None and result["end_drift_feet"] < 0.05
         and result["cop_in_sole_fraction"] >= 0.99 and result["cop_vs_zmp_rms"] < 0.015
-        and (clearance is None or clearance >= 0.4 - 1e-9)  # steps on the circle: an active constraint
+        and (clearance is None or clearance >= keep_out - 1e-9)  # steps on the circle: an active constraint
     )
     print(f"controller log: {config.parent / 'controller.err'}")
     print(json.dumps(result))
