@@ -40,6 +40,13 @@ pub struct RobotSettings {
     pub feet_distance: f64,
 }
 
+impl RobotSettings {
+    /// The LIPM's natural frequency `omega = sqrt(g / h)` (1/s).
+    pub fn omega(&self) -> f64 {
+        (self.gravity / self.com_height).sqrt()
+    }
+}
+
 impl Default for RobotSettings {
     fn default() -> Self {
         Self {

@@ -420,7 +420,7 @@ pub fn sweep_onset(
 /// gives a LIPM of `settings` (`omega = sqrt(g / h)`): beyond the CoP box the ankles alone cannot
 /// bring it back, a step has to.
 pub fn dcm_offset(settings: &WpgSettings, force: f64, duration: f64) -> f64 {
-    let omega = (settings.robot.gravity / settings.robot.com_height).sqrt();
+    let omega = settings.robot.omega();
     force * duration / (settings.robot.mass * omega)
 }
 

@@ -88,7 +88,7 @@ pub fn check(
     if !f.capture_test || !single {
         return None;
     }
-    let omega = (settings.robot.gravity / settings.robot.com_height).sqrt();
+    let omega = settings.robot.omega();
     let support: Pose2 = gait.support_pose();
     let xi = support.to_local([cx[0] + cx[1] / omega, cy[0] + cy[1] / omega]);
     let (hx, hy) = (settings.support_polygon.half_length, settings.support_polygon.half_width);

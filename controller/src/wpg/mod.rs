@@ -690,7 +690,7 @@ impl Wpg {
                 return Err(InputError::NonFiniteComState { component: NAMES[axis][k], value: state[k] });
             }
         }
-        let omega = (self.settings().robot.gravity / self.settings().robot.com_height).sqrt();
+        let omega = self.settings().robot.omega();
         let [cx, cy] = self.gait.com;
         let jump = (x[0] - cx[0] + (x[1] - cx[1]) / omega).hypot(y[0] - cy[0] + (y[1] - cy[1]) / omega);
         if jump > DISTURBANCE_DCM_JUMP {
