@@ -1,7 +1,7 @@
 //! One NMPC iteration (linearise, assemble, solve, update, 5 ms output) at the states of
 //! experiments A and B and of a forward walk pushed every 1.3 s, for each QP backend, for the
-//! default active set re-planning every 5 ms, and with the paper's fixed step timing as the
-//! baseline, in the same run.
+//! default active set re-planning every 5 ms (the step timing decided near disturbances, and at
+//! every sample boundary), and with the paper's fixed step timing as the baseline, in the same run.
 //!
 //! `cargo bench -p controller --bench nmpc`. Criterion gives the median of batch means; the
 //! per-iteration median and p99 over whole runs are printed too, and the size of the problem each
@@ -10,7 +10,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use footfall::experiments::{percentile, Scenario};
 use footfall::qp::{ClarabelSolver, ClarabelSparseSolver, QpSolution, QpSolver};
-use footfall::settings::{Backend, WpgSettings};
+use footfall::settings::{Backend, TimingDecision, WpgSettings};
 use footfall::wpg::{InitialState, Wpg};
 use std::time::Instant;
 
@@ -102,23 +102,28 @@ fn bench(c: &mut Criterion) {
         f.rows.total
     );
     print_sizes(&base, &scenarios[0], &f);
-    // (backend, step timing adaptation, re-planning period): the fixed-timing baseline first.
+    // (backend, step timing adaptation, re-planning period, when the timing is decided): the
+    // fixed-timing baseline first.
+    use TimingDecision::{Always, WhenDisturbed};
     let variants = [
-        (Backend::ActiveSet, false, 0.1),
-        (Backend::ActiveSet, true, 0.1),
-        (Backend::ActiveSet, true, 0.005),
-        (Backend::Clarabel, true, 0.1),
-        (Backend::ClarabelSparse, true, 0.1),
+        (Backend::ActiveSet, false, 0.1, WhenDisturbed),
+        (Backend::ActiveSet, true, 0.1, WhenDisturbed),
+        (Backend::ActiveSet, true, 0.005, WhenDisturbed),
+        (Backend::ActiveSet, true, 0.005, Always),
+        (Backend::Clarabel, true, 0.1, WhenDisturbed),
+        (Backend::ClarabelSparse, true, 0.1, WhenDisturbed),
     ];
-    for (backend, adapt, replan) in variants {
+    for (backend, adapt, replan, decide) in variants {
         let mut settings = base.clone();
         settings.solver.backend = backend;
         settings.step_timing.adapt = adapt;
+        settings.step_timing.decide = decide;
         settings.timing.replan_period = replan;
-        let suffix = match (adapt, replan < settings.timing.sample_period) {
-            (false, _) => "_fixed_timing",
-            (true, true) => "_replan_5ms",
-            (true, false) => "",
+        let suffix = match (adapt, replan < settings.timing.sample_period, decide) {
+            (false, _, _) => "_fixed_timing",
+            (true, true, WhenDisturbed) => "_replan_5ms",
+            (true, true, Always) => "_replan_5ms_decide_always",
+            (true, false, _) => "",
         };
         let name = format!("{backend:?}{suffix}").to_lowercase();
         // Per-iteration figures over whole runs of both experiments.

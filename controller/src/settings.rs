@@ -405,6 +405,23 @@ pub struct StepTimingSettings {
     /// feasibility led to runs of recoveries (experiment A re-initialised from the dynamic filter:
     /// 15 fallbacks against 1, a step 87 mm into the margin).
     pub obstacle_clearance: f64,
+    /// At which sample boundaries the timing candidates are solved.
+    pub decide: TimingDecision,
+}
+
+/// When the step timing is decided (`docs/formulation.md`, 6.2). Either way also after an
+/// iteration that fell back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TimingDecision {
+    /// At every sample boundary.
+    Always,
+    /// At the sample boundaries within one velocity window (`velocity_window_steps` steps) of a
+    /// disturbance (a push, or a corrected CoM state whose DCM jumped by more than 5 mm), and while
+    /// the current or next step's duration is off nominal. Default: an undisturbed plan never
+    /// changed its timing when decided at every boundary (the eight shipped scenarios, 0 changes),
+    /// and the candidates are most of an iteration's worst-case time.
+    WhenDisturbed,
 }
 
 impl Default for StepTimingSettings {
@@ -416,6 +433,7 @@ impl Default for StepTimingSettings {
             max_advance: 2,
             deviation_weight: 1000.0,
             obstacle_clearance: 1.0,
+            decide: TimingDecision::WhenDisturbed,
         }
     }
 }

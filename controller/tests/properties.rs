@@ -148,7 +148,7 @@ fn out_of_range(path: &str) -> Option<&'static [&'static str]> {
         "timing.start_double_support_samples" => &["0", "16", "100"],
         "gains.alpha" | "gains.beta" | "gains.gamma" | "gains.unseen_step_weight" => &["0.0", "-1.0", "nan", "inf"],
         "gains.step_nominal_weight" => &["-1.0", "nan", "inf"],
-        "gains.velocity_tracking" | "solver.backend" | "solver.terminal_capture" => {
+        "gains.velocity_tracking" | "solver.backend" | "solver.terminal_capture" | "step_timing.decide" => {
             &["\"none\"", "\"\"", "\"MeanOverStep\""]
         }
         "gains.velocity_integral" => &["-0.1", "11.0", "nan", "inf"],

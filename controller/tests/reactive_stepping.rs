@@ -5,7 +5,7 @@ mod common;
 
 use footfall::experiments::{run, RunRecord, Scenario, Summary};
 use footfall::qp::QpStatus;
-use footfall::settings::WpgSettings;
+use footfall::settings::{TimingDecision, WpgSettings};
 use footfall::wpg::{FallReason, Mode};
 
 fn pushed_walk(velocity: [f64; 3], pushes: &[(f64, [f64; 2])], duration: f64) -> Scenario {
@@ -113,6 +113,46 @@ fn adapted_timing_stays_within_its_bounds_and_is_used_under_pushes() {
         rec.counters.timing_changes
     );
     assert!(off > 0);
+}
+
+/// The outputs of two runs, sample by sample (bitwise): CoM, CoP and feet.
+fn same_walk(a: &RunRecord, b: &RunRecord) -> bool {
+    a.samples.len() == b.samples.len()
+        && a.samples
+            .iter()
+            .zip(&b.samples)
+            .all(|(x, y)| x.com == y.com && x.cop == y.cop && x.left == y.left && x.right == y.right)
+}
+
+#[test]
+fn the_timing_is_decided_after_a_disturbance_and_the_walks_stay_those_of_deciding_always() {
+    let by_default = common::settings();
+    assert_eq!(by_default.step_timing.decide, TimingDecision::WhenDisturbed);
+    let mut always = by_default.clone();
+    always.step_timing.decide = TimingDecision::Always;
+    // Undisturbed: deciding at every boundary changes no timing, so by default nothing is decided.
+    for name in ["forward", "experiment_b"] {
+        let sc = common::scenario(name);
+        let (a, d) = (run(&always, &sc, |_, _| {}).unwrap(), run(&by_default, &sc, |_, _| {}).unwrap());
+        assert!(a.counters.timing_decisions > 50, "{name}: {} decisions", a.counters.timing_decisions);
+        assert_eq!(a.counters.timing_changes, 0, "{name}");
+        assert_eq!(d.counters.timing_decisions, 0, "{name}");
+        assert!(same_walk(&a, &d), "{name}");
+    }
+    // Pushed: decided from the push on, for about one velocity window; the same walk.
+    let pushes = [(3.05, [60.0, 30.0]), (7.45, [0.0, -45.0])];
+    let sc = pushed_walk([0.2, 0.0, 0.0], &pushes, 12.0);
+    let (a, d) = (run(&always, &sc, |_, _| {}).unwrap(), run(&by_default, &sc, |_, _| {}).unwrap());
+    assert!(a.fall.is_none() && d.fall.is_none());
+    let window = by_default.velocity_window() as f64 * by_default.timing.sample_period;
+    let most = (pushes.len() as f64 * (0.1 + window) / by_default.timing.sample_period).ceil() as u64 + 4;
+    println!(
+        "decisions: {} always, {} by default (at most {most} expected); timing changes {} / {}",
+        a.counters.timing_decisions, d.counters.timing_decisions, a.counters.timing_changes, d.counters.timing_changes
+    );
+    assert!(d.counters.timing_changes > 0, "no timing change under the pushes");
+    assert!(d.counters.timing_decisions > 0 && d.counters.timing_decisions <= most);
+    assert!(same_walk(&a, &d));
 }
 
 #[test]

@@ -41,6 +41,8 @@ pub struct Summary {
     pub fall_reason: Option<String>,
     /// Iterations whose step timing the NMPC changed (step timing adaptation).
     pub timing_changes: u64,
+    /// Iterations that solved the step timing candidates (`step_timing.decide`).
+    pub timing_decisions: u64,
 }
 
 /// Percentile by nearest rank of an unsorted slice.
@@ -79,6 +81,7 @@ impl Summary {
             fell_at: rec.fall.map(|f| f.t),
             fall_reason: rec.fall.map(|f| f.reason.describe()),
             timing_changes: rec.counters.timing_changes,
+            timing_decisions: rec.counters.timing_decisions,
             saturated_commands: rec.counters.saturated_commands,
             ..Default::default()
         };

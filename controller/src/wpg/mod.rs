@@ -552,8 +552,9 @@ impl Wpg {
         self.update_velocity_bias();
         let started = Instant::now();
         let adapt = self.settings().step_timing.adapt;
-        // The timing candidates once per sample, and after an iteration that fell back.
-        let decide = self.gait.phase == 0 || self.consecutive_failures > 0;
+        // The timing candidates once per sample (`step_timing.decide`), and after an iteration
+        // that fell back.
+        let decide = (self.gait.phase == 0 && self.timing_decision_due()) || self.consecutive_failures > 0;
         // False when no timing candidate solved and the planned timing's QP, the iteration's, was
         // found infeasible: it goes to the recovery at once.
         let mut feasible = true;

@@ -61,6 +61,8 @@ pub struct Counters {
     pub rejected_obstacles: u64,
     /// Iterations whose step timing differed from the schedule's (step timing adaptation).
     pub timing_changes: u64,
+    /// Iterations that solved the step timing candidates (`step_timing.decide`).
+    pub timing_decisions: u64,
     /// Iterations where the swing foot's current motion alone broke `swing.max_speed` or
     /// `max_acceleration` by touchdown, so its landing kept the previous plan's.
     pub landing_limit_exceeded: u64,

@@ -4,7 +4,7 @@
 use super::swing::landing_interval;
 use super::Wpg;
 use crate::qp::QpStatus;
-use crate::settings::{StepTimingSettings, TimingSettings};
+use crate::settings::{StepTimingSettings, TimingDecision, TimingSettings};
 
 impl Wpg {
     /// No obstacle's keep-out circle within `step_timing.obstacle_clearance` of the support foot.
@@ -13,6 +13,21 @@ impl Wpg {
         let f = self.gait.support_pose();
         let keep_out = s.obstacles.security_margin + s.step_timing.obstacle_clearance;
         self.obstacles.iter().all(|o| (f.x - o.x).hypot(f.y - o.y) > o.radius + keep_out)
+    }
+
+    /// Whether this sample boundary decides the step timing (`step_timing.decide`).
+    pub(super) fn timing_decision_due(&self) -> bool {
+        let s = self.settings();
+        match s.step_timing.decide {
+            TimingDecision::Always => true,
+            TimingDecision::WhenDisturbed => {
+                let window = s.velocity_window() as f64 * s.timing.sample_period;
+                let nominal = s.timing.samples_per_step;
+                self.gait.t < self.disturbed_at + window
+                    || self.gait.step_samples != nominal
+                    || self.gait.next_step_samples != nominal
+            }
+        }
     }
 
     /// The step timing as a decision (`docs/formulation.md`, "Step timing"): first the current
@@ -30,6 +45,7 @@ impl Wpg {
             (s.step_timing, s.timing)
         };
         let (remaining, steps, next) = (self.gait.remaining, self.gait.step_samples, self.gait.next_step_samples);
+        self.counters.timing_decisions += 1;
         self.u0_saved.copy_from(&self.u0);
         let mut best: Option<(i64, usize, f64)> = None;
         let mut planned_infeasible = false;
