@@ -3,6 +3,9 @@
 //! default active set re-planning every 5 ms (the step timing decided near disturbances, and at
 //! every sample boundary), and with the paper's fixed step timing as the baseline, in the same run.
 //!
+//! Four more walks, each pushed once near the push sweep's best force, give the worst case with
+//! soft recoveries included (timed per iteration only).
+//!
 //! `cargo bench -p controller --bench nmpc`. Criterion gives the median of batch means; the
 //! per-iteration median and p99 over whole runs are printed too, and the size of the problem each
 //! interior-point form factors (the condensed QP, and the sparse form with the states as variables).
@@ -40,8 +43,9 @@ impl Walker {
         w
     }
 
-    /// One NMPC iteration (with the scenario's pushes); returns its duration in microseconds.
-    fn step(&mut self) -> f64 {
+    /// One NMPC iteration (with the scenario's pushes); returns its duration in microseconds and
+    /// whether it fell back (a recovery).
+    fn step(&mut self) -> (f64, bool) {
         let period = self.settings.timing.replan_period;
         if self.k as f64 * period >= self.scenario.duration {
             self.wpg = Self::fresh(&self.settings, &self.scenario);
@@ -56,8 +60,8 @@ impl Walker {
         }
         self.k += 1;
         let t = Instant::now();
-        std::hint::black_box(self.wpg.step(&forces[..sub]));
-        t.elapsed().as_secs_f64() * 1e6
+        let report = std::hint::black_box(self.wpg.step(&forces[..sub]));
+        (t.elapsed().as_secs_f64() * 1e6, report.fallback.is_some())
     }
 }
 
@@ -90,11 +94,26 @@ fn bench(c: &mut Criterion) {
         let f = [[50.0, 0.0], [0.0, 30.0], [-80.0, 0.0], [0.0, -30.0]][k % 4];
         pushed += &format!("[[push]]\nt = {}\nduration = 0.1\nforce = {f:?}\n", 3.0 + 1.3 * k as f64);
     }
-    let scenarios = [
+    let mut scenarios = vec![
         Scenario::from_toml_str(&load("config/scenarios/experiment_a.toml")).unwrap(),
         Scenario::from_toml_str(&load("config/scenarios/experiment_b.toml")).unwrap(),
         Scenario::from_toml_str(&pushed).unwrap(),
     ];
+    // Walks that recover: one push each, about 90 % of the push sweep's best force at its onset,
+    // caught with soft recoveries (the worst case with recoveries included).
+    for (name, t, f) in [
+        ("x", 4.0, [150.0, 0.0]),
+        ("minus_x", 5.0, [-300.0, 0.0]),
+        ("y", 4.3, [0.0, 280.0]),
+        ("minus_y", 5.1, [0.0, -240.0]),
+    ] {
+        scenarios.push(
+            Scenario::from_toml_str(&format!(
+                "name = \"recovering_{name}\"\nduration = 10.0\n[[command]]\nt = 0.0\nvelocity = [0.2, 0.0, 0.0]\n[[push]]\nt = {t}\nduration = 0.1\nforce = {f:?}\n"
+            ))
+            .unwrap(),
+        );
+    }
     let f = footfall::nmpc::Problem::new(&base);
     println!(
         "QP: {} variables, {} rows (condensed: jerks, step positions and yaws)",
@@ -127,42 +146,63 @@ fn bench(c: &mut Criterion) {
         };
         let name = format!("{backend:?}{suffix}").to_lowercase();
         // Per-iteration figures over whole runs of both experiments.
-        let mut times = Vec::new();
+        let mut recovering_walks = Vec::new();
         let mut per_scenario = Vec::new();
         for sc in &scenarios {
             let mut w = Walker::new(&settings, sc);
             let n = (sc.duration / settings.timing.replan_period) as usize;
             let laps = if backend == Backend::ActiveSet && replan >= settings.timing.sample_period { 5 } else { 1 };
-            let mut per = Vec::new();
+            let (mut per, mut recovering) = (Vec::new(), Vec::new());
             for _ in 0..n * laps {
-                per.push(w.step());
+                let (us, fell_back) = w.step();
+                per.push(us);
+                if fell_back {
+                    recovering.push(us);
+                }
             }
-            times.extend_from_slice(&per);
-            per_scenario.push(per);
+            if sc.name.starts_with("recovering") {
+                recovering_walks.extend_from_slice(&per);
+            }
+            per_scenario.push((per, recovering));
         }
+        let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+        let (main, recovering) = (&per_scenario[..3], &per_scenario[3..]);
+        let mut over_main: Vec<f64> = main.iter().flat_map(|(p, _)| p.iter().copied()).collect();
         println!(
             "nmpc_iteration/{name}: {} iterations over experiments A, B and the pushed walk: median {:.1} us, p99 {:.1} us, max {:.1} us",
-            times.len(),
-            percentile(&times, 0.5),
-            percentile(&times, 0.99),
-            times.iter().copied().fold(0.0, f64::max)
+            over_main.len(),
+            percentile(&over_main, 0.5),
+            percentile(&over_main, 0.99),
+            max(&over_main)
         );
-        for (sc, per) in scenarios.iter().zip(per_scenario.iter()) {
+        over_main.extend_from_slice(&recovering_walks);
+        let fell_back: Vec<f64> = recovering.iter().flat_map(|(_, r)| r.iter().copied()).collect();
+        println!(
+            "nmpc_iteration/{name}: with the four recovering walks, {} iterations: p99 {:.1} us, max {:.1} us; the {} recovering iterations: median {:.1} us, max {:.1} us",
+            over_main.len(),
+            percentile(&over_main, 0.99),
+            max(&over_main),
+            fell_back.len(),
+            percentile(&fell_back, 0.5),
+            max(&fell_back)
+        );
+        for (sc, (per, rec)) in scenarios.iter().zip(per_scenario.iter()) {
             println!(
-                "  {}: median {:.1} us, p99 {:.1} us, max {:.1} us",
+                "  {}: median {:.1} us, p99 {:.1} us, max {:.1} us ({} recovering)",
                 sc.name,
                 percentile(per, 0.5),
                 percentile(per, 0.99),
-                per.iter().copied().fold(0.0, f64::max)
+                max(per),
+                rec.len()
             );
         }
         let mut group = c.benchmark_group(format!("nmpc_iteration/{name}"));
         if backend != Backend::ActiveSet {
             group.sample_size(10);
         }
-        for sc in &scenarios {
+        for sc in &scenarios[..3] {
             let mut w = Walker::new(&settings, sc);
-            group.bench_function(sc.name.as_str(), |b| b.iter(|| w.step()));
+            group.bench_function(sc.name.as_str(), |b| b.iter(|| w.step().0));
         }
         group.finish();
     }

@@ -145,12 +145,19 @@ fn the_timing_is_decided_after_a_disturbance_and_the_walks_stay_those_of_decidin
     let (a, d) = (run(&always, &sc, |_, _| {}).unwrap(), run(&by_default, &sc, |_, _| {}).unwrap());
     assert!(a.fall.is_none() && d.fall.is_none());
     let window = by_default.velocity_window() as f64 * by_default.timing.sample_period;
-    let most = (pushes.len() as f64 * (0.1 + window) / by_default.timing.sample_period).ceil() as u64 + 4;
+    // Two iterations per decision (the touchdown, then the next step's duration).
+    let most = 2 * (pushes.len() as f64 * (0.1 + window) / by_default.timing.sample_period).ceil() as u64 + 8;
     println!(
         "decisions: {} always, {} by default (at most {most} expected); timing changes {} / {}",
         a.counters.timing_decisions, d.counters.timing_decisions, a.counters.timing_changes, d.counters.timing_changes
     );
     assert!(d.counters.timing_changes > 0, "no timing change under the pushes");
+    // A decision's stages are spread over iterations: never more than one stage's candidates in one.
+    let most_per_iteration = by_default.step_timing.max_advance + 2;
+    for rec in [&a, &d] {
+        let worst = rec.iterations.iter().map(|i| i.report.timing_candidates).max().unwrap();
+        assert!(worst > 0 && worst <= most_per_iteration, "{worst} candidates in one iteration");
+    }
     assert!(d.counters.timing_decisions > 0 && d.counters.timing_decisions <= most);
     assert!(same_walk(&a, &d));
 }

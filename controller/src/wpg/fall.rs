@@ -160,6 +160,7 @@ impl Wpg {
             safe_mode: self.safe_mode,
             remaining: self.gait.remaining,
             landed: None,
+            timing_candidates: 0,
         }
     }
 }

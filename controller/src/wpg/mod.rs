@@ -37,6 +37,7 @@ use crate::settings::{Backend, ConfigError, WpgSettings};
 use gait::side_index;
 use nalgebra::DVector;
 use std::time::Instant;
+use timing::PendingTiming;
 use velocity_bias::VelocityBias;
 
 /// Recovered after this many consecutive successful solves in safe mode.
@@ -88,6 +89,10 @@ pub struct Wpg {
     /// corrected CoM state more than [`DISTURBANCE_DCM_JUMP`] off. The velocity bias does not
     /// integrate for a velocity window after it (a push is not a steady deficit).
     disturbed_at: f64,
+    /// The stage of a step timing decision the next iteration solves.
+    pending_timing: Option<PendingTiming>,
+    /// Step timing candidates' QPs solved in this iteration.
+    timing_candidates: usize,
 }
 
 /// A corrected CoM state whose DCM is this far (m) from the planned one is a disturbance.
@@ -207,6 +212,8 @@ impl Wpg {
             u0_saved: DVector::zeros(nv),
             u_trial: DVector::zeros(nv),
             disturbed_at: f64::NEG_INFINITY,
+            pending_timing: None,
+            timing_candidates: 0,
         })
     }
 
@@ -554,12 +561,18 @@ impl Wpg {
         let adapt = self.settings().step_timing.adapt;
         // The timing candidates once per sample (`step_timing.decide`), and after an iteration
         // that fell back.
-        let decide = (self.gait.phase == 0 && self.timing_decision_due()) || self.consecutive_failures > 0;
+        // that fell back; a decision's later stage at the next iteration.
+        let decide = self.pending_timing.is_some()
+            || (self.gait.phase == 0 && self.timing_decision_due())
+            || self.consecutive_failures > 0;
         // False when no timing candidate solved and the planned timing's QP, the iteration's, was
         // found infeasible: it goes to the recovery at once.
         let mut feasible = true;
+        self.timing_candidates = 0;
         if adapt && decide && self.gait.swinging() && self.clear_of_obstacles() {
             feasible = self.choose_step_timing();
+        } else {
+            self.pending_timing = None;
         }
         self.prepare();
         self.formulation.build_qp(&self.data, &self.u0, &mut self.qp);
@@ -591,6 +604,7 @@ impl Wpg {
             safe_mode: self.safe_mode,
             remaining: report_remaining,
             landed,
+            timing_candidates: self.timing_candidates,
         }
     }
 

@@ -6,6 +6,15 @@ use super::Wpg;
 use crate::qp::QpStatus;
 use crate::settings::{StepTimingSettings, TimingDecision, TimingSettings};
 
+/// A step timing decision's stage left for the next iteration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum PendingTiming {
+    /// The touchdowns again, with the shortest next step: none solved with the next as planned.
+    TouchdownShortestNext,
+    /// The next step's duration, for the touchdown just chosen.
+    NextStep,
+}
+
 impl Wpg {
     /// No obstacle's keep-out circle within `step_timing.obstacle_clearance` of the support foot.
     pub(super) fn clear_of_obstacles(&self) -> bool {
@@ -30,47 +39,60 @@ impl Wpg {
         }
     }
 
-    /// The step timing as a decision (`docs/formulation.md`, "Step timing"): first the current
-    /// step's touchdown (up to `step_timing.max_advance` samples earlier, as planned, one later),
-    /// then, for the best of those, the next step's duration (as planned, nominal, the shortest,
-    /// half-way), all within the step duration bounds. Each candidate's QP is solved from the same
-    /// guess; the lowest cost plus `deviation_weight` times the squared changes of the two
-    /// durations wins, and one that solves wins over one that does not. The winner is then solved
-    /// again as the iteration's QP (with the recovery if need be). Returns false when the
-    /// iteration's QP is known to be infeasible: no candidate solved, and the planned timing's QP
-    /// (the one the iteration falls back to) was found infeasible by the solver.
+    /// The step timing as a decision (`docs/formulation.md`, "Step timing"), one stage of
+    /// candidates per iteration so that an iteration solves at most four of them: first the
+    /// current step's touchdown (up to `step_timing.max_advance` samples earlier, as planned, one
+    /// later) with the next step as planned (if none solves, at the next iteration again with the
+    /// shortest next step); then, at the iteration after a touchdown was chosen, the next step's
+    /// duration (as planned, nominal, the shortest, half-way), all within the step duration
+    /// bounds. Each candidate's QP is solved from the same guess; the lowest cost plus
+    /// `deviation_weight` times the squared changes of the two durations wins, and one that solves
+    /// wins over one that does not. The winner is then solved again as the iteration's QP (with
+    /// the recovery if need be). Returns false when the iteration's QP is known to be infeasible:
+    /// no candidate solved, and the planned timing's QP (the one the iteration falls back to) was
+    /// found infeasible by the solver.
     pub(super) fn choose_step_timing(&mut self) -> bool {
         let (st, tm) = {
             let s = &self.formulation.problem().settings;
             (s.step_timing, s.timing)
         };
-        let (remaining, steps, next) = (self.gait.remaining, self.gait.step_samples, self.gait.next_step_samples);
+        let stage = self.pending_timing.take();
         self.counters.timing_decisions += 1;
+        let (remaining, steps, next) = (self.gait.remaining, self.gait.step_samples, self.gait.next_step_samples);
         self.u0_saved.copy_from(&self.u0);
         let mut best: Option<(i64, usize, f64)> = None;
         let mut planned_infeasible = false;
-        // If no touchdown works with the next step as planned, try them with the shortest one.
-        for n in [next, st.min_step_samples] {
-            for d in -(st.max_advance as i64)..=1 {
-                match self.timing_candidate(&st, &tm, remaining as i64 + d, steps as i64 + d, n) {
-                    Ok(cost) if best.is_none_or(|(_, _, c)| cost < c) => best = Some((d, n, cost)),
-                    Err(Some(QpStatus::Infeasible)) if d == 0 && n == next => planned_infeasible = true,
-                    _ => {}
+        let mut consider = |w: &mut Self, d: i64, n: usize| match w.timing_candidate(
+            &st,
+            &tm,
+            remaining as i64 + d,
+            steps as i64 + d,
+            n,
+        ) {
+            Ok(cost) if best.is_none_or(|(_, _, c)| cost < c) => best = Some((d, n, cost)),
+            Err(Some(QpStatus::Infeasible)) if d == 0 && n == next => planned_infeasible = true,
+            _ => {}
+        };
+        match stage {
+            None | Some(PendingTiming::TouchdownShortestNext) => {
+                let n = if stage.is_none() { next } else { st.min_step_samples };
+                for d in -(st.max_advance as i64)..=1 {
+                    consider(self, d, n);
                 }
+                self.pending_timing = if best.is_some() {
+                    Some(PendingTiming::NextStep)
+                } else if stage.is_none() && next != st.min_step_samples {
+                    Some(PendingTiming::TouchdownShortestNext)
+                } else {
+                    None
+                };
             }
-            if best.is_some() || n == st.min_step_samples {
-                break;
-            }
-        }
-        if let Some((d, chosen, _)) = best {
-            let half = (st.min_step_samples + tm.samples_per_step) / 2;
-            for n in [next, tm.samples_per_step, st.min_step_samples, half] {
-                if n == chosen {
-                    continue;
-                }
-                if let Ok(cost) = self.timing_candidate(&st, &tm, remaining as i64 + d, steps as i64 + d, n) {
-                    if best.is_none_or(|(_, _, c)| cost < c) {
-                        best = Some((d, n, cost));
+            Some(PendingTiming::NextStep) => {
+                let half = (st.min_step_samples + tm.samples_per_step) / 2;
+                let ns = [next, tm.samples_per_step, st.min_step_samples, half];
+                for (k, &n) in ns.iter().enumerate() {
+                    if !ns[..k].contains(&n) {
+                        consider(self, 0, n);
                     }
                 }
             }
@@ -110,6 +132,7 @@ impl Wpg {
         if !self.bound_landing() {
             return Err(None);
         }
+        self.timing_candidates += 1;
         let status = self.timing_solver.solve(&self.qp, &mut self.solution);
         if status != QpStatus::Solved {
             return Err(Some(status));
