@@ -15,6 +15,7 @@ import argparse
 import json
 import math
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -56,6 +57,8 @@ def main(argv=None) -> int:
     p.add_argument("--friction", type=float, default=1.0)
     p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's, else 12)")
     p.add_argument("--scenario", type=Path, help="a scenario file (config/scenarios/): its commands and obstacles")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="another config/hrp2.toml key (its first line `KEY = ...`), e.g. half_width=0.03")
     p.add_argument("--json", type=Path, help="also write the result here")
     a = p.parse_args(argv)
     scenario = tomllib.loads(a.scenario.read_text()) if a.scenario else {"command": [{"t": 0.0, "velocity": [0.2, 0.0, 0.0]}]}
@@ -65,9 +68,16 @@ def main(argv=None) -> int:
     text = (REPO / "config" / "hrp2.toml").read_text()
     keep_out = tomllib.loads(text)["obstacles"]["security_margin"]  # R + m: the margin m
     config = Path(tempfile.mkdtemp()) / "hrp2.toml"
-    assert "com_gain = 0.0 " in text and "dcm_threshold = 0.0 " in text
-    config.write_text(text.replace("com_gain = 0.0 ", f"com_gain = {a.gain} ")
-                      .replace("dcm_threshold = 0.0 ", f"dcm_threshold = {a.dcm_threshold} "))
+    assert all(f"{k} = 0.0 " in text for k in ("com_gain", "dcm_threshold"))
+    text = (text.replace("com_gain = 0.0 ", f"com_gain = {a.gain} ")
+            .replace("dcm_threshold = 0.0 ", f"dcm_threshold = {a.dcm_threshold} "))
+    for item in a.set:
+        key, _, value = item.partition("=")
+        pattern = re.compile(rf"^{re.escape(key.strip())} = .*$", re.M)
+        if not pattern.search(text):
+            p.error(f"--set {item}: no line `{key.strip()} = ...` in config/hrp2.toml")
+        text = pattern.sub(f"{key.strip()} = {value.strip()}", text, count=1)
+    config.write_text(text)
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         ep = f"tcp/127.0.0.1:{s.getsockname()[1]}"
@@ -145,6 +155,7 @@ def main(argv=None) -> int:
     taken = len(landed) - len(missed)
     result = {
         "scenario": scenario.get("name", "forward 0.2 m/s"), "gain": a.gain, "dcm_threshold": a.dcm_threshold,
+        "set": a.set,
         "push": [a.push_at, a.push_fx, a.push_fy] if (a.push_fx or a.push_fy) else None,
         "com_offset": a.com_offset, "friction": a.friction,
         "fallen": final["fallen"], "fell_at": final["fell_at"], "controller_fallen_at": final.get("controller_fallen_at"),

@@ -387,6 +387,12 @@ impl Wpg {
         }
     }
 
+    /// Within one velocity window of a disturbance (`disturbed_at`).
+    fn recently_disturbed(&self) -> bool {
+        let s = self.settings();
+        self.gait.t < self.disturbed_at + s.velocity_window() as f64 * s.timing.sample_period
+    }
+
     /// Integrates the velocity bias once per iteration (walking on fresh QP solutions only).
     fn update_velocity_bias(&mut self) {
         if self.gait.phase != 0 {
@@ -394,11 +400,10 @@ impl Wpg {
         }
         let s = &self.formulation.problem().settings;
         // The history holds the velocity window: a disturbance in it is not integrated.
-        let window = s.velocity_window() as f64 * s.timing.sample_period;
         let active = self.gait.mode == Mode::Walking
             && !self.safe_mode
             && self.consecutive_failures == 0
-            && self.gait.t >= self.disturbed_at + window;
+            && !self.recently_disturbed();
         self.velocity_bias.update(
             self.command,
             s.gains.velocity_integral,

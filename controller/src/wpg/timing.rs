@@ -30,11 +30,8 @@ impl Wpg {
         match s.step_timing.decide {
             TimingDecision::Always => true,
             TimingDecision::WhenDisturbed => {
-                let window = s.velocity_window() as f64 * s.timing.sample_period;
                 let nominal = s.timing.samples_per_step;
-                self.gait.t < self.disturbed_at + window
-                    || self.gait.step_samples != nominal
-                    || self.gait.next_step_samples != nominal
+                self.recently_disturbed() || self.gait.step_samples != nominal || self.gait.next_step_samples != nominal
             }
         }
     }
