@@ -35,6 +35,7 @@ All gains are in :class:`ControllerSettings`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields
 
 import mujoco
@@ -95,6 +96,13 @@ class ControllerSettings:
         return asdict(self)
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors, the same operations (each product rounded, then subtracted)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def sole_wrenches(robot: Robot, d: mujoco.MjData, sensordata: np.ndarray | None = None) -> dict[str, dict]:
     """Contact wrench of the ground on each sole from its F/T sensors.
 
@@ -105,15 +113,16 @@ def sole_wrenches(robot: Robot, d: mujoco.MjData, sensordata: np.ndarray | None 
     """
     out = {}
     sd = d.sensordata if sensordata is None else sensordata
-    for s in SOLES:
-        fa, ta = robot.sensor_adr[f"{s}_force"], robot.sensor_adr[f"{s}_torque"]
-        f = -np.array(sd[fa : fa + 3])
-        tq = -np.array(sd[ta : ta + 3])
-        R = d.site_xmat[robot.sole_site[s]].reshape(3, 3)
-        pos = d.site_xpos[robot.sole_site[s]]
+    xmat, xpos = d.site_xmat, d.site_xpos
+    for s, fa, ta, site in robot.sole_sensors:
+        f = -sd[fa : fa + 3]
+        tq = -sd[ta : ta + 3]
+        R = xmat[site].reshape(3, 3)
+        pos = xpos[site]
         fw = R @ f
-        if f[2] > 1e-6:
-            local = np.array([-tq[1] / f[2], tq[0] / f[2], 0.0])
+        fz = float(f[2])
+        if fz > 1e-6:
+            local = np.array([-float(tq[1]) / fz, float(tq[0]) / fz, 0.0])
             cop = (pos + R @ local)[:2]
         else:
             cop = np.array([np.nan, np.nan])
@@ -123,10 +132,11 @@ def sole_wrenches(robot: Robot, d: mujoco.MjData, sensordata: np.ndarray | None 
 
 def total_cop(w: dict[str, dict], min_force: float = 1e-6) -> tuple[np.ndarray, float]:
     """The ZMP of both soles' wrenches (world x, y) and the total vertical force."""
-    fz = sum(max(w[s]["fz"], 0.0) for s in SOLES)
+    loads = [(w[s]["cop"], max(w[s]["fz"], 0.0)) for s in SOLES]
+    fz = sum(f for _, f in loads)
     if fz < min_force:
         return np.array([np.nan, np.nan]), fz
-    p = sum(w[s]["cop"] * max(w[s]["fz"], 0.0) for s in SOLES if w[s]["fz"] > 0)
+    p = sum(c * f for c, f in loads if f > 0)
     return p / fz, fz
 
 
@@ -141,13 +151,16 @@ class Controller:
         self.omega = np.sqrt(G / self.s.com_height)
         box = foot_box_from_urdf(default_urdf())
         self.foot_size, self.foot_center = box.size, box.center
+        self.corners = geometry.sole_corners(self.foot_center, self.foot_size)
+        half = self.foot_size[:2] / 2 - 0.005
+        self.cop_box = list(zip((self.foot_center[:2] - half).tolist(), (self.foot_center[:2] + half).tolist()))
         leg = np.array([n.startswith(("LLEG", "RLEG")) for n in robot.joint_names])
         self.kp = np.where(leg, self.s.kp_leg, self.s.kp_upper)
         self.kd = np.where(leg, self.s.kd_leg, self.s.kd_upper)
         lim = robot.effort.copy()
         if self.s.torque_limit is not None:
             lim = np.minimum(lim, self.s.torque_limit)
-        self.limit = lim
+        self.limit, self.neg_limit = lim, -lim
         # Leg dofs (indices into qvel) and actuator indices, per sole.
         self.leg_act = {
             "l_sole": np.array([i for i, n in enumerate(robot.joint_names) if n.startswith("LLEG")]),
@@ -155,8 +168,8 @@ class Controller:
         }
         self.dk = mujoco.MjData(m)  # the controller's own kinematics of the measured state
         self.dp = mujoco.MjData(m)  # measured base pose with the reference joints (swing tracking)
-        self.jacp = np.zeros((3, m.nv))
-        self.jacr = np.zeros((3, m.nv))
+        self.jac = np.zeros((6, m.nv))
+        self.jacp, self.jacr = self.jac[:3], self.jac[3:]  # views: mj_jacSite fills both halves of jac
         self._precompute()
         self.reset()
 
@@ -237,7 +250,7 @@ class Controller:
             tau = rne + arm * ref.qacc[k]
             F = tau[0:3].copy()
             Rb = d.xmat[r.root_body].reshape(3, 3)
-            N_O = Rb @ tau[3:6] + np.cross(d.xpos[r.root_body], F)
+            N_O = Rb @ tau[3:6] + cross(d.xpos[r.root_body], F)
             if F[2] > 1.0:
                 p = np.array([-N_O[1] / F[2], N_O[0] / F[2]])
             else:
@@ -256,9 +269,9 @@ class Controller:
                 for i, s in enumerate(SOLES):
                     f = wl[i] * F
                     pc = np.array([cops[i][0], cops[i][1], 0.0])
-                    n_O = np.cross(pc, f) + np.array([0.0, 0.0, wl[i] * n_free_z])
+                    n_O = cross(pc, f) + np.array([0.0, 0.0, wl[i] * n_free_z])
                     sp = d.site_xpos[r.sole_site[s]]
-                    n_site = n_O - np.cross(sp, f)
+                    n_site = n_O - cross(sp, f)
                     mujoco.mj_jacSite(m, d, self.jacp, self.jacr, r.sole_site[s])
                     contact += self.jacp.T @ f + self.jacr.T @ n_site
                 gen = tau - contact
@@ -270,24 +283,20 @@ class Controller:
         r = self.robot
         sl = d.site_xpos[r.sole_site["l_sole"]][:2]
         sr = d.site_xpos[r.sole_site["r_sole"]][:2]
-        yaw = {}
-        for s in SOLES:
-            R = d.site_xmat[r.sole_site[s]].reshape(3, 3)
-            yaw[s] = np.arctan2(R[1, 0], R[0, 0])
         if support == "left":
             a = 1.0
         elif support == "right":
             a = 0.0
         else:
             e = sr - sl
-            a = 1.0 - float(np.clip(np.dot(p - sl, e) / max(np.dot(e, e), 1e-12), 0.0, 1.0))
-        proj = a * sl + (1 - a) * sr
+            a = 1.0 - geometry.clip(float(np.dot(p - sl, e)) / max(float(np.dot(e, e)), 1e-12), 0.0, 1.0)
+        dp = p - (a * sl + (1 - a) * sr)
         cops = np.zeros((2, 2))
         for i, (s, c) in enumerate((("l_sole", sl), ("r_sole", sr))):
-            R2 = geometry.rot2(yaw[s])
-            local = R2.T @ (c + (p - proj) - c)
-            half = self.foot_size[:2] / 2 - 0.005
-            local = np.clip(local, self.foot_center[:2] - half, self.foot_center[:2] + half)
+            R = d.site_xmat[r.sole_site[s]]  # row-major 3x3
+            R2 = geometry.rot2(np.arctan2(R[3], R[0]))
+            local = (R2.T @ (c + dp - c)).tolist()
+            local = np.array([geometry.clip(v, lo, hi) for v, (lo, hi) in zip(local, self.cop_box)])
             cops[i] = c + R2 @ local
         return np.array([a, 1 - a]), cops
 
@@ -300,15 +309,11 @@ class Controller:
         self.last = {}
 
     def support_polygon(self, w: dict[str, dict]) -> np.ndarray | None:
-        pts = []
-        for s in SOLES:
-            if w[s]["fz"] > self.s.contact_force:
-                R = w[s]["R"]
-                yaw = np.arctan2(R[1, 0], R[0, 0])
-                pts.append(geometry.sole_rectangle(w[s]["pos"][:2], yaw, self.foot_center, self.foot_size))
+        pts = [geometry.place(self.corners, w[s]["pos"], np.arctan2(w[s]["R"][1, 0], w[s]["R"][0, 0]))
+               for s in SOLES if w[s]["fz"] > self.s.contact_force]
         if not pts:
             return None
-        return geometry.convex_hull(np.vstack(pts))
+        return geometry.convex_hull(np.concatenate(pts))
 
     def compute(self, d: mujoco.MjData, t: float, dt: float) -> np.ndarray:
         """Joint torques (actuator order) at time ``t`` for the measured state in ``d``.
@@ -327,97 +332,99 @@ class Controller:
             mujoco.mj_kinematics(m, dk)
             mujoco.mj_comPos(m, dk)
             mujoco.mj_comVel(m, dk)
-            self._sensors = np.array(d.sensordata)
         k, wgt = ref.index(t)
-        q_ref = (1 - wgt) * ref.qpos[k] + wgt * ref.qpos[k + 1]
-        v_ref = (1 - wgt) * ref.qvel[k] + wgt * ref.qvel[k + 1]
-        tau_ff = (1 - wgt) * self.tau_ff[k] + wgt * self.tau_ff[k + 1]
+        u = 1 - wgt
+        q_ref = u * ref.qpos[k] + wgt * ref.qpos[k + 1]
+        v_ref = u * ref.qvel[k] + wgt * ref.qvel[k + 1]
+        tau_ff = u * self.tau_ff[k] + wgt * self.tau_ff[k + 1]
         dq = np.zeros(r.nu)
         info = {}
         if s.stabiliser:
-            dq, info = self._stabilise(dk, t, dt, k, wgt, q_ref)
+            dq, info = self._stabilise(dk, d.sensordata, dt, k, wgt, q_ref)
         q = d.qpos[r.qadr]
         v = d.qvel[r.vadr]
         tau = tau_ff + self.kp * (q_ref[r.qadr] + dq - q) + self.kd * (v_ref[r.vadr] - v)
-        tau = np.clip(tau, -self.limit, self.limit)
+        # np.clip(tau, -limit, limit) (limits > 0), with less overhead.
+        np.minimum(np.maximum(tau, self.neg_limit, out=tau), self.limit, out=tau)
         self.last = info
         return tau
 
-    def _swing_errors(self, d: mujoco.MjData, q_ref: np.ndarray, k: int, wgt: float) -> dict[str, np.ndarray]:
-        """World pose error of each sole if the joints were at their reference under the measured base."""
+    def _swing_error(self, d: mujoco.MjData, q_ref: np.ndarray, k: int, wgt: float, i: int,
+                     fresh: bool) -> np.ndarray:
+        """World pose error of sole ``i`` if the joints were at their reference under the measured
+        base; ``fresh``: the kinematics of that configuration are not computed yet."""
         r, m, dp = self.robot, self.robot.model, self.dp
-        dp.qpos[:] = q_ref
-        dp.qpos[0:7] = d.qpos[0:7]
-        mujoco.mj_kinematics(m, dp)
-        kk = k if wgt < 0.5 else k + 1
-        out = {}
-        for i, sole in enumerate(SOLES):
-            p_ref = (1 - wgt) * self.sole_pos[k, i] + wgt * self.sole_pos[k + 1, i]
-            R_ref = self.sole_R[kk, i]
-            sid = r.sole_site[sole]
-            R = dp.site_xmat[sid].reshape(3, 3)
-            E = R_ref @ R.T
-            rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
-            out[sole] = np.concatenate([p_ref - dp.site_xpos[sid], rot])
-        return out
+        if fresh:
+            dp.qpos[:] = q_ref
+            dp.qpos[0:7] = d.qpos[0:7]
+            mujoco.mj_kinematics(m, dp)
+        p_ref = (1 - wgt) * self.sole_pos[k, i] + wgt * self.sole_pos[k + 1, i]
+        R_ref = self.sole_R[k if wgt < 0.5 else k + 1, i]
+        sid = r.sole_site[SOLES[i]]
+        E = (R_ref @ dp.site_xmat[sid].reshape(3, 3).T).tolist()
+        rot = 0.5 * np.array([E[2][1] - E[1][2], E[0][2] - E[2][0], E[1][0] - E[0][1]])
+        return np.concatenate([p_ref - dp.site_xpos[sid], rot])
 
-    def _stabilise(self, d: mujoco.MjData, t: float, dt: float, k: int, wgt: float, q_ref: np.ndarray):
+    def _stabilise(self, d: mujoco.MjData, sensors: np.ndarray, dt: float, k: int, wgt: float, q_ref: np.ndarray):
         r, s, m = self.robot, self.s, self.robot.model
-        lerp = lambda a: (1 - wgt) * a[k] + wgt * a[k + 1]  # noqa: E731
+        lerp = lambda a: (1 - wgt) * a[k, :2] + wgt * a[k + 1, :2]  # noqa: E731
         mujoco.mj_subtreeVel(m, d)
         c = d.subtree_com[r.root_body][:2]
         cv = d.subtree_linvel[r.root_body][:2]
         xi = c + self.bias + cv / self.omega
-        xi_ref = lerp(self.com_mb)[:2] + lerp(self.comvel_mb)[:2] / self.omega
+        xi_ref = lerp(self.com_mb) + lerp(self.comvel_mb) / self.omega
         p_ref = lerp(self.zmp_mb)
-        w = sole_wrenches(r, d, self._sensors)
+        w = sole_wrenches(r, d, sensors)
         p_meas, fz = total_cop(w, s.contact_force)
+        measured = math.isfinite(p_meas[0]) and math.isfinite(p_meas[1])
         poly = self.support_polygon(w)
         p_d = p_ref + s.dcm_gain * (xi - xi_ref)
         if poly is not None and len(poly) >= 3:
             p_d = geometry.project(poly, p_d)
         # CoM admittance on the measured ZMP.
-        if s.com_bias_time > 0 and np.all(np.isfinite(p_meas)) and fz > 0.5 * G * r.total_mass:
-            e = p_meas - p_ref
-            if np.linalg.norm(e - self.bias) < s.com_bias_gate:
-                self.bias += dt * (e - self.bias) / s.com_bias_time
-                np.clip(self.bias, -s.com_bias_max, s.com_bias_max, out=self.bias)
-        if np.all(np.isfinite(p_meas)):
+        if s.com_bias_time > 0 and measured and fz > 0.5 * G * r.total_mass:
+            e = p_meas - p_ref - self.bias
+            if math.sqrt(e.dot(e)) < s.com_bias_gate:  # np.linalg.norm, the same
+                self.bias += dt * e / s.com_bias_time
+                self.bias[:] = [geometry.clip(v, -s.com_bias_max, s.com_bias_max) for v in self.bias.tolist()]
+        if measured:
             self.dc += dt * (s.zmp_admittance * (p_meas - p_d) - self.dc / s.com_leak)
         else:
             self.dc -= dt * self.dc / s.com_leak
-        nrm = np.linalg.norm(self.dc)
+        nrm = math.sqrt(self.dc.dot(self.dc))
         if nrm > s.com_offset_max:
             self.dc *= s.com_offset_max / nrm
         # Foot damping: desired sole torques from p_d's split.
         share, cops = self._split(d, p_d, "double" if poly is None else self._contact_support(w))
         dq = np.zeros(r.nu)
-        swing = self._swing_errors(d, q_ref, k, wgt) if s.swing_tracking else None
+        fresh = True  # the swing kinematics, computed for the first unloaded sole only
         for i, sole in enumerate(SOLES):
             th = self.dtheta[sole]
             ws = w[sole]
             wc = self.world_corr[sole]
-            if swing is not None:
-                if ws["fz"] > s.contact_force:
+            loaded = ws["fz"] > s.contact_force
+            if s.swing_tracking:
+                if loaded:
                     wc -= dt * wc / s.landing_leak
                 else:
-                    wc[:] = swing[sole]
-            if ws["fz"] > s.contact_force:
+                    wc[:] = self._swing_error(d, q_ref, k, wgt, i, fresh)
+                    fresh = False
+            if loaded:
                 R = ws["R"]
                 rel = np.zeros(3)
                 rel[:2] = cops[i] - ws["pos"][:2]
                 f_des = share[i] * max(fz, 0.0)
-                tau_des = np.array([(R.T @ rel)[1] * f_des, -(R.T @ rel)[0] * f_des])
+                rl = (R.T @ rel).tolist()
+                tau_des = np.array([rl[1] * f_des, -rl[0] * f_des])
                 err = ws["torque"][:2] - tau_des
                 th += dt * (s.foot_damping * err - th / s.foot_leak)
             else:
                 th -= dt * th / s.foot_leak
-            np.clip(th, -s.foot_angle_max, s.foot_angle_max, out=th)
+            th[:] = [geometry.clip(v, -s.foot_angle_max, s.foot_angle_max) for v in th.tolist()]
             # Leg joint offsets: the base moves by dc relative to the sole, the sole turns by th.
             mujoco.mj_jacSite(m, d, self.jacp, self.jacr, r.sole_site[sole])
             act = self.leg_act[sole]
-            cols = r.vadr[act]
-            J = np.vstack([self.jacp[:, cols], self.jacr[:, cols]])
+            J = self.jac[:, r.vadr[act]]
             target = np.zeros(6)
             target[0:2] = -self.dc
             target[3:6] = ws["R"] @ np.array([th[0], th[1], 0.0])

@@ -1,25 +1,48 @@
-"""Small planar geometry helpers: sole rectangles, convex hulls, projection into a polygon."""
+"""Small planar geometry helpers: sole rectangles, convex hulls, projection into a polygon.
+
+They run every simulation step on one or two rectangles: plain floats where numpy would only add
+call overhead, numpy where its result differs in the last bit (``@``, ``np.dot``: BLAS, with FMA).
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 
+def clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one float, the same result (NaN kept, ``clip(-0.0, 0.0, 1.0)`` is 0.0)."""
+    if x != x:
+        return x
+    x = x if x > lo else lo
+    return x if x < hi else hi
+
+
 def rot2(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
+    c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s], [s, c]])
 
 
-def sole_rectangle(xy: np.ndarray, yaw: float, center: np.ndarray, size: np.ndarray) -> np.ndarray:
-    """Corners (4, 2) of a sole box of full ``size`` (x, y) centred at ``center`` in the sole frame."""
+def sole_corners(center: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """Corners (4, 2) of a sole box of full ``size`` (x, y) centred at ``center``, in the sole frame."""
     hx, hy = size[0] / 2, size[1] / 2
-    local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]]) + center[:2]
-    return xy[:2] + local @ rot2(yaw).T
+    return np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]]) + center[:2]
+
+
+def place(corners: np.ndarray, xy: np.ndarray, yaw: float) -> np.ndarray:
+    """``corners`` (sole frame) in the world for a sole at ``xy`` turned by ``yaw``."""
+    return xy[:2] + corners @ rot2(yaw).T
+
+
+def sole_rectangle(xy: np.ndarray, yaw: float, center: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """World corners (4, 2) of a sole box (``sole_corners``) at ``xy`` turned by ``yaw``."""
+    return place(sole_corners(center, size), xy, yaw)
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Counter-clockwise convex hull (Andrew's monotone chain)."""
-    pts = sorted(map(tuple, np.asarray(points, dtype=float)))
+    pts = sorted(np.asarray(points, dtype=float).tolist())
     if len(pts) <= 2:
         return np.array(pts)
 
@@ -39,12 +62,16 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
 
 
 def inside(poly: np.ndarray, p: np.ndarray, tol: float = 1e-9) -> bool:
-    """Whether ``p`` is in the counter-clockwise convex polygon ``poly`` (within ``tol`` m)."""
-    n = len(poly)
+    """Whether ``p`` is in the counter-clockwise convex polygon ``poly`` (within ``tol`` >= 0 m)."""
+    pts = np.asarray(poly).tolist()
+    px, py = float(p[0]), float(p[1])
+    n = len(pts)
     for i in range(n):
-        a, b = poly[i], poly[(i + 1) % n]
-        e = b - a
-        if (e[0] * (p[1] - a[1]) - e[1] * (p[0] - a[0])) < -tol * np.linalg.norm(e):
+        (ax, ay), (bx, by) = pts[i], pts[(i + 1) % n]
+        ex, ey = bx - ax, by - ay
+        c = ex * (py - ay) - ey * (px - ax)
+        # The edge's length only matters on the outer side.
+        if c < 0 and c < -tol * np.linalg.norm(np.array([ex, ey])):
             return False
     return True
 
@@ -52,15 +79,17 @@ def inside(poly: np.ndarray, p: np.ndarray, tol: float = 1e-9) -> bool:
 def project(poly: np.ndarray, p: np.ndarray) -> np.ndarray:
     """The point of the convex polygon nearest to ``p`` (``p`` itself when inside)."""
     if inside(poly, p):
-        return np.asarray(p, dtype=float).copy()
-    best, bd = None, np.inf
-    n = len(poly)
+        return np.array(p, dtype=float)
+    pts = np.asarray(poly).tolist()
+    px, py = float(p[0]), float(p[1])
+    best, bd = None, math.inf
+    n = len(pts)
     for i in range(n):
-        a, b = poly[i], poly[(i + 1) % n]
-        e = b - a
-        s = np.clip(np.dot(p - a, e) / max(np.dot(e, e), 1e-18), 0.0, 1.0)
-        q = a + s * e
-        d = np.sum((p - q) ** 2)
+        (ax, ay), (bx, by) = pts[i], pts[(i + 1) % n]
+        e = np.array([bx - ax, by - ay])
+        s = clip(float(np.dot(np.array([px - ax, py - ay]), e)) / max(float(np.dot(e, e)), 1e-18), 0.0, 1.0)
+        qx, qy = ax + s * (bx - ax), ay + s * (by - ay)
+        d = (px - qx) * (px - qx) + (py - qy) * (py - qy)
         if d < bd:
-            best, bd = q, d
-    return best
+            best, bd = (qx, qy), d
+    return None if best is None else np.array(best)

@@ -19,6 +19,7 @@ class CopMetrics:
     def __init__(self, foot_center: np.ndarray, foot_size: np.ndarray, liftoff_force: float = 20.0,
                  tolerance: float = 0.001):
         self.foot_center, self.foot_size = foot_center, foot_size
+        self.corners = geometry.sole_corners(foot_center, foot_size)
         self.liftoff_force, self.tolerance = liftoff_force, tolerance
         self.steps = self.inside = 0
         self.err2 = {"zmp": 0.0, "multibody": 0.0}
@@ -28,18 +29,22 @@ class CopMetrics:
         """One step: the sole wrenches ``w`` (``controller.sole_wrenches``), the measured CoP ``p``
         (NaN when unloaded) and the references to compare it with, if known at this time."""
         self.steps += 1
-        finite = bool(np.all(np.isfinite(p)))
-        pts = [geometry.sole_rectangle(w[s]["pos"][:2], math.atan2(w[s]["R"][1, 0], w[s]["R"][0, 0]),
-                                       self.foot_center, self.foot_size)
+        px, py = float(p[0]), float(p[1])
+        finite = math.isfinite(px) and math.isfinite(py)
+        if not finite:
+            return
+        pts = [geometry.place(self.corners, w[s]["pos"], math.atan2(w[s]["R"][1, 0], w[s]["R"][0, 0]))
                for s in SOLES if w[s]["fz"] > self.liftoff_force]
-        if pts and finite:
-            hull = geometry.convex_hull(np.vstack(pts))
+        if pts:
+            hull = geometry.convex_hull(np.concatenate(pts))
             if geometry.inside(hull, p, 0.0) or np.linalg.norm(geometry.project(hull, p) - p) <= self.tolerance:
                 self.inside += 1
         for name, ref in (("zmp", zmp), ("multibody", multibody)):
-            if finite and ref is not None and np.all(np.isfinite(ref)):
-                self.err2[name] += float(np.sum((p - ref) ** 2))
-                self.n[name] += 1
+            if ref is not None:
+                rx, ry = float(ref[0]), float(ref[1])
+                if math.isfinite(rx) and math.isfinite(ry):
+                    self.err2[name] += (px - rx) * (px - rx) + (py - ry) * (py - ry)
+                    self.n[name] += 1
 
     def in_sole_fraction(self) -> float:
         return self.inside / max(self.steps, 1)

@@ -24,6 +24,7 @@ import os
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import mujoco
@@ -260,6 +261,11 @@ class Robot:
     @property
     def nu(self) -> int:
         return len(self.joint_names)
+
+    @cached_property
+    def sole_sensors(self) -> tuple[tuple[str, int, int, int], ...]:
+        """(sole, force sensor address, torque sensor address, site) of each sole."""
+        return tuple((s, self.sensor_adr[f"{s}_force"], self.sensor_adr[f"{s}_torque"], self.sole_site[s]) for s in SOLES)
 
 
 def build(opts: ModelOptions | None = None) -> Robot:
