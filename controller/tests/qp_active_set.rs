@@ -801,3 +801,46 @@ mod reference {
         })
     }
 }
+
+/// `min |x - (1, 1)|^2` with `x0 + x1 <= 1` (row 0) and `x0 >= 0.8` (a bound): both active at the
+/// optimum (0.8, 0.2).
+fn two_active() -> QpProblem {
+    let mut qp = QpProblem::new(2, 1);
+    qp.h = DMatrix::identity(2, 2) * 2.0;
+    qp.g = DVector::from_vec(vec![-2.0, -2.0]);
+    qp.a = DMatrix::from_row_slice(1, 2, &[1.0, 1.0]);
+    qp.ub[0] = 1.0;
+    qp.xlb[0] = 0.8;
+    qp
+}
+
+#[test]
+fn a_seeded_active_set_carries_rows_and_bounds_over_to_an_extended_problem() {
+    let small = two_active();
+    let mut first = ActiveSetSolver::default();
+    let mut out = QpSolution::new(2, 1);
+    assert_eq!(first.solve(&small, &mut out), QpStatus::Solved);
+    let (ids, from) = first.active_set().expect("an active set");
+    assert_eq!((ids.len(), from), (2, (2, 1)));
+    // The same problem with a slack on row 0 (cost s^2 + 10 s, s >= 0) and a second, inactive row:
+    // its optimum is the same with s = 0, and the first problem's active set is most of its own.
+    let mut big = QpProblem::new(3, 2);
+    big.h.view_mut((0, 0), (2, 2)).copy_from(&small.h);
+    big.h[(2, 2)] = 2.0;
+    big.g = DVector::from_vec(vec![-2.0, -2.0, 10.0]);
+    big.a = DMatrix::from_row_slice(2, 3, &[1.0, 1.0, -1.0, 1.0, -1.0, 0.0]);
+    big.ub[0] = 1.0;
+    big.ub[1] = 5.0;
+    big.xlb[0] = 0.8;
+    big.xlb[2] = 0.0;
+    let (mut seeded, mut cold) = (ActiveSetSolver::default(), ActiveSetSolver::default());
+    seeded.seed_active_set(ids, from, (3, 2));
+    let (mut a, mut c) = (QpSolution::new(3, 2), QpSolution::new(3, 2));
+    assert_eq!(seeded.solve(&big, &mut a), QpStatus::Solved);
+    assert_eq!(cold.solve(&big, &mut c), QpStatus::Solved);
+    assert!((a.x[0] - 0.8).abs() < 1e-12 && (a.x[1] - 0.2).abs() < 1e-12 && a.x[2].abs() < 1e-12, "{}", a.x);
+    assert!((&a.x - &c.x).amax() < 1e-12);
+    // Seeded: only the slack's bound is added; cold: every active constraint is.
+    println!("changes: seeded {}, cold {}", a.iterations, c.iterations);
+    assert!(a.iterations <= 1 && c.iterations >= 3, "seeded {}, cold {}", a.iterations, c.iterations);
+}

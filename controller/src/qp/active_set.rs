@@ -209,4 +209,20 @@ impl QpSolver for ActiveSetSolver {
         self.warm.clear();
         self.hessian.invalidate();
     }
+
+    fn active_set(&self) -> Option<(&[usize], (usize, usize))> {
+        (!self.warm.is_empty()).then_some((&self.warm[..], self.warm_dims))
+    }
+
+    fn seed_active_set(&mut self, ids: &[usize], (n0, m0): (usize, usize), (n, m): (usize, usize)) {
+        self.warm.clear();
+        for &id in ids {
+            let (c, side) = (id / 2, id % 2);
+            let mapped = if c < m0 { (c < m).then_some(c) } else { (c - m0 < n.min(n0)).then_some(m + c - m0) };
+            if let Some(c) = mapped {
+                self.warm.push(2 * c + side);
+            }
+        }
+        self.warm_dims = (n, m);
+    }
 }

@@ -159,6 +159,18 @@ pub trait QpSolver: Send {
 
     /// Forgets any warm start (after a reset of the controller).
     fn reset(&mut self) {}
+
+    /// The active constraints of the last solved problem and its size `(n, m)`, for a backend
+    /// that has them (ids as [`QpSolver::seed_active_set`] takes them).
+    fn active_set(&self) -> Option<(&[usize], (usize, usize))> {
+        None
+    }
+
+    /// Starts the next solve of a problem of size `to` from another problem's active set `ids`
+    /// (of size `from`, ids `2 c + side`, `c` a row below `m`, else the bound of variable
+    /// `c - m`): rows keep their index, bounds follow their variable. For a problem that extends
+    /// the other one (its first rows and variables the same), such as the recovery QP.
+    fn seed_active_set(&mut self, _ids: &[usize], _from: (usize, usize), _to: (usize, usize)) {}
 }
 
 /// True when every entry of the problem data is finite (bounds may be infinite, not NaN).

@@ -500,6 +500,10 @@ impl Wpg {
         let n = self.qp.n();
         for level in [Recovery::KeepKinematics, Recovery::RelaxAll] {
             self.formulation.problem().soften(&self.qp, &mut self.soft_qp, [MARGIN_PENALTY, SOFT_PENALTY], level);
+            // From the active set of the last QP that solved (the plan this one corrects).
+            if let Some((ids, from)) = self.primary.active_set() {
+                self.soft_solver.seed_active_set(ids, from, (self.soft_qp.n(), self.soft_qp.m()));
+            }
             let soft = self.soft_solver.solve(&self.soft_qp, &mut self.soft_solution);
             self.solution.iterations += self.soft_solution.iterations;
             if soft == QpStatus::Solved && self.soft_solution.x.iter().all(|v| v.is_finite()) {
