@@ -237,8 +237,10 @@ class Controller:
         for k in range(k0, n):
             d.qpos[:] = ref.qpos[k]
             d.qvel[:] = ref.qvel[k]
-            mujoco.mj_fwdPosition(m, d)
-            mujoco.mj_fwdVelocity(m, d)
+            # What mj_rne, mj_jacSite and the frames need (no collisions, no mass matrix).
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_comVel(m, d)
             mujoco.mj_subtreeVel(m, d)
             self.com_mb[k] = d.subtree_com[r.root_body]
             for i, sole in enumerate(SOLES):
@@ -278,9 +280,12 @@ class Controller:
                 self.base_residual[k] = float(np.linalg.norm(gen[0:6]))
                 self.tau_ff[k] = gen[r.vadr]
 
-    def _split(self, d: mujoco.MjData, p: np.ndarray, support: str) -> tuple[np.ndarray, np.ndarray]:
-        """Vertical-force shares (left, right) and per-sole CoPs for a total ZMP ``p``."""
+    def _split(self, d: mujoco.MjData, p: np.ndarray, support: str,
+               rots: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Vertical-force shares (left, right) and per-sole CoPs for a total ZMP ``p``; ``rots``:
+        ``_sole_rotations(d)`` if known."""
         r = self.robot
+        rots = rots or self._sole_rotations(d)
         sl = d.site_xpos[r.sole_site["l_sole"]][:2]
         sr = d.site_xpos[r.sole_site["r_sole"]][:2]
         if support == "left":
@@ -292,9 +297,7 @@ class Controller:
             a = 1.0 - geometry.clip(float(np.dot(p - sl, e)) / max(float(np.dot(e, e)), 1e-12), 0.0, 1.0)
         dp = p - (a * sl + (1 - a) * sr)
         cops = np.zeros((2, 2))
-        for i, (s, c) in enumerate((("l_sole", sl), ("r_sole", sr))):
-            R = d.site_xmat[r.sole_site[s]]  # row-major 3x3
-            R2 = geometry.rot2(np.arctan2(R[3], R[0]))
+        for i, (c, R2) in enumerate(zip((sl, sr), rots)):
             local = (R2.T @ (c + dp - c)).tolist()
             local = np.array([geometry.clip(v, lo, hi) for v, (lo, hi) in zip(local, self.cop_box)])
             cops[i] = c + R2 @ local
@@ -308,12 +311,19 @@ class Controller:
         self.world_corr = {s: np.zeros(6) for s in SOLES}  # sole world-pose correction (swing tracking)
         self.last = {}
 
-    def support_polygon(self, w: dict[str, dict]) -> np.ndarray | None:
-        pts = [geometry.place(self.corners, w[s]["pos"], np.arctan2(w[s]["R"][1, 0], w[s]["R"][0, 0]))
-               for s in SOLES if w[s]["fz"] > self.s.contact_force]
+    def support_polygon(self, w: dict[str, dict], rots: tuple | None = None) -> np.ndarray | None:
+        """Convex hull of the loaded soles; ``rots``: ``_sole_rotations`` of the same state, if known."""
+        rots = rots or tuple(geometry.rot2(np.arctan2(w[s]["R"][1, 0], w[s]["R"][0, 0])) for s in SOLES)
+        pts = [geometry.place(self.corners, w[s]["pos"], rot) for s, rot in zip(SOLES, rots)
+               if w[s]["fz"] > self.s.contact_force]
         if not pts:
             return None
         return geometry.convex_hull(np.concatenate(pts))
+
+    def _sole_rotations(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """Each sole's yaw in ``d`` as a ``geometry.rot2`` matrix (left, right)."""
+        xmat = d.site_xmat
+        return tuple(geometry.rot2(np.arctan2(R[3], R[0])) for R in (xmat[self.robot.sole_site[s]] for s in SOLES))
 
     def compute(self, d: mujoco.MjData, t: float, dt: float) -> np.ndarray:
         """Joint torques (actuator order) at time ``t`` for the measured state in ``d``.
@@ -377,7 +387,8 @@ class Controller:
         w = sole_wrenches(r, d, sensors)
         p_meas, fz = total_cop(w, s.contact_force)
         measured = math.isfinite(p_meas[0]) and math.isfinite(p_meas[1])
-        poly = self.support_polygon(w)
+        rots = self._sole_rotations(d)
+        poly = self.support_polygon(w, rots)
         p_d = p_ref + s.dcm_gain * (xi - xi_ref)
         if poly is not None and len(poly) >= 3:
             p_d = geometry.project(poly, p_d)
@@ -395,7 +406,7 @@ class Controller:
         if nrm > s.com_offset_max:
             self.dc *= s.com_offset_max / nrm
         # Foot damping: desired sole torques from p_d's split.
-        share, cops = self._split(d, p_d, "double" if poly is None else self._contact_support(w))
+        share, cops = self._split(d, p_d, "double" if poly is None else self._contact_support(w), rots)
         dq = np.zeros(r.nu)
         fresh = True  # the swing kinematics, computed for the first unloaded sole only
         for i, sole in enumerate(SOLES):

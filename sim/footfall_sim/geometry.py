@@ -30,14 +30,14 @@ def sole_corners(center: np.ndarray, size: np.ndarray) -> np.ndarray:
     return np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]]) + center[:2]
 
 
-def place(corners: np.ndarray, xy: np.ndarray, yaw: float) -> np.ndarray:
-    """``corners`` (sole frame) in the world for a sole at ``xy`` turned by ``yaw``."""
-    return xy[:2] + corners @ rot2(yaw).T
+def place(corners: np.ndarray, xy: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """``corners`` (sole frame) in the world for a sole at ``xy`` turned by ``rot`` (``rot2(yaw)``)."""
+    return xy[:2] + corners @ rot.T
 
 
 def sole_rectangle(xy: np.ndarray, yaw: float, center: np.ndarray, size: np.ndarray) -> np.ndarray:
     """World corners (4, 2) of a sole box (``sole_corners``) at ``xy`` turned by ``yaw``."""
-    return place(sole_corners(center, size), xy, yaw)
+    return place(sole_corners(center, size), xy, rot2(yaw))
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
@@ -46,19 +46,17 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
     if len(pts) <= 2:
         return np.array(pts)
 
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    def chain(seq):
+        out = []
+        for p in seq:
+            # Pop while (o, a, p) does not turn left: cross(a - o, p - o) <= 0.
+            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
+                                     - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])) <= 0:
+                out.pop()
+            out.append(p)
+        return out
 
-    lower, upper = [], []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+    return np.array(chain(pts)[:-1] + chain(reversed(pts))[:-1])
 
 
 def inside(poly: np.ndarray, p: np.ndarray, tol: float = 1e-9) -> bool:

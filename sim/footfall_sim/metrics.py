@@ -33,7 +33,7 @@ class CopMetrics:
         finite = math.isfinite(px) and math.isfinite(py)
         if not finite:
             return
-        pts = [geometry.place(self.corners, w[s]["pos"], math.atan2(w[s]["R"][1, 0], w[s]["R"][0, 0]))
+        pts = [geometry.place(self.corners, w[s]["pos"], geometry.rot2(math.atan2(w[s]["R"][1, 0], w[s]["R"][0, 0])))
                for s in SOLES if w[s]["fz"] > self.liftoff_force]
         if pts:
             hull = geometry.convex_hull(np.concatenate(pts))

@@ -218,13 +218,14 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
         p_meas, fz = total_cop(w, 1e-6)
         mon.update(t, w)
         tr = min(t, ref.duration)
-        zref = ref.lerp(ref.zmp, tr)
-        cop.add(w, p_meas, zref, ref.lerp(ctl.zmp_mb, tr))
+        at = ref.index(tr)
+        zref = ref.lerp(ref.zmp, tr, at)
+        cop.add(w, p_meas, zref, ref.lerp(ctl.zmp_mb, tr, at))
         base_z = float(d.xpos[sim.root_body][2])
         tilt = _tilt_deg(d, sim.root_body)
         if (i + 1) % csv_every == 0:
             com = d.subtree_com[sim.root_body]
-            cref = ref.lerp(ref.com, tr)
+            cref = ref.lerp(ref.com, tr, at)
             rows.append([t, *com[:3], *cref[:2], *(p_meas if np.all(np.isfinite(p_meas)) else [np.nan] * 2), *zref,
                          w["l_sole"]["fz"], w["r_sole"]["fz"], *d.qpos[:3], tilt, float(np.abs(tau).max())])
         if renderer is not None and i in frame_at:

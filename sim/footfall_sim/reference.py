@@ -77,17 +77,19 @@ class Reference:
 
     def index(self, t: float) -> tuple[int, float]:
         """Sample ``k`` and weight ``w`` so that ``x(t) = (1 - w) x[k] + w x[k + 1]`` (clamped)."""
-        if t <= self.t[0]:
+        ts = self.t
+        if t <= ts[0]:
             return 0, 0.0
-        if t >= self.t[-1]:
-            return len(self.t) - 2, 1.0
-        k = int(np.searchsorted(self.t, t, side="right") - 1)
-        k = min(max(k, 0), len(self.t) - 2)
-        w = (t - self.t[k]) / (self.t[k + 1] - self.t[k])
-        return k, float(w)
+        if t >= ts[-1]:
+            return len(ts) - 2, 1.0
+        k = int(ts.searchsorted(t, side="right")) - 1
+        k = min(max(k, 0), len(ts) - 2)
+        t0, t1 = ts[k : k + 2].tolist()
+        return k, (t - t0) / (t1 - t0)
 
-    def lerp(self, arr: np.ndarray, t: float) -> np.ndarray:
-        k, w = self.index(t)
+    def lerp(self, arr: np.ndarray, t: float, at: tuple[int, float] | None = None) -> np.ndarray:
+        """``arr`` at ``t``; ``at``: ``index(t)`` if already known."""
+        k, w = at or self.index(t)
         return (1 - w) * arr[k] + w * arr[k + 1]
 
     def qpos_at(self, t: float) -> np.ndarray:
