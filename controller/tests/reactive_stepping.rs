@@ -6,7 +6,7 @@ mod common;
 use footfall::experiments::{run, RunRecord, Scenario, Summary};
 use footfall::qp::QpStatus;
 use footfall::settings::{TimingDecision, WpgSettings};
-use footfall::wpg::{FallReason, Mode};
+use footfall::wpg::{FallReason, FallbackReason, Mode};
 
 fn pushed_walk(velocity: [f64; 3], pushes: &[(f64, [f64; 2])], duration: f64) -> Scenario {
     let mut text = format!("name = \"pushed\"\nduration = {duration}\n[[command]]\nt = 0.0\nvelocity = {velocity:?}\n");
@@ -337,4 +337,50 @@ fn planned_touchdowns_are_the_landings_at_every_re_plan() {
         }
     }
     assert!(checked > 1000, "{checked} plans checked");
+}
+
+/// The DCM at the sample of time `t`, in the frame of `foot`.
+fn dcm_in_foot(rec: &RunRecord, omega: f64, t: f64, foot: footfall::geometry::Pose2) -> [f64; 2] {
+    let o = rec.samples.iter().find(|o| (o.t - t).abs() < 1e-9).expect("a sample at the touchdown");
+    foot.to_local([o.com[0] + o.com_vel[0] / omega, o.com[1] + o.com_vel[1] / omega])
+}
+
+#[test]
+fn a_recovery_steps_to_capture_the_push_rather_than_relaxing_the_cop() {
+    // +x 150 N at 4.0 s: the hard QPs of two iterations are infeasible and the recovery QP takes
+    // over. It moves the next step under the pushed DCM (the capture point into the next support)
+    // and relaxes the future CoP rows by little.
+    let s = common::settings();
+    let rec = run(&s, &pushed_walk([0.2, 0.0, 0.0], &[(4.0, [150.0, 0.0])], 10.0), |_, _| {}).unwrap();
+    assert!(rec.fall.is_none(), "{:?}", rec.fall);
+    let recoveries: Vec<(f64, u32)> = rec
+        .iterations
+        .iter()
+        .filter_map(|i| match i.report.fallback {
+            Some(FallbackReason::SoftRecovery { slack_um, .. }) => Some((i.report.t, slack_um)),
+            _ => None,
+        })
+        .collect();
+    assert!(!recoveries.is_empty(), "no recovery: the push no longer tests it");
+    let omega = s.robot.omega();
+    let hl = s.support_polygon.half_length;
+    let first = recoveries[0].0;
+    let k = rec.steps.iter().position(|st| st.t > first).expect("a step after the recovery");
+    let captured = rec.steps[k];
+    let after = dcm_in_foot(&rec, omega, captured.t, captured.pose);
+    // Where the same step lands unpushed: it would leave the pushed DCM ahead of its box.
+    let free = run(&s, &pushed_walk([0.2, 0.0, 0.0], &[], 10.0), |_, _| {}).unwrap();
+    let unpushed = free.steps[k];
+    let missed = dcm_in_foot(&rec, omega, captured.t, unpushed.pose);
+    let worst_slack = recoveries.iter().map(|r| r.1).max().unwrap();
+    let moved = captured.pose.x - unpushed.pose.x;
+    println!(
+        "recoveries (t, slack um) {recoveries:?}; the step lands at {:.2} s ({:.2} s unpushed), {moved:.4} m further; \
+         the DCM at its touchdown {:.4} m ahead of it, {:.4} m ahead of the unpushed step",
+        captured.t, unpushed.t, after[0], missed[0]
+    );
+    assert!(missed[0] > hl, "the unpushed step would capture the DCM too ({:.4} m): a weak push", missed[0]);
+    assert!(after[0].abs() <= hl, "the step after the recovery leaves the DCM {:.4} m ahead of the foot", after[0]);
+    assert!(moved > 0.05, "the step moved by {moved:.4} m only");
+    assert!(worst_slack <= 10_000, "the recovery relaxed the future CoP by {worst_slack} um");
 }
