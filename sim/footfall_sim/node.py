@@ -190,6 +190,8 @@ class RobotNode:
 
     def _drain(self, block: float | None = None) -> list:
         out = []
+        if block is None and self.inbox.empty():  # the common case, without raising queue.Empty
+            return out
         try:
             if block is not None:
                 out.append(self.inbox.get(timeout=block))
@@ -199,10 +201,11 @@ class RobotNode:
             pass
         return out
 
-    def measured(self, d: mujoco.MjData, t: float, fallen: bool) -> dict:
+    def measured(self, d: mujoco.MjData, t: float, fallen: bool, w: dict | None = None) -> dict:
+        """The ``measured`` message; ``w``: ``sole_wrenches`` of this state, if already known."""
         r = self.sim
         mujoco.mj_subtreeVel(r.model, d)
-        w = sole_wrenches(r, d)
+        w = w or sole_wrenches(r, d)
         p, fz = total_cop(w, 1.0)
         com = d.subtree_com[r.root_body]
         valid = bool(np.all(np.isfinite(p)))
@@ -212,8 +215,9 @@ class RobotNode:
         R = _quat_xyzw_to_mat(np.array([qw[1], qw[2], qw[3], qw[0]]) / np.linalg.norm(qw))
         v_base = R.T @ d.qvel[0:3]
         cv = d.subtree_linvel[r.root_body]
-        base = dict(zip(BASE_POSE, [float(v) for v in (*d.qpos[0:3], qw[1], qw[2], qw[3], qw[0])]))
-        base.update(zip(BASE_TWIST, [float(v) for v in (*v_base, *d.qvel[3:6])]))
+        qp = d.qpos[0:7].tolist()
+        base = dict(zip(BASE_POSE, qp[0:3] + qp[4:7] + qp[3:4]))
+        base.update(zip(BASE_TWIST, v_base.tolist() + d.qvel[3:6].tolist()))
         return {
             "header": _header(t, self.seq["measured"]),
             "t": float(t),
@@ -225,8 +229,8 @@ class RobotNode:
                 side: {"in_contact": bool(w[s]["fz"] > 20.0), "force": float(w[s]["fz"])}
                 for side, s in (("left", "l_sole"), ("right", "r_sole"))
             },
-            "joints": [{"name": n, "q": float(q), "qdot": float(qd)}
-                       for n, q, qd in zip(r.joint_names, d.qpos[r.qadr], d.qvel[r.vadr])],
+            "joints": [{"name": n, "q": q, "qdot": qd}
+                       for n, q, qd in zip(r.joint_names, d.qpos[r.qadr].tolist(), d.qvel[r.vadr].tolist())],
             "fallen": bool(fallen),
         }
 
@@ -335,13 +339,14 @@ class RobotNode:
                 tau = ctl.compute(d, min(t, newest), dt)
                 # Once fallen, or if the low-level controller diverges, the joints go limp: never
                 # a non-finite torque into the simulation (or a NaN into `measured`).
-                if fallen or not np.all(np.isfinite(tau)):
+                if fallen or not np.isfinite(tau).all():
                     self.limp_steps += 1
                     tau = np.zeros_like(tau)
                 d.ctrl[:] = tau
                 mujoco.mj_step2(m, d)
                 i += 1
                 t = t_start + i * dt
+                w = None
                 if not fallen:
                     w = sole_wrenches(self.sim, d)
                     cop.add(w, total_cop(w, 1e-6)[0], self._zmp_at(t))
@@ -351,7 +356,7 @@ class RobotNode:
                         fell_at = t
                         print(f"footfall-sim robot: fell at t = {t:.3f} s", file=sys.stderr, flush=True)
                 if i % per_measure == 0:
-                    pub_meas.put(json.dumps(self.measured(d, t, fallen)).encode())
+                    pub_meas.put(json.dumps(self.measured(d, t, fallen, w)).encode())
                     self.seq["measured"] += 1
                 if t >= next_clock - 1e-9:
                     tick(next_clock)
