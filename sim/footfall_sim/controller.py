@@ -140,6 +140,13 @@ def total_cop(w: dict[str, dict], min_force: float = 1e-6) -> tuple[np.ndarray, 
     return p / fz, fz
 
 
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """``idx`` as a slice when its indices are consecutive (a view instead of a copy), else ``idx``."""
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
+
+
 class Controller:
     """Joint PD + feed-forward + stabiliser on one :class:`Robot` following one :class:`Reference`."""
 
@@ -166,6 +173,8 @@ class Controller:
             "l_sole": np.array([i for i, n in enumerate(robot.joint_names) if n.startswith("LLEG")]),
             "r_sole": np.array([i for i, n in enumerate(robot.joint_names) if n.startswith("RLEG")]),
         }
+        self.leg_dofs = {s: robot.vadr[a] for s, a in self.leg_act.items()}
+        self.qadr, self.vadr = _as_slice(robot.qadr), _as_slice(robot.vadr)
         self.dk = mujoco.MjData(m)  # the controller's own kinematics of the measured state
         self.dp = mujoco.MjData(m)  # measured base pose with the reference joints (swing tracking)
         self.jac = np.zeros((6, m.nv))
@@ -351,9 +360,9 @@ class Controller:
         info = {}
         if s.stabiliser:
             dq, info = self._stabilise(dk, d.sensordata, dt, k, wgt, q_ref)
-        q = d.qpos[r.qadr]
-        v = d.qvel[r.vadr]
-        tau = tau_ff + self.kp * (q_ref[r.qadr] + dq - q) + self.kd * (v_ref[r.vadr] - v)
+        q = d.qpos[self.qadr]
+        v = d.qvel[self.vadr]
+        tau = tau_ff + self.kp * (q_ref[self.qadr] + dq - q) + self.kd * (v_ref[self.vadr] - v)
         # np.clip(tau, -limit, limit) (limits > 0), with less overhead.
         np.minimum(np.maximum(tau, self.neg_limit, out=tau), self.limit, out=tau)
         self.last = info
@@ -407,7 +416,7 @@ class Controller:
             self.dc *= s.com_offset_max / nrm
         # Foot damping: desired sole torques from p_d's split.
         share, cops = self._split(d, p_d, "double" if poly is None else self._contact_support(w), rots)
-        dq = np.zeros(r.nu)
+        J, targets = np.empty((2, 6, 6)), np.zeros((2, 6, 1))  # both legs, solved together
         fresh = True  # the swing kinematics, computed for the first unloaded sole only
         for i, sole in enumerate(SOLES):
             th = self.dtheta[sole]
@@ -434,17 +443,28 @@ class Controller:
             th[:] = [geometry.clip(v, -s.foot_angle_max, s.foot_angle_max) for v in th.tolist()]
             # Leg joint offsets: the base moves by dc relative to the sole, the sole turns by th.
             mujoco.mj_jacSite(m, d, self.jacp, self.jacr, r.sole_site[sole])
-            act = self.leg_act[sole]
-            J = self.jac[:, r.vadr[act]]
-            target = np.zeros(6)
+            J[i] = self.jac[:, self.leg_dofs[sole]]
+            target = targets[i, :, 0]
             target[0:2] = -self.dc
             target[3:6] = ws["R"] @ np.array([th[0], th[1], 0.0])
             target += wc
-            try:
-                dq[act] = np.linalg.solve(J, target)
-            except np.linalg.LinAlgError:
-                pass
-        return dq, dict(p_d=p_d, p_meas=p_meas, xi=xi, xi_ref=xi_ref, dc=self.dc.copy())
+        return self._leg_offsets(J, targets), dict(p_d=p_d, p_meas=p_meas, xi=xi, xi_ref=xi_ref, dc=self.dc.copy())
+
+    def _leg_offsets(self, J: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """Joint offsets ``J_leg^-1 target`` of both legs; a singular leg's stay 0."""
+        dq = np.zeros(self.robot.nu)
+        try:
+            x = np.linalg.solve(J, targets)
+        except np.linalg.LinAlgError:  # the same results one leg at a time (batched: bit-identical)
+            x = np.zeros_like(targets)
+            for i in range(2):
+                try:
+                    x[i] = np.linalg.solve(J[i], targets[i])
+                except np.linalg.LinAlgError:
+                    pass
+        for i, sole in enumerate(SOLES):
+            dq[self.leg_act[sole]] = x[i, :, 0]
+        return dq
 
     def _contact_support(self, w: dict[str, dict]) -> str:
         l = w["l_sole"]["fz"] > self.s.contact_force
