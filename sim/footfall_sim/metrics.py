@@ -30,8 +30,7 @@ class CopMetrics:
         (NaN when unloaded) and the references to compare it with, if known at this time."""
         self.steps += 1
         px, py = float(p[0]), float(p[1])
-        finite = math.isfinite(px) and math.isfinite(py)
-        if not finite:
+        if not (math.isfinite(px) and math.isfinite(py)):
             return
         pts = [geometry.place(self.corners, w[s]["pos"], geometry.rot2(math.atan2(w[s]["R"][1, 0], w[s]["R"][0, 0])))
                for s in SOLES if w[s]["fz"] > self.liftoff_force]

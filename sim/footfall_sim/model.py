@@ -265,7 +265,8 @@ class Robot:
     @cached_property
     def sole_sensors(self) -> tuple[tuple[str, int, int, int], ...]:
         """(sole, force sensor address, torque sensor address, site) of each sole."""
-        return tuple((s, self.sensor_adr[f"{s}_force"], self.sensor_adr[f"{s}_torque"], self.sole_site[s]) for s in SOLES)
+        adr = self.sensor_adr
+        return tuple((s, adr[f"{s}_force"], adr[f"{s}_torque"], self.sole_site[s]) for s in SOLES)
 
 
 def build(opts: ModelOptions | None = None) -> Robot:
