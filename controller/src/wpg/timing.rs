@@ -36,8 +36,23 @@ impl Wpg {
         }
     }
 
-    /// The step timing as a decision (`docs/formulation.md`, "Step timing"), one stage of
-    /// candidates per iteration so that an iteration solves at most four of them: first the
+    /// The step timing decision's stages of this iteration: one when the NMPC re-plans within a
+    /// sample (at most four candidates in a 5 ms iteration), all of them when it re-plans once per
+    /// sample (one stage per iteration would put the next one 0.1 s later).
+    /// Returns false when the iteration's QP is known to be infeasible: no candidate solved, and
+    /// the planned timing's QP (the one the iteration falls back to) was found infeasible.
+    pub(super) fn choose_step_timing(&mut self) -> bool {
+        self.counters.timing_decisions += 1;
+        let (mut solved, mut planned_infeasible) = self.timing_stage();
+        while self.pending_timing.is_some() && self.settings().timing.replans_per_sample() == 1 {
+            let (s, p) = self.timing_stage();
+            solved |= s;
+            planned_infeasible |= p;
+        }
+        solved || !planned_infeasible
+    }
+
+    /// One stage of the step timing decision (`docs/formulation.md`, "Step timing"): first the
     /// current step's touchdown (up to `step_timing.max_advance` samples earlier, as planned, one
     /// later) with the next step as planned (if none solves, at the next iteration again with the
     /// shortest next step); then, at the iteration after a touchdown was chosen, the next step's
@@ -45,16 +60,14 @@ impl Wpg {
     /// bounds. Each candidate's QP is solved from the same guess; the lowest cost plus
     /// `deviation_weight` times the squared changes of the two durations wins, and one that solves
     /// wins over one that does not. The winner is then solved again as the iteration's QP (with
-    /// the recovery if need be). Returns false when the iteration's QP is known to be infeasible:
-    /// no candidate solved, and the planned timing's QP (the one the iteration falls back to) was
-    /// found infeasible by the solver.
-    pub(super) fn choose_step_timing(&mut self) -> bool {
+    /// the recovery if need be). Returns whether a candidate solved, and whether the planned
+    /// timing's QP was found infeasible.
+    fn timing_stage(&mut self) -> (bool, bool) {
         let (st, tm) = {
             let s = &self.formulation.problem().settings;
             (s.step_timing, s.timing)
         };
         let stage = self.pending_timing.take();
-        self.counters.timing_decisions += 1;
         let (remaining, steps, next) = (self.gait.remaining, self.gait.step_samples, self.gait.next_step_samples);
         self.u0_saved.copy_from(&self.u0);
         let mut best: Option<(i64, usize, f64)> = None;
@@ -102,7 +115,7 @@ impl Wpg {
         if d != 0 || n != next {
             self.counters.timing_changes += 1;
         }
-        best.is_some() || !planned_infeasible
+        (best.is_some(), planned_infeasible)
     }
 
     /// The cost of one timing candidate (touchdown in `r` samples, the current step `total`
