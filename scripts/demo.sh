@@ -102,8 +102,9 @@ fi
 read -r SX SY SYAW < <("$PY" -c 'import sys, tomllib; s = tomllib.load(open(sys.argv[1], "rb")).get("start", {}); print(s.get("x", 0.0), s.get("y", 0.0), s.get("yaw", 0.0))' "$MAP")
 if [ "$ROBOT" = 1 ]; then
     start controller "$BIN/controller" run "${ZENOH[@]}" --listen "$EP_C" --start "$SX" "$SY" "$SYAW" --lockstep --filter
-    # Sets its initial state from the first reference; publishes the clock the controller steps on.
-    start robot .venv/bin/footfall-sim robot --connect "$EP_C" --lockstep --publish-clock
+    # Sets its initial state from the first reference; publishes the clock the controller steps on,
+    # a tick early so that the controller computes while the robot simulates.
+    start robot .venv/bin/footfall-sim robot --connect "$EP_C" --lockstep --publish-clock --clock-lead
 else
     start controller "$BIN/controller" run "${ZENOH[@]}" --listen "$EP_C" --start "$SX" "$SY" "$SYAW"
 fi

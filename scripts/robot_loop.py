@@ -57,6 +57,7 @@ def main(argv=None) -> int:
     p.add_argument("--friction", type=float, default=1.0)
     p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's, else 12)")
     p.add_argument("--scenario", type=Path, help="a scenario file (config/scenarios/): its commands and obstacles")
+    p.add_argument("--clock-lead", action="store_true", help="the robot ticks the clock 100 ms early (footfall-sim robot --clock-lead)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="another config/hrp2.toml key (its first line `KEY = ...`), e.g. half_width=0.03")
     p.add_argument("--json", type=Path, help="also write the result here")
@@ -119,6 +120,8 @@ def main(argv=None) -> int:
     time.sleep(0.3)
     robot = [sys.executable, "-m", "footfall_sim.cli", "robot", "--connect", ep, "--lockstep", "--publish-clock", "--fast",
              "--duration", str(duration), "--com-offset", str(a.com_offset), "--friction", str(a.friction)]
+    if a.clock_lead:
+        robot.append("--clock-lead")
     if a.push_fy or a.push_fx:
         robot += ["--push", f"{a.push_at},{a.push_fx},{a.push_fy},0.1"]
     print("robot:", " ".join(robot[3:]), flush=True)

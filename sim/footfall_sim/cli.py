@@ -75,7 +75,8 @@ def _robot(a: argparse.Namespace) -> int:
         print(f"footfall-sim robot: {e}", file=sys.stderr)
         return 2
     return run_node(NodeOptions(
-        robot=a.robot, connect=a.connect, listen=a.listen, zenoh_config=a.zenoh, lockstep=a.lockstep, publish_clock=a.publish_clock,
+        robot=a.robot, connect=a.connect, listen=a.listen, zenoh_config=a.zenoh, lockstep=a.lockstep,
+        publish_clock=a.publish_clock, clock_lead=a.clock_lead,
         friction=a.friction, com_offset=a.com_offset, duration=a.duration, realtime=not a.fast,
         stabiliser=not a.no_stabiliser, pushes=pushes,
     ))
@@ -149,6 +150,9 @@ def main(argv: list[str] | None = None) -> int:
                     "(default: a peer without multicast scouting), e.g. config/zenoh/secure/sim.json5")
     ro.add_argument("--lockstep", action="store_true", help="step only as far as the received references")
     ro.add_argument("--publish-clock", action="store_true", help="publish footfall/<robot>/clock every 100 ms of sim time")
+    ro.add_argument("--clock-lead", action="store_true",
+                    help="publish each clock tick 100 ms early, as the simulation starts the interval it ends: a lockstep "
+                    "controller computes the next references meanwhile (and sees the measured state 100 ms late)")
     ro.add_argument("--friction", type=float, default=1.0)
     ro.add_argument("--com-offset", type=float, default=0.0)
     ro.add_argument("--duration", type=float, help="stop after this much simulated time (s)")

@@ -7,7 +7,8 @@ Keys (prefix ``footfall/<robot>/``, JSON payloads, encoding ``application/json``
   ``trajectory`` (``config/schemas/trajectory.schema.json``): the reference ZMP, logged only;
 * publishes ``measured`` (``config/schemas/measured_state.schema.json``) every 5 ms of simulated time;
 * with ``--publish-clock``: ``clock`` (``config/schemas/clock.schema.json``) at ``t = 0`` and then
-  every 100 ms of simulated time, once the simulation has reached ``t``. In ``--lockstep`` the
+  every 100 ms of simulated time, once the simulation has reached ``t`` (with ``--clock-lead`` as
+  it starts the 100 ms before ``t``, so that the producer works while it simulates). In ``--lockstep`` the
   simulation never passes the newest received reference (once the controller has given up, mode
   ``fallen`` in its ``state``, it publishes states but no references: then the newest state, and the
   robot goes on with its last reference), so a producer that answers each tick with
@@ -103,6 +104,9 @@ class NodeOptions:
     zenoh_config: str | None = None  # Zenoh config file, loaded before the endpoint flags
     lockstep: bool = False
     publish_clock: bool = False
+    # Each tick one period early (as the simulation starts the interval it ends): a lockstep
+    # controller computes the next references while the robot simulates.
+    clock_lead: bool = False
     friction: float = 1.0
     com_offset: float = 0.0
     duration: float | None = None
@@ -299,6 +303,7 @@ class RobotNode:
             i, t, fallen = 0, t_start, False
             fell_at = None
             next_clock = t_start + CLOCK_PERIOD
+            lead = CLOCK_PERIOD if o.clock_lead else 0.0
             wall_start = time.monotonic()
             last_ref_wall = time.monotonic()
             per_measure = int(round(MEASURE_PERIOD / dt))
@@ -358,7 +363,7 @@ class RobotNode:
                 if i % per_measure == 0:
                     pub_meas.put(json.dumps(self.measured(d, t, fallen, w)).encode())
                     self.seq["measured"] += 1
-                if t >= next_clock - 1e-9:
+                if t >= next_clock - lead - 1e-9:
                     tick(next_clock)
                     next_clock += CLOCK_PERIOD
             wall = time.monotonic() - wall_start

@@ -18,7 +18,8 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_robot_node_lockstep(forward_run):
+@pytest.mark.parametrize("lead", [False, True], ids=["clock", "clock_lead"])
+def test_robot_node_lockstep(forward_run, lead):
     zenoh = pytest.importorskip("zenoh")
     jsonschema = pytest.importorskip("jsonschema")
     from footfall_sim.node import joints_messages, zenoh_config
@@ -31,16 +32,22 @@ def test_robot_node_lockstep(forward_run):
     port = _free_port()
     ep = f"tcp/127.0.0.1:{port}"
     got, clocks = [], []
+    newest_at_tick = []  # the newest measured time when each tick arrived
     session = zenoh.open(zenoh_config([ep], []))
     robot = None
     feed = None
     try:
         robot = subprocess.Popen(
             [sys.executable, "-m", "footfall_sim.cli", "robot", "--listen", ep, "--lockstep", "--publish-clock",
-             "--fast", "--duration", "3.0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             "--fast", "--duration", "3.0"] + (["--clock-lead"] if lead else []), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         time.sleep(1.5)
         sub = session.declare_subscriber("footfall/hrp2/measured", lambda s: got.append(json.loads(s.payload.to_bytes())))
-        sub2 = session.declare_subscriber("footfall/hrp2/clock", lambda s: clocks.append(json.loads(s.payload.to_bytes())))
+
+        def on_clock(s):
+            clocks.append(json.loads(s.payload.to_bytes()))
+            newest_at_tick.append(got[-1]["t"] if got else None)
+
+        sub2 = session.declare_subscriber("footfall/hrp2/clock", on_clock)
         feed = subprocess.Popen(
             [sys.executable, "-m", "footfall_sim.cli", "feed", "--run-dir", str(forward_run), "--connect", ep,
              "--lockstep", "--duration", "3.0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -69,3 +76,11 @@ def test_robot_node_lockstep(forward_run):
     assert last["com"]["x"] > 0.15  # it walked forward (reference CoM at 3 s: ~0.5 m)
     assert last["contacts"]["left"]["force"] + last["contacts"]["right"]["force"] > 300
     assert len(clocks) >= 25 and clocks[-1]["t"] == pytest.approx(3.0, abs=0.11)
+    # A tick goes out when the simulation reaches its time, or with the lead as it starts the
+    # period before it.
+    ahead = [c["t"] - n for c, n in zip(clocks, newest_at_tick) if n is not None and c["t"] > 0.5]
+    assert len(ahead) >= 20
+    if lead:
+        assert min(ahead) > 0.08, ahead
+    else:
+        assert max(ahead) < 0.02, ahead
