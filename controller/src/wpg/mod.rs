@@ -569,7 +569,6 @@ impl Wpg {
         let started = Instant::now();
         let adapt = self.settings().step_timing.adapt;
         // The timing candidates once per sample (`step_timing.decide`), and after an iteration
-        // that fell back.
         // that fell back; a decision's later stage at the next iteration.
         let decide = self.pending_timing.is_some()
             || (self.gait.phase == 0 && self.timing_decision_due())

@@ -44,7 +44,8 @@ pub struct IterationReport {
     /// Samples left on the current support before the next touchdown.
     pub remaining: usize,
     pub landed: Option<LandedStep>,
-    /// Step timing candidates' QPs solved in this iteration (at most `step_timing.max_advance + 2`).
+    /// Step timing candidates' QPs solved in this iteration (at most `step_timing.max_advance + 2`
+    /// when the NMPC re-plans within a sample).
     pub timing_candidates: usize,
 }
 

@@ -43,11 +43,15 @@ impl Wpg {
     /// the planned timing's QP (the one the iteration falls back to) was found infeasible.
     pub(super) fn choose_step_timing(&mut self) -> bool {
         self.counters.timing_decisions += 1;
+        let planned = (self.gait.remaining, self.gait.next_step_samples);
         let (mut solved, mut planned_infeasible) = self.timing_stage();
         while self.pending_timing.is_some() && self.settings().timing.replans_per_sample() == 1 {
             let (s, p) = self.timing_stage();
             solved |= s;
             planned_infeasible |= p;
+        }
+        if (self.gait.remaining, self.gait.next_step_samples) != planned {
+            self.counters.timing_changes += 1;
         }
         solved || !planned_infeasible
     }
@@ -112,9 +116,6 @@ impl Wpg {
         self.gait.step_samples = (steps as i64 + d) as usize;
         self.gait.next_step_samples = n;
         self.u0.copy_from(&self.u0_saved);
-        if d != 0 || n != next {
-            self.counters.timing_changes += 1;
-        }
         (best.is_some(), planned_infeasible)
     }
 
