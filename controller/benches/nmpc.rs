@@ -146,28 +146,25 @@ fn bench(c: &mut Criterion) {
         };
         let name = format!("{backend:?}{suffix}").to_lowercase();
         // Per-iteration figures over whole runs of both experiments.
-        let mut recovering_walks = Vec::new();
+        // Per scenario: every iteration's time, and those of the iterations that fell back.
         let mut per_scenario = Vec::new();
         for sc in &scenarios {
             let mut w = Walker::new(&settings, sc);
             let n = (sc.duration / settings.timing.replan_period) as usize;
             let laps = if backend == Backend::ActiveSet && replan >= settings.timing.sample_period { 5 } else { 1 };
-            let (mut per, mut recovering) = (Vec::new(), Vec::new());
+            let (mut per, mut fell_back) = (Vec::new(), Vec::new());
             for _ in 0..n * laps {
-                let (us, fell_back) = w.step();
+                let (us, fallback) = w.step();
                 per.push(us);
-                if fell_back {
-                    recovering.push(us);
+                if fallback {
+                    fell_back.push(us);
                 }
             }
-            if sc.name.starts_with("recovering") {
-                recovering_walks.extend_from_slice(&per);
-            }
-            per_scenario.push((per, recovering));
+            per_scenario.push((per, fell_back));
         }
         let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
         let (main, recovering) = (&per_scenario[..3], &per_scenario[3..]);
-        let mut over_main: Vec<f64> = main.iter().flat_map(|(p, _)| p.iter().copied()).collect();
+        let over_main: Vec<f64> = main.iter().flat_map(|(p, _)| p.iter().copied()).collect();
         println!(
             "nmpc_iteration/{name}: {} iterations over experiments A, B and the pushed walk: median {:.1} us, p99 {:.1} us, max {:.1} us",
             over_main.len(),
@@ -175,13 +172,13 @@ fn bench(c: &mut Criterion) {
             percentile(&over_main, 0.99),
             max(&over_main)
         );
-        over_main.extend_from_slice(&recovering_walks);
+        let over_all: Vec<f64> = per_scenario.iter().flat_map(|(p, _)| p.iter().copied()).collect();
         let fell_back: Vec<f64> = recovering.iter().flat_map(|(_, r)| r.iter().copied()).collect();
         println!(
             "nmpc_iteration/{name}: with the four recovering walks, {} iterations: p99 {:.1} us, max {:.1} us; the {} recovering iterations: median {:.1} us, max {:.1} us",
-            over_main.len(),
-            percentile(&over_main, 0.99),
-            max(&over_main),
+            over_all.len(),
+            percentile(&over_all, 0.99),
+            max(&over_all),
             fell_back.len(),
             percentile(&fell_back, 0.5),
             max(&fell_back)
