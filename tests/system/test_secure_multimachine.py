@@ -1,8 +1,8 @@
 """The multi-machine deployment with the secure profile (config/zenoh/secure/, docs/security.md):
-a router with mutual TLS and access control by certificate CN on one "machine", the controller,
+a router with QUIC, mutual TLS and access control by certificate CN on one "machine", the controller,
 planner, recorder, an operator and an attacker each on their own (network namespaces joined to the
-router's by veth pairs, as in test_multimachine.py), every node a client of the router over TLS
-with a certificate from a PKI made by scripts/make_pki.sh in a temporary directory.
+router's by veth pairs, as in test_multimachine.py), every node a client of the router over QUIC
+with mutual TLS, with a certificate from a PKI made by scripts/make_pki.sh in a temporary directory.
 
 One stack for the whole module: the robot walks to the planner's goal and stands there; the planner
 stops; then each attack runs against the standing robot and is judged at the
@@ -47,8 +47,8 @@ class Stack:
         self.star, self.pki, self.rogue, self.procs, self.tmp = star, pki, rogue, procs, tmp
         self.mcap = tmp / "secure.mcap"
 
-    def tls(self, role: str) -> str:
-        return f"tls/{self.star.hosts[role].router_addr}:{PORT}"
+    def quic(self, role: str) -> str:
+        return f"quic/{self.star.hosts[role].router_addr}:{PORT}"
 
     def conf(self, identity: str) -> str:
         return str(self.pki / "zenoh" / f"{identity}.json5")
@@ -83,22 +83,22 @@ def stack(tmp_path_factory):
         assert router.running(), procs.logs()
         s.ctl = procs.start("controller", star.exec(
             ctl_h.ns, controller_bin, "run",
-            "--zenoh", s.conf("controller"), "--connect", s.tls("controller"), "--command-timeout", COMMAND_TIMEOUT,
+            "--zenoh", s.conf("controller"), "--connect", s.quic("controller"), "--command-timeout", COMMAND_TIMEOUT,
         ))
         assert wait_until(lambda: "liveliness" in s.ctl.stderr() or not s.ctl.running(), 20), procs.logs()
         assert s.ctl.running(), procs.logs()
         # At the robot: the controller's own outputs, read on its machine with a subscribe-only identity.
         s.watch = Watch(procs.start("observer", star.exec(
-            ctl_h.ns, PYTHON, HERE / "mm_observer.py", "--zenoh", s.conf("recorder"), "--connect", s.tls("controller"),
+            ctl_h.ns, PYTHON, HERE / "mm_observer.py", "--zenoh", s.conf("recorder"), "--connect", s.quic("controller"),
             "--diagnostics", "--every", "2"), stdout_pipe=True))
         s.rec = procs.start("recorder", star.exec(
             rec_h.ns, bridge_bin, "record", "--out", s.mcap, "--key", f"{ROBOT_KEY}/**",
-            "--zenoh", s.conf("recorder"), "--connect", s.tls("recorder"),
+            "--zenoh", s.conf("recorder"), "--connect", s.quic("recorder"),
         ))
         assert wait_until(lambda: "recording" in s.rec.stderr() or not s.rec.running(), 20), procs.logs()
         assert s.rec.running(), procs.logs()
         assert s.watch.connected.wait(20), procs.logs()
-        assert s.watch.wait_for(lambda m: True, 20) is not None, f"no state over TLS\n{procs.logs()}"
+        assert s.watch.wait_for(lambda m: True, 20) is not None, f"no state over QUIC\n{procs.logs()}"
         time.sleep(0.5)
         yield s
     finally:
@@ -110,11 +110,11 @@ def stack(tmp_path_factory):
         assert not errors, errors
 
 
-def test_walks_to_the_goal_over_mutual_tls(stack):
+def test_walks_to_the_goal_over_quic_with_mutual_tls(stack):
     s = stack
     planner = s.procs.start("planner", s.star.exec(
         s.star.hosts["planner"].ns, PYTHON, "-m", "footfall_planner", "--map", REPO / "config/maps/default.toml", "--map-goal",
-        "--seed", "1", "--publish-period", 0.25, "--zenoh", s.conf("planner"), "--connect", s.tls("planner"),
+        "--seed", "1", "--publish-period", 0.25, "--zenoh", s.conf("planner"), "--connect", s.quic("planner"),
     ))
     first = s.watch.last()
     t0 = time.monotonic()
@@ -129,6 +129,7 @@ def test_walks_to_the_goal_over_mutual_tls(stack):
     # Without the planner's waypoints an attacker's goal would drive the robot: the planner stops.
     assert planner.stop() == 0, planner.tail()
     assert s.watch.wait_rest(COMMAND_TIMEOUT + 12) is not None, f"not at rest: {s.watch.last()}"
+    assert s.ctl.running(), f"the controller exited\n{s.procs.logs()}"
 
 
 def dist_to_goal(m: dict) -> float:
@@ -136,9 +137,14 @@ def dist_to_goal(m: dict) -> float:
 
 
 def listening(ns: str) -> list[str]:
-    """The TCP and UDP sockets listening in namespace ``ns`` (``ss``)."""
+    """The TCP and UDP sockets listening (UDP: bound, unconnected) in namespace ``ns`` (``ss``)."""
     r = subprocess.run(["ip", "netns", "exec", ns, "ss", "-Hlntu"], capture_output=True, text=True, check=True)
     return [" ".join(line.split()) for line in r.stdout.splitlines() if line.strip()]
+
+
+def udp_ports(sockets: list[str]) -> list[int]:
+    """The local ports of the UDP sockets among ``listening``'s lines."""
+    return sorted({int(line.split()[4].rsplit(":", 1)[1]) for line in sockets if line.startswith("udp")})
 
 
 # What must happen to the attacker's session: refused (no session at all), a session (a valid
@@ -153,36 +159,43 @@ def _attacks(s: Stack, rest: dict) -> list[tuple[str, str, str, list]]:
                          "map/obstacles": map_on_feet(rest)})
     no_cert = ["--set", "transport/link/tls/connect_certificate=null", "--set", "transport/link/tls/connect_private_key=null",
                "--set", "transport/link/tls/enable_mtls=false"]
-    attacker_ep = s.tls("attacker")
+    attacker_ep = s.quic("attacker")
     ctl = s.star.hosts["controller"]
+    # The controller's QUIC endpoint is a bound UDP socket: a client endpoint, it must accept nothing.
+    robot_quic = [a for port in udp_ports(listening(ctl.ns)) for a in (f"quic/127.0.0.1:{port}", f"quic/{ctl.addr}:{port}")]
     return [
         ("no certificate (TLS trusting the deployment's CA, no client certificate)", "attacker", REFUSED,
          ["--zenoh", s.conf("operator"), "--connect", attacker_ep, *no_cert, *everything]),
         ("certificate with CN operator from another CA", "attacker", REFUSED,
          ["--zenoh", s.rogue / "zenoh" / "operator.json5", "--connect", attacker_ep,
           "--set", f'transport/link/tls/root_ca_certificate="{s.pki / "ca.pem"}"', *everything]),
-        ("plain TCP to the TLS port", "attacker", REFUSED,
+        ("plain TCP to the router's port", "attacker", REFUSED,
          ["--mode", "client", "--connect", f"tcp/{s.star.hosts['attacker'].router_addr}:{PORT}", *everything]),
+        ("zenoh's TLS over TCP to the router's port, with the operator's certificate", "attacker", REFUSED,
+         ["--zenoh", s.conf("operator"), "--connect", f"tls/{s.star.hosts['attacker'].router_addr}:{PORT}",
+          "--set", 'transport/link/protocols=["tls"]', *everything]),
         ("planner's certificate publishing velocity commands", "planner", SESSION,
-         ["--zenoh", s.conf("planner"), "--connect", s.tls("planner"), *puts(**{"cmd/velocity": velocity(0.25)})]),
+         ["--zenoh", s.conf("planner"), "--connect", s.quic("planner"), *puts(**{"cmd/velocity": velocity(0.25)})]),
         ("recorder's certificate publishing a goal, waypoints and a map", "recorder", SESSION,
-         ["--zenoh", s.conf("recorder"), "--connect", s.tls("recorder"),
+         ["--zenoh", s.conf("recorder"), "--connect", s.quic("recorder"),
           *puts(**{"goal": goal_ahead(rest), "plan/waypoints": waypoints_ahead(rest), "map/obstacles": map_on_feet(rest)})]),
         # The recorder's identity may put nothing: whatever reaches the robot went around the router.
         ("peer mode on the robot's machine with the recorder's certificate: multicast scouting, the router, "
-         "the robot's own addresses over TLS and TCP", "controller", NO_PEER,
-         ["--zenoh", s.conf("recorder"), "--mode", "peer", "--multicast", "--connect", s.tls("controller"),
+         "the robot's own addresses over QUIC (its UDP sockets), TLS and TCP", "controller", NO_PEER,
+         ["--zenoh", s.conf("recorder"), "--mode", "peer", "--multicast", "--connect", s.quic("controller"),
+          *[a for ep in robot_quic for a in ("--connect", ep)],
           "--connect", f"tls/127.0.0.1:{PORT}", "--connect", f"tcp/127.0.0.1:{PORT}", "--connect", f"tcp/{ctl.addr}:{PORT}",
-          "--set", 'transport/link/protocols=["tls", "tcp"]', *everything]),
+          "--set", 'transport/link/protocols=["quic", "tls", "tcp"]', *everything]),
     ]
 
 
 def test_attacks_neither_move_the_robot_nor_change_its_map(stack):
     s = stack
-    # A client accepts no connection: on the robot's machine nothing listens that a peer could reach.
+    # A client accepts no connection: on the robot's machine no TCP socket listens, and the UDP
+    # sockets are the QUIC client's own endpoints (the peer attack below connects to them).
     sockets = listening(s.star.hosts["controller"].ns)
-    assert not sockets, f"sockets listening on the robot's machine: {sockets}"
-    TABLE.append(("anything listening on the robot's machine (ss -lntu)", "nothing"))
+    assert not [line for line in sockets if not line.startswith("udp")], f"TCP sockets listening on the robot's machine: {sockets}"
+    TABLE.append(("anything listening on the robot's machine (ss -lntu)", f"no TCP socket; UDP ports {udp_ports(sockets)}"))
     rest = s.watch.wait_rest(15)
     assert rest is not None, f"not at rest: {s.watch.last()}"
     failures = []
@@ -218,13 +231,13 @@ def test_allowed_identities_do_reach_the_robot(stack):
     rest = s.watch.wait_rest(15)
     assert rest is not None, f"not at rest: {s.watch.last()}"
     t0 = time.monotonic()
-    report = s.put("planner-map", "planner", "--zenoh", s.conf("planner"), "--connect", s.tls("planner"),
+    report = s.put("planner-map", "planner", "--zenoh", s.conf("planner"), "--connect", s.quic("planner"),
                    *puts(**{"map/obstacles": map_on_feet(rest, CONTROL_STAMP)}), duration=0.5)
     seen = outcome(s.watch, rest, t0)
     TABLE.append(("control: planner's certificate publishing the map", f"robot took it ({seen['rejected_new']} refused as on the feet)"))
     assert report["routers"] == 1 and seen["rejected_new"] and not seen["moved"], (report, seen)
     t0 = time.monotonic()
-    report = s.put("operator-velocity", "operator", "--zenoh", s.conf("operator"), "--connect", s.tls("operator"),
+    report = s.put("operator-velocity", "operator", "--zenoh", s.conf("operator"), "--connect", s.quic("operator"),
                    *puts(**{"cmd/velocity": velocity(0.15, CONTROL_STAMP)}))
     seen = outcome(s.watch, rest, t0, settle=0.5)
     TABLE.append(("control: operator's certificate publishing velocity commands", "robot MOVED" if seen["moved"] else "robot did not move"))
@@ -247,7 +260,7 @@ def test_recording_has_the_stack_and_none_of_the_attacks(stack):
     _, bridge_bin = ensure_binaries()
     replay = s.procs.start("replay", s.star.exec(
         s.star.hosts["operator"].ns, bridge_bin, "replay", s.mcap, "--key", f"{ROBOT_KEY}/cmd/velocity", "--rate", "0",
-        "--zenoh", s.conf("operator"), "--connect", s.tls("operator"),
+        "--zenoh", s.conf("operator"), "--connect", s.quic("operator"),
     ))
     assert replay.wait(30) == 0, replay.tail()
     assert f"a controller is alive in {ROBOT_KEY}/" in replay.stderr(), replay.tail()

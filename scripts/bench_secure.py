@@ -1,8 +1,8 @@
-"""The secure profile's cost: mutual TLS with access control against plain TCP, in the same run.
+"""The secure profile's cost: QUIC with mutual TLS and access control against plain TCP, in the same run.
 
 On loopback, each profile in turn: a router (a Python session in router mode, like
 tests/system/mm_router.py), the controller and the bench's sessions as its clients (two hops each
-way, as on several machines). TLS: scripts/make_pki.sh in a temporary directory and the
+way, as on several machines). Secure: scripts/make_pki.sh in a temporary directory and the
 config/zenoh/secure/ configs, each session with its identity (operator: velocity commands; sim:
 the clock; controller: the blasted states; recorder: bridge record).
 
@@ -14,7 +14,7 @@ the clock; controller: the blasted states; recorder: bridge record).
    (reliable, blocking congestion control) as fast as it can; `bridge record` records them; the
    rate is messages over the span of their MCAP log times.
 
-    .venv/bin/python scripts/bench_tls.py [--cycles 30] [--ticks 300] [--messages 20000] [--config FILE]
+    .venv/bin/python scripts/bench_secure.py [--cycles 30] [--ticks 300] [--messages 20000] [--config FILE]
 
 Binaries: $FOOTFALL_CONTROLLER, $FOOTFALL_BRIDGE, else $CARGO_TARGET_DIR (default target/)/release.
 """
@@ -48,10 +48,10 @@ class Profile:
 
     def __init__(self, name: str, port: int, tmp: Path):
         self.name, self.port, self.tmp = name, port, tmp
-        self.endpoint = f"{'tls' if name == 'tls' else 'tcp'}/127.0.0.1:{port}"
-        if name == "tls":
+        self.endpoint = f"{'quic' if name == 'secure' else 'tcp'}/127.0.0.1:{port}"
+        if name == "secure":
             subprocess.run([str(REPO / "scripts" / "make_pki.sh"), str(tmp / "pki"), "127.0.0.1"], check=True, capture_output=True)
-            text = (tmp / "pki" / "zenoh" / "router.json5").read_text().replace("tls/0.0.0.0:7447", self.endpoint)
+            text = (tmp / "pki" / "zenoh" / "router.json5").read_text().replace("quic/0.0.0.0:7447", self.endpoint)
         else:
             text = json.dumps({"mode": "router", "listen": {"endpoints": [self.endpoint]}, "scouting": {"multicast": {"enabled": False}}})
         self.router_conf = tmp / f"router-{name}.json5"
@@ -63,13 +63,13 @@ class Profile:
 
     def args(self, identity: str) -> list[str]:
         """Zenoh flags of a Rust node with ``identity``."""
-        if self.name == "tls":
+        if self.name == "secure":
             return ["--zenoh", str(self.tmp / "pki" / "zenoh" / f"{identity}.json5"), "--connect", self.endpoint]
         return ["--mode", "client", "--connect", self.endpoint, "--no-multicast-scouting"]
 
     def client(self, identity: str) -> Client:
-        """A footfall_client.Client of the router with ``identity`` (TLS: its config file)."""
-        if self.name == "tls":
+        """A footfall_client.Client of the router with ``identity`` (secure: its config file)."""
+        if self.name == "secure":
             return Client([self.endpoint], config=self.tmp / "pki" / "zenoh" / f"{identity}.json5")
         return Client([self.endpoint], mode="client")
 
@@ -175,16 +175,16 @@ def main(argv=None) -> int:
     p.add_argument("--cycles", type=int, default=30, help="start/stop cycles in real time, per profile")
     p.add_argument("--ticks", type=int, default=300, help="lockstep ticks, per profile")
     p.add_argument("--messages", type=int, default=20000, help="messages for the recorder throughput, per profile")
-    p.add_argument("--port", type=int, default=17680, help="the TCP router's port (TLS: the next)")
+    p.add_argument("--port", type=int, default=17680, help="the TCP router's port (secure: the next, UDP)")
     p.add_argument("--config", type=Path, help="the controller's settings for the real-time part (default config/hrp2.toml)")
     p.add_argument("--only", choices=["latency", "lockstep", "throughput"], action="append", help="run only these parts")
     args = p.parse_args(argv)
     parts = args.only or ["latency", "lockstep", "throughput"]
     print("load average before: %.2f %.2f %.2f; %d CPUs" % (*os.getloadavg(), os.cpu_count()), flush=True)
-    with tempfile.TemporaryDirectory(prefix="footfall-bench-tls-") as d:
-        profiles = [Profile("tcp", args.port, Path(d)), Profile("tls", args.port + 1, Path(d))]
+    with tempfile.TemporaryDirectory(prefix="footfall-bench-secure-") as d:
+        profiles = [Profile("tcp", args.port, Path(d)), Profile("secure", args.port + 1, Path(d))]
         try:
-            # Part by part, TCP then TLS: the two see the same load.
+            # Part by part, TCP then secure: the two see the same load.
             for prof in profiles if "latency" in parts else []:
                 print(fmt(f"{prof.name}: command -> applied (real time, state mode)", real_time(prof, args.cycles, args.config)), flush=True)
             for prof in profiles if "lockstep" in parts else []:
