@@ -164,7 +164,8 @@ def throughput(prof: Profile, n: int) -> dict:
     from mcap.reader import make_reader
 
     with open(out, "rb") as f:
-        times = [m.log_time for _, _, m in make_reader(f).iter_messages()]
+        # The recorder also writes each state's Foxglove transform (/footfall/bench/tf): not counted.
+        times = [m.log_time for _, ch, m in make_reader(f).iter_messages() if ch.topic == "footfall/bench/state"]
     span = (max(times) - min(times)) * 1e-9 if len(times) > 1 else float("nan")
     return {"sent": n, "recorded": len(times), "bytes": len(payload), "publish_s": sent_s, "span_s": span,
             "rate": len(times) / span if span else float("nan")}
