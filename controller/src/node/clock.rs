@@ -1,5 +1,5 @@
-//! When to run the next NMPC iteration and publish each 5 ms sample: on the wall clock, or one
-//! iteration per received `clock` message (lockstep).
+//! When to run the next NMPC iteration: on the wall clock, or one iteration per received `clock`
+//! message (lockstep). The publisher thread paces the samples (`publish::Outbox::send_at`).
 
 use super::inputs::{Inputs, LockstepEvent};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -65,14 +65,6 @@ impl Pacer {
                     Err(RecvTimeoutError::Disconnected) => return None,
                 }
             },
-        }
-    }
-
-    /// In real time, sleeps until `at`; in lockstep, returns at once. False if `stop` was raised.
-    pub fn wait_until(&self, at: Instant, stop: &AtomicBool) -> bool {
-        match self {
-            Pacer::RealTime { .. } => sleep_until(at, stop),
-            Pacer::Lockstep { .. } => !stop.load(Ordering::Relaxed),
         }
     }
 }

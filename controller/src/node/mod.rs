@@ -56,9 +56,16 @@ pub struct RunArgs {
     /// Initial stance: feet side by side around (X, Y), facing YAW.
     #[arg(long, num_args = 3, value_names = ["X", "Y", "YAW"], allow_negative_numbers = true, default_values_t = [0.0, 0.0, 0.0])]
     pub start: Vec<f64>,
-    /// Time budget of one NMPC iteration (inputs, solve, outputs); longer is a deadline miss.
-    #[arg(long, value_name = "MS", default_value_t = 5.0)]
-    pub budget_ms: f64,
+    /// Time budget of one NMPC iteration (inputs, solve, filter, outputs); longer is a deadline
+    /// miss [default: 5, with --filter 50: it plans and filters a whole 0.1 s sample]
+    #[arg(long, value_name = "MS")]
+    pub budget_ms: Option<f64>,
+    /// In real time, an iteration's 5 ms samples (`state`, `joints`) go out this long after it
+    /// starts, paced by the publisher thread, so that they keep their pace however long it takes
+    /// within this delay; commands take effect this much later [default: 0, with --filter the
+    /// budget]
+    #[arg(long, value_name = "MS")]
+    pub output_delay_ms: Option<f64>,
     /// Obstacles whose edge is within this distance of the robot are given to the NMPC (m).
     #[arg(long, value_name = "METRES", default_value_t = 3.0)]
     pub obstacle_reach: f64,
@@ -118,7 +125,13 @@ fn watch_signals(stop: Arc<AtomicBool>) -> Result<(), String> {
 
 pub fn run(args: RunArgs) -> Result<(), String> {
     let command_timeout = positive("command-timeout", args.command_timeout)?;
-    let budget = Duration::from_secs_f64(positive("budget-ms", args.budget_ms)? / 1e3);
+    let budget_ms = positive("budget-ms", args.budget_ms.unwrap_or(if args.filter { 50.0 } else { 5.0 }))?;
+    let budget = Duration::from_secs_f64(budget_ms / 1e3);
+    let delay_ms = args.output_delay_ms.unwrap_or(if args.filter { budget_ms } else { 0.0 });
+    if !(0.0..=1000.0).contains(&delay_ms) {
+        return Err(format!("--output-delay-ms must be within [0, 1000], got {delay_ms}"));
+    }
+    let output_delay = Duration::from_secs_f64(delay_ms / 1e3);
     let obstacle_reach = positive("obstacle-reach", args.obstacle_reach)?;
     let gains = Gains {
         position_tolerance: positive("goal-tolerance", args.goal_tolerance)?,
@@ -183,9 +196,10 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         session.liveliness().declare_token(alive.clone()).wait().map_err(|e| format!("cannot declare {alive}: {e}"))?;
     let mut out = Outbox::start(&session, &zenoh.robot, args.lockstep)?;
     eprintln!(
-        "controller: robot {} at ({x}, {y}, {yaw}), {} mode, command timeout {command_timeout} s, {}, liveliness {alive}",
+        "controller: robot {} at ({x}, {y}, {yaw}), {} mode, budget {budget_ms} ms{}, command timeout {command_timeout} s, {}, liveliness {alive}",
         zenoh.robot,
         if args.lockstep { "lockstep" } else { "real-time" },
+        if args.lockstep || delay_ms == 0.0 { String::new() } else { format!(", samples out {delay_ms} ms after each iteration starts") },
         robot_timeout.map_or("measured state not required".into(), |t| format!("robot timeout {t} s"))
     );
 
@@ -244,15 +258,23 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         }
         let mode = ctl.wpg.reported_mode().as_str();
         let samples = ctl.wpg.output().to_vec();
+        // In real time each sample is due `output_delay` after the iteration's start plus its
+        // offset in the period, and the publisher thread holds it until then; in lockstep all go now.
         for (i, s) in samples.iter().enumerate() {
-            if !pacer.wait_until(due + dt * i as u32, &stop) {
-                break;
-            }
+            let at = (!args.lockstep).then(|| due + output_delay + dt * i as u32);
             let seq = out.next_seq(Topic::State);
-            out.send(&publish::state(s, mode, seq));
+            let state = publish::state(s, mode, seq);
+            match at {
+                Some(at) => out.send_at(&state, at),
+                None => out.send(&state),
+            }
             if let Some(f) = filtered.filter(|f| i < f.kept()) {
                 let seq = out.next_seq(Topic::Joints);
-                out.send(&publish::joints(f, i, seq));
+                let joints = publish::joints(f, i, seq);
+                match at {
+                    Some(at) => out.send_at(&joints, at),
+                    None => out.send(&joints),
+                }
             }
         }
     }
@@ -288,7 +310,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         c.fallbacks,
         c.qp_failures,
         node.deadline_misses,
-        budget.as_secs_f64() * 1e3,
+        budget_ms,
         pacer.resyncs(),
         node.filter_failures
     );

@@ -1,6 +1,8 @@
 //! Outputs of the node: the messages built from the walking pattern generator, encoded (and
 //! refused if not finite) in the control loop and put on Zenoh by a publisher thread, so the
-//! control loop never blocks on the network.
+//! control loop never blocks on the network. A message may carry the instant it is due: the
+//! publisher thread holds it until then, so an iteration's 5 ms samples keep their pace while
+//! the loop computes the next one.
 
 use footfall::filter::online::OnlineFilter;
 use footfall::geometry::Side as WpgSide;
@@ -9,10 +11,12 @@ use footfall_link::{
     encode, BaseState, ComState, Diagnostics, FootPose, Footstep, FootstepPlan, Header, JointReference, Joints,
     Message, Point3, RobotState, Side, Support, SupportFoot, Topic, Trajectory, TrajectorySample, Vec2,
 };
+use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
+use std::time::Instant;
 use zenoh::bytes::Encoding;
 use zenoh::qos::CongestionControl;
 use zenoh::{Session, Wait};
@@ -24,9 +28,16 @@ pub const FRAME: &str = "world";
 pub const OUTPUTS: [Topic; 5] =
     [Topic::State, Topic::FootstepPlan, Topic::Trajectory, Topic::Diagnostics, Topic::Joints];
 
+/// One encoded message for the publisher thread: its publisher's index, the bytes, and the
+/// instant it is due (`None`: at once).
+type Queued = (usize, Vec<u8>, Option<Instant>);
+
+/// Queue capacity, in messages: a second of every output at 5 ms, and then some.
+const QUEUE: usize = 2048;
+
 /// Queue of encoded messages to the publisher thread.
 pub struct Outbox {
-    tx: Option<SyncSender<(usize, Vec<u8>)>>,
+    tx: Option<SyncSender<Queued>>,
     seq: [u64; OUTPUTS.len()],
     /// Messages dropped because the queue was full.
     pub dropped: Arc<AtomicU64>,
@@ -54,7 +65,7 @@ impl Outbox {
                 .map_err(|e| format!("cannot declare publisher {key}: {e}"))?;
             publishers.push(p);
         }
-        let (tx, rx) = sync_channel(512);
+        let (tx, rx) = sync_channel(QUEUE);
         let failed = Arc::new(AtomicU64::new(0));
         let thread = {
             let failed = failed.clone();
@@ -84,6 +95,16 @@ impl Outbox {
 
     /// Encodes and queues `msg`, without blocking unless in lockstep.
     pub fn send<M: Message>(&mut self, msg: &M) {
+        self.queue(msg, None);
+    }
+
+    /// As [`send`](Self::send), the message put on Zenoh at `at` (at once if that has passed).
+    /// Messages with a time go out in the order of their times, the others as they come.
+    pub fn send_at<M: Message>(&mut self, msg: &M, at: Instant) {
+        self.queue(msg, Some(at));
+    }
+
+    fn queue<M: Message>(&mut self, msg: &M, at: Option<Instant>) {
         let bytes = match encode(msg) {
             Ok(b) => b,
             Err(_) => {
@@ -93,12 +114,12 @@ impl Outbox {
         };
         if let Some(tx) = &self.tx {
             if self.block {
-                if tx.send((index(M::TOPIC), bytes)).is_err() {
+                if tx.send((index(M::TOPIC), bytes, at)).is_err() {
                     self.dropped.fetch_add(1, Ordering::Relaxed);
                 }
                 return;
             }
-            match tx.try_send((index(M::TOPIC), bytes)) {
+            match tx.try_send((index(M::TOPIC), bytes, at)) {
                 Ok(()) => {}
                 Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
                     self.dropped.fetch_add(1, Ordering::Relaxed);
@@ -126,15 +147,37 @@ fn index(topic: Topic) -> usize {
     OUTPUTS.iter().position(|t| *t == topic).expect("an output topic")
 }
 
-fn publish_loop(
-    publishers: Vec<zenoh::pubsub::Publisher<'static>>,
-    rx: Receiver<(usize, Vec<u8>)>,
-    failed: &AtomicU64,
-) {
-    while let Ok((i, bytes)) = rx.recv() {
+/// Puts what comes on `rx`: at once, or held in time order until it is due. When the queue
+/// closes, what is held goes out at once.
+fn publish_loop(publishers: Vec<zenoh::pubsub::Publisher<'static>>, rx: Receiver<Queued>, failed: &AtomicU64) {
+    let put = |i: usize, bytes: Vec<u8>| {
         if publishers[i].put(bytes).wait().is_err() {
             failed.fetch_add(1, Ordering::Relaxed);
         }
+    };
+    let mut held: VecDeque<(Instant, usize, Vec<u8>)> = VecDeque::with_capacity(QUEUE);
+    loop {
+        let now = Instant::now();
+        while held.front().is_some_and(|(at, _, _)| *at <= now) {
+            let (_, i, bytes) = held.pop_front().expect("a held message");
+            put(i, bytes);
+        }
+        let next = match held.front() {
+            Some((at, _, _)) => rx.recv_timeout(*at - now),
+            None => rx.recv().map_err(|_| RecvTimeoutError::Disconnected),
+        };
+        match next {
+            Ok((i, bytes, None)) => put(i, bytes),
+            Ok((i, bytes, Some(at))) => {
+                let k = held.partition_point(|(t, _, _)| *t <= at);
+                held.insert(k, (at, i, bytes));
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => break,
+        }
+    }
+    for (_, i, bytes) in held {
+        put(i, bytes);
     }
     for p in publishers {
         let _ = p.undeclare().wait();
