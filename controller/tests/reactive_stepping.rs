@@ -116,12 +116,28 @@ fn adapted_timing_stays_within_its_bounds_and_is_used_under_pushes() {
 }
 
 /// The outputs of two runs, sample by sample (bitwise): CoM, CoP and feet.
-fn same_walk(a: &RunRecord, b: &RunRecord) -> bool {
+/// The same samples up to `tol` (m) in CoM, CoP and feet.
+fn same_walk(a: &RunRecord, b: &RunRecord, tol: f64) -> bool {
+    let close = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(u, v)| (u - v).abs() <= tol);
+    let worst = a
+        .samples
+        .iter()
+        .zip(&b.samples)
+        .flat_map(|(x, y)| {
+            [
+                (&x.com[..], &y.com[..]),
+                (&x.cop[..], &y.cop[..]),
+                (&x.left[..], &y.left[..]),
+                (&x.right[..], &y.right[..]),
+            ]
+            .map(|(u, v)| u.iter().zip(v).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max))
+        })
+        .fold(0.0, f64::max);
+    println!("largest difference {worst:.3e} m");
     a.samples.len() == b.samples.len()
-        && a.samples
-            .iter()
-            .zip(&b.samples)
-            .all(|(x, y)| x.com == y.com && x.cop == y.cop && x.left == y.left && x.right == y.right)
+        && a.samples.iter().zip(&b.samples).all(|(x, y)| {
+            close(&x.com, &y.com) && close(&x.cop, &y.cop) && close(&x.left, &y.left) && close(&x.right, &y.right)
+        })
 }
 
 #[test]
@@ -137,7 +153,7 @@ fn the_timing_is_decided_after_a_disturbance_and_the_walks_stay_those_of_decidin
         assert!(a.counters.timing_decisions > 50, "{name}: {} decisions", a.counters.timing_decisions);
         assert_eq!(a.counters.timing_changes, 0, "{name}");
         assert_eq!(d.counters.timing_decisions, 0, "{name}");
-        assert!(same_walk(&a, &d), "{name}");
+        assert!(same_walk(&a, &d, 1e-9), "{name}");
     }
     // Pushed: decided from the push on, for about one velocity window; the same walk.
     let pushes = [(3.05, [60.0, 30.0]), (7.45, [0.0, -45.0])];
@@ -159,7 +175,7 @@ fn the_timing_is_decided_after_a_disturbance_and_the_walks_stay_those_of_decidin
         assert!(worst > 0 && worst <= most_per_iteration, "{worst} candidates in one iteration");
     }
     assert!(d.counters.timing_decisions > 0 && d.counters.timing_decisions <= most);
-    assert!(same_walk(&a, &d));
+    assert!(same_walk(&a, &d, 1e-9));
 }
 
 #[test]
@@ -383,4 +399,23 @@ fn a_recovery_steps_to_capture_the_push_rather_than_relaxing_the_cop() {
     assert!(after[0].abs() <= hl, "the step after the recovery leaves the DCM {:.4} m ahead of the foot", after[0]);
     assert!(moved > 0.05, "the step moved by {moved:.4} m only");
     assert!(worst_slack <= 10_000, "the recovery relaxed the future CoP by {worst_slack} um");
+}
+
+#[test]
+fn the_winning_timing_candidate_hands_its_active_set_to_the_iterations_qp() {
+    // Walking at 0.2 m/s, +x 150 N at 4.0 s (as the capture test): the timing is decided at many
+    // iterations after the push. The iteration's QP is the winning candidate's, and its solve
+    // starts from that candidate's active set: no active-set change where a candidate won.
+    let s = common::settings();
+    let rec = run(&s, &pushed_walk([0.2, 0.0, 0.0], &[(4.0, [150.0, 0.0])], 8.0), |_, _| {}).unwrap();
+    assert!(rec.fall.is_none(), "fell: {:?}", rec.fall);
+    let decided: Vec<_> = rec
+        .iterations
+        .iter()
+        .filter(|i| i.report.timing_candidates > 0 && i.report.fallback.is_none())
+        .map(|i| (i.report.t, i.report.qp_iterations))
+        .collect();
+    assert!(decided.len() >= 10, "too few iterations decided the timing: {decided:?}");
+    let changed: Vec<_> = decided.iter().filter(|(_, k)| *k > 0).collect();
+    assert!(changed.is_empty(), "active-set changes after a winning candidate: {changed:?} of {}", decided.len());
 }

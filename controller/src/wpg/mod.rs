@@ -93,6 +93,10 @@ pub struct Wpg {
     pending_timing: Option<PendingTiming>,
     /// Step timing candidates' QPs solved in this iteration.
     timing_candidates: usize,
+    /// The active set of the timing stage's best candidate and its problem size, the primary's
+    /// start for the same QP (empty when no candidate solved).
+    best_timing_active: Vec<usize>,
+    best_timing_dims: (usize, usize),
 }
 
 /// A corrected CoM state whose DCM is this far (m) from the planned one is a disturbance.
@@ -112,7 +116,18 @@ impl Wpg {
         let (primary, secondary): (Box<dyn QpSolver>, Option<Box<dyn QpSolver>>) = match backend {
             Backend::Clarabel => (Box::new(ClarabelSolver::new()), None),
             Backend::ClarabelSparse => (sparse(&settings), None),
-            Backend::ActiveSet => (Box::new(ActiveSetSolver::default()), Some(Box::new(ClarabelSolver::new()))),
+            // An infeasible hot start is not repeated cold: the recovery QP follows at once, and a
+            // hard QP wrongly found infeasible is solved by it with zero slack.
+            Backend::ActiveSet => (
+                Box::new(
+                    ActiveSetSolver::with_settings(ActiveSetSettings {
+                        cold_retry_infeasible: false,
+                        ..Default::default()
+                    })
+                    .expect("valid active-set settings"),
+                ),
+                Some(Box::new(ClarabelSolver::new())),
+            ),
         };
         let own = |s: &WpgSettings| -> Box<dyn QpSolver> {
             match backend {
@@ -214,6 +229,8 @@ impl Wpg {
             disturbed_at: f64::NEG_INFINITY,
             pending_timing: None,
             timing_candidates: 0,
+            best_timing_active: Vec::with_capacity(4 * nv),
+            best_timing_dims: (0, 0),
         })
     }
 

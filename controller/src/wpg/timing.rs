@@ -76,6 +76,7 @@ impl Wpg {
         self.u0_saved.copy_from(&self.u0);
         let mut best: Option<(i64, usize, f64)> = None;
         let mut planned_infeasible = false;
+        self.best_timing_active.clear();
         let mut consider = |w: &mut Self, d: i64, n: usize| match w.timing_candidate(
             &st,
             &tm,
@@ -83,7 +84,14 @@ impl Wpg {
             steps as i64 + d,
             n,
         ) {
-            Ok(cost) if best.is_none_or(|(_, _, c)| cost < c) => best = Some((d, n, cost)),
+            Ok(cost) if best.is_none_or(|(_, _, c)| cost < c) => {
+                best = Some((d, n, cost));
+                w.best_timing_active.clear();
+                if let Some((ids, dims)) = w.timing_solver.active_set() {
+                    w.best_timing_active.extend_from_slice(ids);
+                    w.best_timing_dims = dims;
+                }
+            }
             Err(Some(QpStatus::Infeasible)) if d == 0 && n == next => planned_infeasible = true,
             _ => {}
         };
@@ -116,6 +124,10 @@ impl Wpg {
         self.gait.step_samples = (steps as i64 + d) as usize;
         self.gait.next_step_samples = n;
         self.u0.copy_from(&self.u0_saved);
+        // The iteration's QP is the winner's: its primary solve starts from the winner's active set.
+        if !self.best_timing_active.is_empty() {
+            self.primary.seed_active_set(&self.best_timing_active, self.best_timing_dims, self.best_timing_dims);
+        }
         (best.is_some(), planned_infeasible)
     }
 
@@ -144,6 +156,10 @@ impl Wpg {
             return Err(None);
         }
         self.timing_candidates += 1;
+        // From the active set of the last QP that solved, whatever the candidate before it did.
+        if let Some((ids, from)) = self.primary.active_set() {
+            self.timing_solver.seed_active_set(ids, from, (self.qp.n(), self.qp.m()));
+        }
         let status = self.timing_solver.solve(&self.qp, &mut self.solution);
         if status != QpStatus::Solved {
             return Err(Some(status));
