@@ -2,6 +2,7 @@
 //! other one way:
 //! - no file refers to the design notes outside the repository;
 //! - every path that the README and `docs/` cite exists;
+//! - zenoh is built without its `tls/` link, and the secure profile's configs use `quic/`;
 //! - no two modules of `controller/src` import each other, directly or through others (a
 //!   reference to a module with children counts as a reference to each of them; references
 //!   between a module and its own ancestors are not counted, that is Rust's module tree).
@@ -233,4 +234,22 @@ fn one_build_serves_the_demo_and_the_tests() {
     assert!(bad.is_empty(), "files that build into another target directory: {bad:?}");
     let demo = std::fs::read_to_string(repo().join("scripts/demo.sh")).unwrap();
     assert!(demo.contains("CARGO_TARGET_DIR:-target}"), "the demo builds where the tests do");
+}
+
+#[test]
+fn zenoh_is_built_without_its_tls_link() {
+    // zenoh's tls/ link reads and writes one rustls connection from two tasks at once (zenoh
+    // issue 2557): it aborted the controller in CI. The secure profile runs on quic/ instead
+    // (docs/security.md, "Why QUIC").
+    let manifest = std::fs::read_to_string(repo().join("Cargo.toml")).unwrap();
+    let line = manifest.lines().find(|l| l.starts_with("zenoh =")).expect("the workspace's zenoh dependency");
+    assert!(line.contains("default-features = false"), "{line}");
+    assert!(line.contains("\"transport_quic\""), "{line}");
+    assert!(!line.contains("transport_tls"), "{line}");
+    for f in std::fs::read_dir(repo().join("config/zenoh/secure")).unwrap() {
+        let path = f.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(!text.contains("\"tls/"), "{path:?} has a tls/ endpoint");
+        assert!(text.contains("\"quic/"), "{path:?} has no quic/ endpoint");
+    }
 }
