@@ -263,18 +263,10 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         for (i, s) in samples.iter().enumerate() {
             let at = (!args.lockstep).then(|| due + output_delay + dt * i as u32);
             let seq = out.next_seq(Topic::State);
-            let state = publish::state(s, mode, seq);
-            match at {
-                Some(at) => out.send_at(&state, at),
-                None => out.send(&state),
-            }
+            out.send_at(&publish::state(s, mode, seq), at);
             if let Some(f) = filtered.filter(|f| i < f.kept()) {
                 let seq = out.next_seq(Topic::Joints);
-                let joints = publish::joints(f, i, seq);
-                match at {
-                    Some(at) => out.send_at(&joints, at),
-                    None => out.send(&joints),
-                }
+                out.send_at(&publish::joints(f, i, seq), at);
             }
         }
     }

@@ -98,10 +98,10 @@ impl Outbox {
         self.queue(msg, None);
     }
 
-    /// As [`send`](Self::send), the message put on Zenoh at `at` (at once if that has passed).
-    /// Messages with a time go out in the order of their times, the others as they come.
-    pub fn send_at<M: Message>(&mut self, msg: &M, at: Instant) {
-        self.queue(msg, Some(at));
+    /// As [`send`](Self::send), the message put on Zenoh at `at` (at once if that has passed, or
+    /// if `None`). Messages with a time go out in the order of their times, the others as they come.
+    pub fn send_at<M: Message>(&mut self, msg: &M, at: Option<Instant>) {
+        self.queue(msg, at);
     }
 
     fn queue<M: Message>(&mut self, msg: &M, at: Option<Instant>) {
