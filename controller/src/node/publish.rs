@@ -95,16 +95,12 @@ impl Outbox {
 
     /// Encodes and queues `msg`, without blocking unless in lockstep.
     pub fn send<M: Message>(&mut self, msg: &M) {
-        self.queue(msg, None);
+        self.send_at(msg, None);
     }
 
     /// As [`send`](Self::send), the message put on Zenoh at `at` (at once if that has passed, or
     /// if `None`). Messages with a time go out in the order of their times, the others as they come.
     pub fn send_at<M: Message>(&mut self, msg: &M, at: Option<Instant>) {
-        self.queue(msg, at);
-    }
-
-    fn queue<M: Message>(&mut self, msg: &M, at: Option<Instant>) {
         let bytes = match encode(msg) {
             Ok(b) => b,
             Err(_) => {
