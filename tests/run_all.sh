@@ -48,9 +48,27 @@ set +e
 step "Formatting (cargo fmt --all --check)"
 cargo fmt --all --check
 fmt=$?
-step "Lints (cargo clippy --workspace --all-targets -- -D warnings)"
-cargo clippy --release --workspace --all-targets -q -- -D warnings
-clippy=$?
+# Clippy lints the workspace as it builds it: clippy-driver as the workspace's compiler wrapper is
+# what `cargo clippy` runs, minus its separate `check` pass over every dependency (5 to 8 min of a
+# cold CI run). Exported, so every later cargo command finds the same build.
+step "Build and lint (clippy --workspace --all-targets -D warnings, release)"
+export RUSTC_WORKSPACE_WRAPPER
+RUSTC_WORKSPACE_WRAPPER=$(rustup which clippy-driver 2>/dev/null || command -v clippy-driver)
+export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"  # cargo clippy's encoding of `-D warnings`
+if [ -x "$RUSTC_WORKSPACE_WRAPPER" ]; then
+  cargo test --release --workspace --all-targets --no-run -q
+  clippy=$?
+else
+  echo "clippy-driver not found (rustup component add clippy)"
+  unset RUSTC_WORKSPACE_WRAPPER
+  clippy=1
+fi
+if [ "$clippy" != 0 ]; then
+  # A lint (or a build error): the tests still run, with the lints as warnings.
+  step "Build without -D warnings, for the tests"
+  export CLIPPY_ARGS=""
+  cargo test --release --workspace --all-targets --no-run -q
+fi
 python=0
 if [ -n "$venv_pid" ]; then
   step "Waiting for the Python environment"

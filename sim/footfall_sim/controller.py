@@ -147,6 +147,31 @@ def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
     return idx
 
 
+class _Rows:
+    """An array's rows, appended at the end and dropped at the front (the robot node's stream of
+    references) without copying the kept rows at every call: a copy only when the spare room runs
+    out, into a buffer twice the size needed (amortised: about one row copied per row appended)."""
+
+    def __init__(self, a: np.ndarray):
+        self.buf, self.lo, self.hi = a, 0, len(a)
+
+    def view(self) -> np.ndarray:
+        return self.buf[self.lo : self.hi]
+
+    def append(self, rows: np.ndarray) -> None:
+        n = len(rows)
+        if self.hi + n > len(self.buf):
+            keep = self.hi - self.lo
+            buf = np.empty((max(2 * (keep + n), 64),) + self.buf.shape[1:], dtype=np.result_type(self.buf, rows))
+            buf[:keep] = self.buf[self.lo : self.hi]
+            self.buf, self.lo, self.hi = buf, 0, keep
+        self.buf[self.hi : self.hi + n] = rows
+        self.hi += n
+
+    def drop(self, n: int) -> None:
+        self.lo = min(self.lo + n, self.hi)
+
+
 class Controller:
     """Joint PD + feed-forward + stabiliser on one :class:`Robot` following one :class:`Reference`."""
 
@@ -187,33 +212,46 @@ class Controller:
         """Feed-forward torques, reference multi-body CoM and ZMP at every reference sample."""
         r, m = self.robot, self.robot.model
         self._d_ref = mujoco.MjData(m)
-        self.tau_ff = np.zeros((0, r.nu))
-        self.com_mb = np.zeros((0, 3))
-        self.comvel_mb = np.zeros((0, 3))
-        self.zmp_mb = np.zeros((0, 2))
-        self.sole_share = np.zeros((0, 2))  # left, right fraction of the vertical force
-        self.sole_cop = np.zeros((0, 2, 2))  # planned CoP of each sole (world x, y)
-        self.base_residual = np.zeros(0)
-        self.sole_pos = np.zeros((0, 2, 3))  # reference sole frames (world)
-        self.sole_R = np.zeros((0, 2, 3, 3))
+        ref = self.ref
+        self._rows = {name: _Rows(getattr(ref, name)) for name in self._REF}
+        self._rows.update(
+            tau_ff=_Rows(np.zeros((0, r.nu))),
+            com_mb=_Rows(np.zeros((0, 3))),
+            comvel_mb=_Rows(np.zeros((0, 3))),
+            zmp_mb=_Rows(np.zeros((0, 2))),
+            sole_share=_Rows(np.zeros((0, 2))),  # left, right fraction of the vertical force
+            sole_cop=_Rows(np.zeros((0, 2, 2))),  # planned CoP of each sole (world x, y)
+            base_residual=_Rows(np.zeros(0)),
+            sole_pos=_Rows(np.zeros((0, 2, 3))),  # reference sole frames (world)
+            sole_R=_Rows(np.zeros((0, 2, 3, 3))),
+        )
+        self._views()
         self._precompute_from(0)
 
     def extend(self, t: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Append reference samples (streaming use: the robot node); support and ZMP are derived."""
-        ref = self.ref
+        ref, rows = self.ref, self._rows
         k0 = len(ref.t)
-        ref.t = np.concatenate([ref.t, t])
-        ref.qpos = np.vstack([ref.qpos, qpos])
-        ref.qvel = np.vstack([ref.qvel, qvel])
+        for name, new in (("t", t), ("qpos", qpos), ("qvel", qvel), ("zmp", np.full((len(t), 2), np.nan))):
+            rows[name].append(new)
+        rows["qacc"].append(np.zeros_like(qvel))
+        self._views()
         lo = max(k0 - 1, 0)
-        acc = np.gradient(ref.qvel[lo:], ref.t[lo:], axis=0) if len(ref.t) - lo >= 2 else np.zeros_like(ref.qvel[lo:])
-        ref.qacc = np.vstack([ref.qacc[:lo], acc])
+        if len(ref.t) - lo >= 2:
+            ref.qacc[lo:] = np.gradient(ref.qvel[lo:], ref.t[lo:], axis=0)
         ref.support = list(ref.support) + ["auto"] * len(t)
-        ref.zmp = np.vstack([ref.zmp, np.full((len(t), 2), np.nan)])
         self._precompute_from(k0)
 
+    _REF = ("t", "qpos", "qvel", "qacc", "zmp")
     _PER_SAMPLE = ("tau_ff", "com_mb", "comvel_mb", "zmp_mb", "sole_share", "sole_cop", "base_residual", "sole_pos",
                    "sole_R")
+
+    def _views(self) -> None:
+        """Points the reference's arrays and the per-sample ones at their rows' kept range."""
+        for name in self._REF:
+            setattr(self.ref, name, self._rows[name].view())
+        for name in self._PER_SAMPLE:
+            setattr(self, name, self._rows[name].view())
 
     def trim(self, before: float) -> int:
         """Streaming use: forgets the reference samples older than ``before`` (s), keeping the one
@@ -224,11 +262,10 @@ class Controller:
         drop = min(drop, len(ref.t) - 2)
         if drop <= 0:
             return 0
-        ref.t = ref.t[drop:]
-        ref.qpos, ref.qvel, ref.qacc, ref.zmp = ref.qpos[drop:], ref.qvel[drop:], ref.qacc[drop:], ref.zmp[drop:]
+        for r in self._rows.values():
+            r.drop(drop)
+        self._views()
         ref.support = ref.support[drop:]
-        for name in self._PER_SAMPLE:
-            setattr(self, name, getattr(self, name)[drop:])
         return drop
 
     def _precompute_from(self, k0: int) -> None:
@@ -238,9 +275,9 @@ class Controller:
         grow = n - len(self.tau_ff)
         if grow <= 0:
             return
-        pad = lambda a: np.concatenate([a, np.zeros((grow,) + a.shape[1:])])  # noqa: E731
         for name in self._PER_SAMPLE:
-            setattr(self, name, pad(getattr(self, name)))
+            self._rows[name].append(np.zeros((grow,) + self._rows[name].buf.shape[1:]))
+        self._views()
         arm = m.dof_armature
         rne = np.zeros(m.nv)
         for k in range(k0, n):

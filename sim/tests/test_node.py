@@ -41,13 +41,17 @@ def test_robot_node_lockstep(forward_run, lead):
             [sys.executable, "-m", "footfall_sim.cli", "robot", "--listen", ep, "--lockstep", "--publish-clock",
              "--fast", "--duration", "3.0"] + (["--clock-lead"] if lead else []), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         time.sleep(1.5)
-        sub = session.declare_subscriber("footfall/hrp2/measured", lambda s: got.append(json.loads(s.payload.to_bytes())))
+        # One subscriber for both topics: zenoh-python runs each subscriber's callbacks on its own
+        # thread, so two would not see the robot's messages in the order it put them.
+        def on_robot(s):
+            key = str(s.key_expr)
+            if key == "footfall/hrp2/measured":
+                got.append(json.loads(s.payload.to_bytes()))
+            elif key == "footfall/hrp2/clock":
+                clocks.append(json.loads(s.payload.to_bytes()))
+                newest_at_tick.append(got[-1]["t"] if got else None)
 
-        def on_clock(s):
-            clocks.append(json.loads(s.payload.to_bytes()))
-            newest_at_tick.append(got[-1]["t"] if got else None)
-
-        sub2 = session.declare_subscriber("footfall/hrp2/clock", on_clock)
+        sub = session.declare_subscriber("footfall/hrp2/*", on_robot)
         feed = subprocess.Popen(
             [sys.executable, "-m", "footfall_sim.cli", "feed", "--run-dir", str(forward_run), "--connect", ep,
              "--lockstep", "--duration", "3.0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -55,7 +59,6 @@ def test_robot_node_lockstep(forward_run, lead):
         assert robot.returncode == 0, err
         time.sleep(0.5)
         sub.undeclare()
-        sub2.undeclare()
     finally:
         for p in (robot, feed):
             if p is not None and p.poll() is None:

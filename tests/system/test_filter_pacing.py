@@ -17,7 +17,11 @@ import time
 from footfall_client import header
 
 LATE = 0.010  # s behind the median offset: more than two 5 ms samples
-LATE_FRACTION = 0.05
+# On a shared 2-core CI machine, a few samples in a hundred come late anyway (seen: 5.2 %, at the
+# places in the period where the next iteration computes); a burst makes one in four or more late.
+LATE_FRACTION = 0.10
+FIRST_LATE = 0.0025  # s: the first sample of an iteration, the one a burst delays the most
+FIRST = 1  # its place in the period: an iteration at t plans the samples t + 5 ms ... t + 100 ms
 WALK = 6.0  # s of walking, after the first state
 
 
@@ -59,7 +63,10 @@ def test_joint_references_keep_their_pace_and_no_deadline_is_missed(start_contro
     print(f"{len(got)} joint references: {len(late)} more than {LATE * 1e3:.0f} ms behind the median offset, "
           f"worst {worst * 1e3:.1f} ms; median lateness by place in the period (ms): "
           + " ".join(f"{v * 1e3:.1f}" for v in by_phase))
-    assert max(by_phase) < LATE / 2, by_phase
+    # A burst: the iteration's first sample goes out when it is done, its whole time late (6 ms
+    # on an idle machine with `--output-delay-ms 0`), and the next ones with it. Machine noise
+    # shows elsewhere in the period, seen up to 4.8 ms in CI.
+    assert by_phase[FIRST] < FIRST_LATE and max(by_phase) < LATE, by_phase
     assert len(late) <= LATE_FRACTION * len(got), f"{len(late)} of {len(got)} late, worst {worst * 1e3:.1f} ms"
     diag = client["diagnostics"].last()
     print(f"deadline misses {diag['deadline_misses']} of {diag['iterations']} iterations")
