@@ -96,7 +96,7 @@ export FOOTFALL_CONTROLLER="$target_dir/release/controller" FOOTFALL_BRIDGE="$ta
 # One pytest per suite: each has its own conftest.py, imported by name.
 for suite in planner/tests tests/bridge tests/system sim/tests; do
   step "Python tests: $suite"
-  .venv/bin/python -m pytest -q "$suite" || python=1
+  .venv/bin/python -m pytest -q --tb=short "$suite" || python=1
 done
 set -e
 echo "fmt: exit $fmt; clippy: exit $clippy; rust tests: exit $rust; python tests: exit $python; $SECONDS s in all"

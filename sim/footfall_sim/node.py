@@ -351,19 +351,16 @@ class RobotNode:
                 mujoco.mj_step2(m, d)
                 i += 1
                 t = t_start + i * dt
+                w = None
                 if not fallen:
+                    w = sole_wrenches(self.sim, d)
+                    cop.add(w, total_cop(w, 1e-6)[0], self._zmp_at(t))
                     zz = d.xmat[self.sim.root_body][8]
                     fallen = d.qpos[2] < 0.5 or math.degrees(math.acos(max(-1.0, min(1.0, zz)))) > 30.0
                     if fallen:
                         fell_at = t
                         print(f"footfall-sim robot: fell at t = {t:.3f} s", file=sys.stderr, flush=True)
                 if i % per_measure == 0:
-                    # The CoP statistics at the measurement period, as a robot's logger would
-                    # take them: every simulation step would cost a tenth of the step's time.
-                    w = None
-                    if not fallen:
-                        w = sole_wrenches(self.sim, d)
-                        cop.add(w, total_cop(w, 1e-6)[0], self._zmp_at(t))
                     pub_meas.put(json.dumps(self.measured(d, t, fallen, w)).encode())
                     self.seq["measured"] += 1
                 if t >= next_clock - lead - 1e-9:
