@@ -51,6 +51,11 @@ impl Pacer {
                 if !sleep_until(due, stop) {
                     return None;
                 }
+                // A sample the publisher thread holds may be due at this very instant (an output
+                // delay of a whole number of periods): its timer and ours expire together, and the
+                // iteration would otherwise keep the core for its whole computation first (3 ms
+                // late at the median, `tests/system/test_filter_pacing.py`).
+                std::thread::yield_now();
                 *k += 1;
                 Some(due)
             }
