@@ -257,7 +257,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
             }
         }
         let mode = ctl.wpg.reported_mode().as_str();
-        let samples = ctl.wpg.output().to_vec();
+        let samples = ctl.wpg.output();
         // In real time each sample is due `output_delay` after the iteration's start plus its
         // offset in the period, and the publisher thread holds it until then; in lockstep all go now.
         for (i, s) in samples.iter().enumerate() {
