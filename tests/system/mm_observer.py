@@ -3,7 +3,9 @@ scouting) subscribed to ``footfall/<robot>/state``, printing one JSON line per `
 ``{"t": monotonic s, "seq", "x", "y", "vx", "vy", "mode", "feet"}``. ``connected`` once it has a router or
 peer. CLOCK_MONOTONIC is shared by all network namespaces, so ``t`` compares with the test's.
 ``--zenoh FILE`` loads a config file first (the secure profile's TLS); ``--diagnostics`` also prints
-``{"t", "diagnostics": {"iterations", "rejected_messages"}}`` per ``diagnostics`` message."""
+``{"t", "diagnostics": {"iterations", "rejected_messages"}}`` per ``diagnostics`` message;
+``--measured`` prints ``{"t", "measured_t"}`` per 20th ``measured`` message (the robot's time, on
+the controller's clock, as the state's ``ct``)."""
 
 import argparse
 import json
@@ -19,6 +21,7 @@ ap.add_argument("--mode", default="client")
 ap.add_argument("--connect", action="append", default=[])
 ap.add_argument("--zenoh", help="Zenoh config file, loaded first")
 ap.add_argument("--diagnostics", action="store_true")
+ap.add_argument("--measured", action="store_true")
 ap.add_argument("--robot", default="hrp2")
 ap.add_argument("--every", type=int, default=4)
 a = ap.parse_args()
@@ -42,7 +45,7 @@ def on_state(sample):
     count[0] += 1
     if count[0] % a.every:
         return
-    line = json.dumps({"t": t, "seq": m["header"]["seq"], "x": m["com"]["x"], "y": m["com"]["y"],
+    line = json.dumps({"t": t, "ct": m["t"], "seq": m["header"]["seq"], "x": m["com"]["x"], "y": m["com"]["y"],
                        "vx": m["com"]["vx"], "vy": m["com"]["vy"], "mode": m["mode"],
                        "feet": [round(m[f][k], 4) for f in ("left_foot", "right_foot") for k in ("x", "y", "yaw")]})
     with lock:
@@ -59,8 +62,23 @@ def on_diagnostics(sample):
         sys.stdout.flush()
 
 
+measured = [0]
+
+
+def on_measured(sample):
+    t = time.monotonic()
+    measured[0] += 1
+    if measured[0] % 20:
+        return
+    line = json.dumps({"t": t, "measured_t": json.loads(sample.payload.to_bytes())["t"]})
+    with lock:
+        sys.stdout.write(line + "\n")
+        sys.stdout.flush()
+
+
 sub = session.declare_subscriber(f"footfall/{a.robot}/state", on_state)
 dsub = session.declare_subscriber(f"footfall/{a.robot}/diagnostics", on_diagnostics) if a.diagnostics else None
+msub = session.declare_subscriber(f"footfall/{a.robot}/measured", on_measured) if a.measured else None
 while not stop.is_set():
     if list(session.info.routers_zid()) or list(session.info.peers_zid()):
         break

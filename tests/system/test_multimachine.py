@@ -40,6 +40,7 @@ STOP_STEPS_MAX = 6 * 0.8  # s: the generator stops in at most 6 steps of 0.8 s (
 # plus real-time slack on a loaded 2-core machine.
 STOP_ALLOWANCE = STOP_STEPS_MAX + 1.0
 LEASE = 10.0  # s, Zenoh's default transport lease
+ROBOT_CATCH_UP = 90.0  # s of wall time for the robot to simulate past the long cut's walk-on
 STOP_LOG = "no command, waypoints or goal for"
 GOAL = (4.0, 0.5)  # config/maps/default.toml
 ROBOT_KEY = "footfall/hrp2"
@@ -52,6 +53,7 @@ class Observer:
     def __init__(self, proc):
         self.proc = proc
         self.items: list[dict] = []
+        self.measured: list[dict] = []  # with --measured: the robot's time, every 0.1 s
         self.connected = threading.Event()
         self.lock = threading.Lock()
         self.thread = threading.Thread(target=self._read, daemon=True)
@@ -65,7 +67,7 @@ class Observer:
             elif line.startswith(b"{"):
                 m = json.loads(line)
                 with self.lock:
-                    self.items.append(m)
+                    (self.measured if "measured_t" in m else self.items).append(m)
 
     def snapshot(self, since: float = -math.inf) -> list[dict]:
         with self.lock:
@@ -74,6 +76,11 @@ class Observer:
     def last(self) -> dict | None:
         with self.lock:
             return self.items[-1] if self.items else None
+
+    def robot_time(self) -> float | None:
+        """The newest ``measured`` time seen (``--measured``)."""
+        with self.lock:
+            return self.measured[-1]["measured_t"] if self.measured else None
 
     def wait_for(self, pred, timeout: float, since: float = -math.inf) -> dict | None:
         deadline = time.monotonic() + timeout
@@ -158,7 +165,7 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
         assert wait_until(lambda: "liveliness" in ctl.stderr() or not ctl.running(), 20), procs.logs()
         robot = procs.start("robot", star.exec(ctl_h.ns, PYTHON, "-m", "footfall_sim.cli", "robot", "--connect", "tcp/127.0.0.1:7450"))
         assert wait_until(lambda: "footfall-sim robot:" in robot.stderr() or not robot.running(), 30), procs.logs()
-        obs_ctl = Observer(procs.start("observer-controller", star.exec(ctl_h.ns, PYTHON, HERE / "mm_observer.py", "--connect", "tcp/127.0.0.1:7450"), stdout_pipe=True))
+        obs_ctl = Observer(procs.start("observer-controller", star.exec(ctl_h.ns, PYTHON, HERE / "mm_observer.py", "--connect", "tcp/127.0.0.1:7450", "--measured"), stdout_pipe=True))
         rec = procs.start("recorder", star.exec(
             rec_h.ns, bridge_bin, "record", "--out", mcap_path, "--key", f"{ROBOT_KEY}/**",
             "--mode", "client", "--connect", f"tcp/{rec_h.router_addr}:7447", "--no-multicast-scouting",
@@ -234,12 +241,21 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
             assert closer is not None, f"did not come 0.3 m closer to the goal: last {obs_ctl.last()}\n{procs.logs()}"
             figures[f"{label}: 0.3 m closer to the goal after restore (s)"] = closer["t"] - t_up
             assert obs_router.wait_for(lambda m: True, 10, since=t_up) is not None, "states cross the restored link"
+            return closer
 
         # 2. Cut the controller's link: it stops by itself; the link comes back: it walks on.
         # Shorter than Zenoh's lease (10 s): the TCP connection survives.
         cut("short cut", 0.0)
         # 3. Longer than the lease: both ends close the session; the controller reconnects.
-        cut("long cut", LEASE + 2.0)
+        walked_on = cut("long cut", LEASE + 2.0)
+
+        # The robot, paced to the wall clock, runs behind it where the machine is short of CPU
+        # (its summary's real_time_factor): it has lived through both cuts once its own time is
+        # past the walk-on after the long one, whatever the wall clock says.
+        t_robot = time.monotonic()
+        caught_up = wait_until(lambda: (obs_ctl.robot_time() or -math.inf) >= walked_on["ct"], ROBOT_CATCH_UP)
+        figures["robot behind the controller after the long cut (s)"] = time.monotonic() - t_robot
+        assert caught_up, f"the robot's time {obs_ctl.robot_time()} s, the walk-on's {walked_on['ct']:.2f} s\n{procs.logs()}"
 
         # Orderly shutdown: the recorder writes its summary on SIGTERM.
         for p in (planner, ctl, rec, robot):
@@ -260,9 +276,9 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
     summary = json.loads(robot.stdout().strip().splitlines()[-1])
     print("robot:", summary)
     assert not summary["fallen"] and summary["limp_steps"] == 0, summary
-    # Paced to the wall clock, the robot lives through both cuts only if it keeps up (0.95 on an
-    # idle 2-core machine; 0.6 reaches well into the long cut).
-    assert summary["wall_time"] > 25.0 and summary["real_time_factor"] >= 0.6, summary
+    # Paced to the wall clock: 0.73-1.0 on an idle 2-core machine. Slower than 0.3, it would not
+    # be standing in for a robot at all.
+    assert summary["wall_time"] > 25.0 and summary["real_time_factor"] >= 0.3, summary
     assert summary["cop_in_sole_fraction"] >= 0.99 and summary["cop_vs_zmp_rms"] < 0.015, summary
 
     # The recording.
