@@ -49,8 +49,9 @@ step "Formatting (cargo fmt --all --check)"
 cargo fmt --all --check
 fmt=$?
 # Clippy lints the workspace as it builds it: clippy-driver as the workspace's compiler wrapper is
-# what `cargo clippy` runs, minus its separate `check` pass over every dependency (5 to 8 min of a
-# cold CI run). Exported, so every later cargo command finds the same build.
+# what `cargo clippy` runs, here on the one release build instead of a separate `check` pass over
+# every dependency (the bench targets are built rather than checked: about the same time in all).
+# Exported, so every later cargo command finds the same build.
 step "Build and lint (clippy --workspace --all-targets -D warnings, release)"
 export RUSTC_WORKSPACE_WRAPPER
 RUSTC_WORKSPACE_WRAPPER=$(rustup which clippy-driver 2>/dev/null || command -v clippy-driver)
