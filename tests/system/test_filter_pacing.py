@@ -18,7 +18,8 @@ from footfall_client import header
 
 LATE = 0.010  # s behind the median offset: more than two 5 ms samples
 # On a shared 2-core CI machine, a few samples in a hundred come late anyway (seen: 5.2 %, at the
-# places in the period where the next iteration computes); a burst makes one in four or more late.
+# places in the period where the next iteration computes). A burst shows in the first samples'
+# median lateness (below) rather than here.
 LATE_FRACTION = 0.10
 FIRST_LATE = 0.0025  # s: the first sample of an iteration, the one a burst delays the most
 FIRST = 1  # its place in the period: an iteration at t plans the samples t + 5 ms ... t + 100 ms
