@@ -39,27 +39,28 @@ lock = threading.Lock()
 count = [0]
 
 
+def emit(line: dict) -> None:
+    """One JSON line on stdout, whole (the callbacks run on their own threads)."""
+    with lock:
+        sys.stdout.write(json.dumps(line) + "\n")
+        sys.stdout.flush()
+
+
 def on_state(sample):
     t = time.monotonic()
     m = json.loads(sample.payload.to_bytes())
     count[0] += 1
     if count[0] % a.every:
         return
-    line = json.dumps({"t": t, "ct": m["t"], "seq": m["header"]["seq"], "x": m["com"]["x"], "y": m["com"]["y"],
-                       "vx": m["com"]["vx"], "vy": m["com"]["vy"], "mode": m["mode"],
-                       "feet": [round(m[f][k], 4) for f in ("left_foot", "right_foot") for k in ("x", "y", "yaw")]})
-    with lock:
-        sys.stdout.write(line + "\n")
-        sys.stdout.flush()
+    emit({"t": t, "ct": m["t"], "seq": m["header"]["seq"], "x": m["com"]["x"], "y": m["com"]["y"],
+          "vx": m["com"]["vx"], "vy": m["com"]["vy"], "mode": m["mode"],
+          "feet": [round(m[f][k], 4) for f in ("left_foot", "right_foot") for k in ("x", "y", "yaw")]})
 
 
 def on_diagnostics(sample):
     t = time.monotonic()
     m = json.loads(sample.payload.to_bytes())
-    line = json.dumps({"t": t, "diagnostics": {k: m[k] for k in ("iterations", "rejected_messages")}})
-    with lock:
-        sys.stdout.write(line + "\n")
-        sys.stdout.flush()
+    emit({"t": t, "diagnostics": {k: m[k] for k in ("iterations", "rejected_messages")}})
 
 
 measured = [0]
@@ -70,10 +71,7 @@ def on_measured(sample):
     measured[0] += 1
     if measured[0] % 20:
         return
-    line = json.dumps({"t": t, "measured_t": json.loads(sample.payload.to_bytes())["t"]})
-    with lock:
-        sys.stdout.write(line + "\n")
-        sys.stdout.flush()
+    emit({"t": t, "measured_t": json.loads(sample.payload.to_bytes())["t"]})
 
 
 sub = session.declare_subscriber(f"footfall/{a.robot}/state", on_state)
