@@ -31,6 +31,8 @@ def _play(a: argparse.Namespace) -> int:
         timestep=a.timestep,
         pushes=pushes,
         hold=a.hold,
+        cut=a.cut,
+        halt=a.halt,
         duration=a.duration,
         progress=not a.quiet,
         render=Path(a.render) if a.render else None,
@@ -130,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
     pl.add_argument("--timestep", type=float, default=0.001)
     pl.add_argument("--hold", type=float, default=0.0, help="s of holding the last reference after the end")
     pl.add_argument("--duration", type=float, help="stop after this many seconds")
+    pl.add_argument("--cut", type=float, metavar="T", help="the references end at T s, as a lost link leaves them")
+    pl.add_argument("--halt", action="store_true",
+                    help="after the references end, the robot's own stop (capturing step, then standing) instead of holding")
     pl.add_argument("--render", help="PNG strip of frames of the walk")
     pl.add_argument("--frames", type=int, default=8)
     pl.add_argument("--quiet", action="store_true")

@@ -171,6 +171,9 @@ class _Rows:
     def drop(self, n: int) -> None:
         self.lo = min(self.lo + n, self.hi)
 
+    def drop_last(self, n: int) -> None:
+        self.hi = max(self.hi - n, self.lo)
+
 
 class Controller:
     """Joint PD + feed-forward + stabiliser on one :class:`Robot` following one :class:`Reference`."""
@@ -266,6 +269,20 @@ class Controller:
             r.drop(drop)
         self._views()
         ref.support = ref.support[drop:]
+        return drop
+
+    def truncate(self, after: float) -> int:
+        """Streaming use: forgets the reference samples later than ``after`` (s), keeping at least
+        two; returns how many were dropped (a halt's rest, when the controller's references resume)."""
+        ref = self.ref
+        keep = max(int(np.searchsorted(ref.t, after, side="right")), 2)
+        drop = len(ref.t) - keep
+        if drop <= 0:
+            return 0
+        for r in self._rows.values():
+            r.drop_last(drop)
+        self._views()
+        ref.support = ref.support[:keep]
         return drop
 
     def _precompute_from(self, k0: int) -> None:

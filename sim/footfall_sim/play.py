@@ -22,7 +22,8 @@ import numpy as np
 from .controller import Controller, ControllerSettings, sole_wrenches, total_cop
 from .metrics import CopMetrics
 from .model import SOLES, ModelOptions, Robot, build
-from .reference import Reference, load
+from . import halt as halting
+from .reference import Reference, cut, load
 
 SIDE = {"left": "l_sole", "right": "r_sole"}
 
@@ -59,6 +60,8 @@ class PlayOptions:
     timestep: float = 0.001
     pushes: list[Push] = field(default_factory=list)
     hold: float = 0.0  # s of holding the last reference sample after the end
+    cut: float | None = None  # s: the references end here, as a lost link leaves them
+    halt: bool = False  # after the end, the robot's own stop (halt.py) instead of holding
     duration: float | None = None  # s, stop earlier
     fall_height: float = 0.5  # m, base below: fallen
     fall_tilt_deg: float = 30.0  # base tilt beyond: fallen
@@ -172,7 +175,19 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
                              com_offset=(opts.com_offset, opts.com_offset_y, 0.0)))
     nominal = build(ModelOptions(timestep=opts.timestep))  # what the controller knows
     ref = load(run_dir, nominal)
+    if opts.cut is not None:
+        ref = cut(ref, opts.cut)
     ctl = Controller(nominal, ref, settings)
+    # The reference's own samples end here; a halt's come after (joints only: the metrics that
+    # need the LIPM's CoM, ZMP or feet stop at t_given).
+    t_given = ref.duration
+    halt_summary = None
+    if opts.halt:
+        h = halting.plan(ctl, len(ref.t) - 1)
+        ctl.extend(h.t, h.qpos, h.qvel)
+        halt_summary = dict(from_t=t_given, swing=h.swing, touchdown=h.touchdown,
+                            landing=None if h.landing is None else h.landing.tolist(),
+                            dcm_end=h.dcm_end.tolist(), ik_error=h.ik_error)
     m = sim.model
     d = mujoco.MjData(m)
     initial_state(sim, ref, d)
@@ -217,10 +232,13 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
         w = sole_wrenches(sim, d)
         p_meas, fz = total_cop(w, 1e-6)
         mon.update(t, w)
-        tr = min(t, ref.duration)
+        tr = min(t, t_given - 1e-9 if opts.halt else t_given)
         at = ref.index(tr)
         zref = ref.lerp(ref.zmp, tr, at)
-        cop.add(w, p_meas, zref, ref.lerp(ctl.zmp_mb, tr, at))
+        if opts.halt and t > t_given:  # the halt's ZMP: its reference motion's multi-body ZMP
+            cop.add(w, p_meas, None, ref.lerp(ctl.zmp_mb, min(t, ref.duration)))
+        else:
+            cop.add(w, p_meas, zref, ref.lerp(ctl.zmp_mb, tr, at))
         base_z = float(d.xpos[sim.root_body][2])
         tilt = _tilt_deg(d, sim.root_body)
         if (i + 1) % csv_every == 0:
@@ -242,7 +260,10 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
     t_sim = t
 
     # End drift: the soles against the reference soles at the end.
-    ref_end = {s: ref.lerp(ref.feet[s], min(t_sim, ref.duration)) for s in SOLES}
+    if opts.halt:  # where the halt put the soles
+        ref_end = {s: ref.lerp(ctl.sole_pos[:, i], min(t_sim, ref.duration)) for i, s in enumerate(SOLES)}
+    else:
+        ref_end = {s: ref.lerp(ref.feet[s], min(t_sim, t_given)) for s in SOLES}
     mujoco.mj_kinematics(m, d)
     drift = {s: float(np.linalg.norm(d.site_xpos[sim.sole_site[s]][:2] - ref_end[s][:2])) for s in SOLES}
     final_planned = {}
@@ -258,7 +279,8 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
         fell_at=fell_at,
         fall_reason=fall_reason,
         sim_time=t_sim,
-        reference_duration=ref.duration,
+        reference_duration=t_given,
+        halt=halt_summary,
         steps=steps,
         end_drift=dict(
             feet_vs_reference_max=max(drift.values()),
@@ -276,7 +298,8 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
         real_time_factor=t_sim / wall if wall > 0 else None,
         options=dict(
             friction=opts.friction, com_offset=[opts.com_offset, opts.com_offset_y, 0.0],
-            timestep=opts.timestep, pushes=[asdict(p) for p in opts.pushes], hold=opts.hold,
+            timestep=opts.timestep, pushes=[asdict(p) for p in opts.pushes], hold=opts.hold, cut=opts.cut,
+            halt=opts.halt,
         ),
         controller=settings.as_dict(),
         touchdowns=[asdict(td) for td in mon.touchdowns],

@@ -192,3 +192,19 @@ def constant(ref: Reference, duration: float, k: int = 0) -> Reference:
         feet={s: rep(v) for s, v in ref.feet.items()}, support=["double"] * n,
         steps=Steps(t=np.zeros(0), side=[], xy=np.zeros((0, 2)), yaw=np.zeros(0)), run_dir=ref.run_dir,
     )
+
+
+def cut(ref: Reference, t_cut: float) -> Reference:
+    """``ref`` up to its first sample at or after ``t_cut``: the references a lost link leaves."""
+    k = int(np.searchsorted(ref.t, t_cut - 1e-9)) + 1
+    if k < 2 or k > len(ref.t):
+        raise ValueError(f"cut at {t_cut} s: outside the reference ({ref.t[0]:.3f}-{ref.t[-1]:.3f} s)")
+    st = ref.steps
+    keep = st.t <= ref.t[k - 1]
+    return Reference(
+        t=ref.t[:k], qpos=ref.qpos[:k], qvel=ref.qvel[:k], qacc=ref.qacc[:k], com=ref.com[:k],
+        com_vel=ref.com_vel[:k], zmp=ref.zmp[:k], feet={s: v[:k] for s, v in ref.feet.items()},
+        support=ref.support[:k],
+        steps=Steps(t=st.t[keep], side=[s for s, kk in zip(st.side, keep) if kk], xy=st.xy[keep], yaw=st.yaw[keep]),
+        run_dir=ref.run_dir,
+    )
