@@ -24,6 +24,10 @@ pub enum InputError {
     TooManyObstacles { count: usize, max: usize },
     #[error("CoM state component `{component}` is not finite ({value})")]
     NonFiniteComState { component: &'static str, value: f64 },
+    #[error("a new stance is taken only while standing (mode {mode})")]
+    NotStanding { mode: &'static str },
+    #[error("the new stance is not finite")]
+    NonFiniteStance,
 }
 
 /// Commands up to this many times a limit are saturated to it; beyond, they are refused as a

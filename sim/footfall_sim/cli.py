@@ -77,10 +77,10 @@ def _robot(a: argparse.Namespace) -> int:
         print(f"footfall-sim robot: {e}", file=sys.stderr)
         return 2
     return run_node(NodeOptions(
-        robot=a.robot, connect=a.connect, listen=a.listen, zenoh_config=a.zenoh, lockstep=a.lockstep,
+        robot=a.robot, connect=a.connect, listen=a.listen, zenoh_config=a.zenoh, mode=a.mode, lockstep=a.lockstep,
         publish_clock=a.publish_clock, clock_lead=a.clock_lead,
         friction=a.friction, com_offset=a.com_offset, duration=a.duration, realtime=not a.fast,
-        stabiliser=not a.no_stabiliser, pushes=pushes,
+        stabiliser=not a.no_stabiliser, pushes=pushes, halt=not a.no_halt,
     ))
 
 
@@ -151,6 +151,8 @@ def main(argv: list[str] | None = None) -> int:
     ro.add_argument("--robot", default="hrp2")
     ro.add_argument("--connect", action="append", default=[], help="Zenoh endpoint to connect to")
     ro.add_argument("--listen", action="append", default=[], help="Zenoh endpoint to listen on")
+    ro.add_argument("--mode", choices=["peer", "client"],
+                    help="Zenoh mode (default peer; a client of a router reaches peers behind it)")
     ro.add_argument("-c", "--zenoh", metavar="FILE", help="Zenoh configuration file (JSON5), loaded first "
                     "(default: a peer without multicast scouting), e.g. config/zenoh/secure/sim.json5")
     ro.add_argument("--lockstep", action="store_true", help="step only as far as the received references")
@@ -163,6 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     ro.add_argument("--duration", type=float, help="stop after this much simulated time (s)")
     ro.add_argument("--fast", action="store_true", help="do not pace the simulation to the wall clock")
     ro.add_argument("--no-stabiliser", action="store_true")
+    ro.add_argument("--no-halt", action="store_true",
+                    help="when the references run out, hold the last one (falls) instead of the robot's own stop")
     ro.add_argument("--push", action="append", default=[], metavar="t,fx,fy,duration",
                     help="a force (N, world frame) on the trunk's CoM at simulated time t for duration s; repeatable")
     ro.set_defaults(func=_robot)

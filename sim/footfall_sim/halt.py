@@ -10,9 +10,9 @@ from the last reference sample, and appends it to the reference the low-level co
    to ``g`` in ``tau``), projected into the support: the stance sole (less ``margin``) until
    touchdown, ``g`` its centre; then both soles, ``g`` their midpoint.
 2. **Capturing step.** A foot in the air lands in ``T`` where the predicted DCM at touchdown is
-   the midpoint of the two soles (``landing = 2 xi(T) - stance``), within a step's reach of the
-   stance sole (``forward``, ``lateral``, in its frame) and at the swing sole's yaw (within
-   ``yaw_max`` of the stance's). ``T`` follows from the distance at ``swing_speed`` (quintic peak
+   the midpoint of the two soles (``landing = 2 xi(T) - stance``), projected into a step's reach
+   (``reach``, in the stance sole's frame) and at the swing sole's yaw (within ``yaw_max`` of the
+   stance's). ``T`` follows from the distance at ``swing_speed`` (quintic peak
    speed ``1.875 d / T``), within ``swing_time``. The swing is a quintic from the sole's reference
    position and velocity to rest on the ground, lifted to ``clearance`` if it starts lower.
 3. **Whole-body IK** at the reference's 5 ms: both soles' poses, the CoM (at the last sample's
@@ -48,23 +48,31 @@ class HaltSettings:
     swing_speed: float = 0.8  # m/s, the swing's peak horizontal speed
     swing_time: tuple[float, float] = (0.3, 0.6)  # s, touchdown time bounds
     clearance: float = 0.03  # m, swing height for a sole that starts lower
-    forward: tuple[float, float] = (-0.2, 0.25)  # m, landing x in the stance sole's frame
-    lateral: tuple[float, float] = (0.16, 0.3)  # m, |landing y| in the stance sole's frame
-    yaw_max: float = 0.3  # rad, landing yaw against the stance's
+    # Where the right sole may land in the frame of the left one (mirrored for the left), m: the
+    # NMPC's reachable polygon (config/hrp2.toml [reachability]) cut at 0.35 m to the side, where
+    # the legs' roll limits end (the dynamic filter's IK refuses most of `sideways`' 0.35-0.4 m steps).
+    reach: tuple = ((-0.28, -0.2), (-0.2, -0.3), (-0.1, -0.35), (0.1, -0.35), (0.2, -0.3), (0.28, -0.2))
+    yaw_max: float = 0.17  # rad, landing yaw against the stance's (config/hrp2.toml theta_max)
     ik_iterations: int = 3
 
     def validate(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
+            if f.name == "reach":
+                continue
             vals = v if isinstance(v, tuple) else (v,)
-            if not all(math.isfinite(x) and (x >= 0 or f.name == "forward") for x in vals):
+            if not all(math.isfinite(x) and x >= 0 for x in vals):
                 raise ValueError(f"halt {f.name} = {v}: must be finite and >= 0")
         if self.tau <= 0 or self.swing_speed <= 0 or self.ik_iterations < 1:
             raise ValueError("halt tau, swing_speed > 0 and ik_iterations >= 1")
-        for name in ("swing_time", "forward", "lateral"):
-            lo, hi = getattr(self, name)
-            if not lo < hi:
-                raise ValueError(f"halt {name} = {(lo, hi)}: lower bound below the upper")
+        lo, hi = self.swing_time
+        if not lo < hi:
+            raise ValueError(f"halt swing_time = {(lo, hi)}: lower bound below the upper")
+        pts = np.asarray(self.reach, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 2 or len(geometry.convex_hull(pts)) < 3 or not np.isfinite(pts).all():
+            raise ValueError(f"halt reach = {self.reach}: a convex polygon of at least 3 (x, y) vertices")
+        if not (pts[:, 1] < 0).all():
+            raise ValueError("halt reach: the right sole's landings, to the left sole's right (y < 0)")
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -114,8 +122,10 @@ class _Dcm:
         self.xi = p + xi0 * self.e
 
 
-def plan(ctl, k: int, settings: HaltSettings | None = None) -> Halt:
-    """The halt from reference sample ``k`` of ``ctl`` (a ``controller.Controller``)."""
+def plan(ctl, k: int, settings: HaltSettings | None = None, start: float | None = None) -> Halt:
+    """The halt from reference sample ``k`` of ``ctl`` (a ``controller.Controller``); its first
+    sample one period after ``start`` (default: sample ``k``'s time; later when the reference has
+    been held since)."""
     s = settings or HaltSettings()
     s.validate()
     ref, robot = ctl.ref, ctl.robot
@@ -150,16 +160,17 @@ def plan(ctl, k: int, settings: HaltSettings | None = None) -> Halt:
         st = 1 - swing
         R2 = geometry.rot2(yaw[st])
         stance_c = center(pos[st], yaw[st])
-        side = 1.0 if swing == 0 else -1.0  # the left sole lands to the stance's left
+        mirror = np.array([1.0, -1.0 if swing == 0 else 1.0])  # the left sole lands to the stance's left
+        reach = geometry.convex_hull(np.asarray(s.reach, dtype=float))
+        land_yaw = yaw[st] + geometry.clip(math.remainder(yaw[swing] - yaw[st], math.tau), -s.yaw_max, s.yaw_max)
+        to_center = geometry.rot2(land_yaw) @ ctl.foot_center[:2]  # a sole's origin to its box's centre
         T = s.swing_time[0]
         for _ in range(3):  # the landing and its duration depend on each other
             dcm, com_path = stance_only(T)
-            local = R2.T @ (2 * dcm.xi - 2 * stance_c)
-            local[0] = geometry.clip(float(local[0]), *s.forward)
-            local[1] = side * geometry.clip(side * float(local[1]), *s.lateral)
-            land_yaw = yaw[st] + geometry.clip(math.remainder(yaw[swing] - yaw[st], math.tau), -s.yaw_max, s.yaw_max)
-            land_c = stance_c + R2 @ local
-            land_xy = land_c - geometry.rot2(land_yaw) @ ctl.foot_center[:2]
+            # The landing sole's box centre puts the soles' midpoint on the DCM; its origin reachable.
+            local = R2.T @ (2 * dcm.xi - stance_c - to_center - pos[st, :2])
+            local = mirror * geometry.project(reach, mirror * local)
+            land_xy = pos[st, :2] + R2 @ local
             dist = float(np.linalg.norm(land_xy - pos[swing, :2]))
             T_new = geometry.clip(1.875 * dist / s.swing_speed, *s.swing_time)
             T_new = math.ceil(T_new / dt - 1e-9) * dt
@@ -183,7 +194,6 @@ def plan(ctl, k: int, settings: HaltSettings | None = None) -> Halt:
         com_path.append(dcm.c.copy())
     com = np.array(com_path[per_sample - 1 :: per_sample])
     n = len(com)
-    times = ref.t[k] + dt * np.arange(1, n + 1)
 
     # Sole targets per sample.
     targets = np.repeat(pos[None], n, axis=0)
@@ -250,7 +260,8 @@ def plan(ctl, k: int, settings: HaltSettings | None = None) -> Halt:
     # At rest at the end: a few still samples, so that the reference's accelerations (differences
     # of these velocities) end at zero and the held last sample has the ZMP under the CoM.
     qpos = np.concatenate([qpos, np.repeat(qpos[-1:], _STILL, axis=0)])
-    times = ref.t[k] + dt * np.arange(1, len(qpos) + 1)
+    t0 = float(ref.t[k]) if start is None else max(float(start), float(ref.t[k]))
+    times = t0 + dt * np.arange(1, len(qpos) + 1)
     qvel = np.zeros((len(qpos), m.nv))
     last = ref.qpos[k]
     for j in range(n):

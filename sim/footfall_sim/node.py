@@ -35,6 +35,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from . import halt as halting
 from .controller import Controller, ControllerSettings, sole_wrenches, total_cop
 from .metrics import CopMetrics
 from .model import SOLES, ModelOptions, build
@@ -43,11 +44,12 @@ from .reference import Reference, Steps, _quat_xyzw_to_mat
 CLOCK_PERIOD = 0.1
 MEASURE_PERIOD = 0.005
 REFERENCE_KEPT = 2.0  # s of past reference samples the node keeps
+RESUME_BLEND = 0.3  # s over which resumed references take over from the halted pose
 
 
-def zenoh_config(connect: list[str], listen: list[str], config: str | None = None):
+def zenoh_config(connect: list[str], listen: list[str], config: str | None = None, mode: str | None = None):
     """A ``zenoh.Config``: the file ``config`` if given (e.g. config/zenoh/secure/sim.json5, mode
-    and TLS from it), else a peer without multicast scouting; then the endpoint flags."""
+    and TLS from it), else a peer (or ``mode``) without multicast scouting; then the endpoint flags."""
     import zenoh
 
     if config:
@@ -56,6 +58,8 @@ def zenoh_config(connect: list[str], listen: list[str], config: str | None = Non
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps("peer"))
         conf.insert_json5("scouting/multicast/enabled", "false")
+    if mode:
+        conf.insert_json5("mode", json.dumps(mode))
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(connect))
     if listen:
@@ -102,6 +106,7 @@ class NodeOptions:
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
     zenoh_config: str | None = None  # Zenoh config file, loaded before the endpoint flags
+    mode: str | None = None  # Zenoh mode ("peer", "client"), over the default or the file's
     lockstep: bool = False
     publish_clock: bool = False
     # Each tick one period early (as the simulation starts the interval it ends): a lockstep
@@ -114,6 +119,10 @@ class NodeOptions:
     stabiliser: bool = True
     idle_timeout: float = 10.0  # s of wall time without a new reference before stopping (lockstep)
     pushes: list = field(default_factory=list)  # play.Push: forces on the trunk's CoM
+    # Real time: when the references run out, the robot's own stop (halt.py) instead of holding the
+    # last sample; references are taken again once their soles agree with where the robot stands.
+    halt: bool = True
+    halt_after: float = 0.02  # s past the newest reference sample (held meanwhile) before halting
 
 
 class RobotNode:
@@ -129,6 +138,11 @@ class RobotNode:
         self.controller_fallen_at: float | None = None
         self.seq = {"measured": 0, "clock": 0}
         self.limp_steps = 0
+        self.halts: list[dict] = []  # each halt: when, the swing sole, the touchdown delay
+        self.resumed_at: list[float] = []
+        self.refused = 0  # reference samples refused while halted
+        self.halted = False
+        self._dh = mujoco.MjData(self.nominal.model)  # scratch kinematics of a received sample
         self.stop = threading.Event()  # SIGTERM / SIGINT: the loop ends and the summary is printed
 
     # Zenoh callbacks only decode and queue.
@@ -235,6 +249,11 @@ class RobotNode:
             },
             "joints": [{"name": n, "q": q, "qdot": qd}
                        for n, q, qd in zip(r.joint_names, d.qpos[r.qadr].tolist(), d.qvel[r.vadr].tolist())],
+            "soles": {side: {"x": float(d.site_xpos[r.sole_site[s]][0]), "y": float(d.site_xpos[r.sole_site[s]][1]),
+                             "z": float(d.site_xpos[r.sole_site[s]][2]),
+                             "yaw": math.atan2(d.site_xmat[r.sole_site[s]][3], d.site_xmat[r.sole_site[s]][0])}
+                      for side, s in (("left", "l_sole"), ("right", "r_sole"))},
+            "halted": self.halted,
             "fallen": bool(fallen),
         }
 
@@ -243,7 +262,7 @@ class RobotNode:
 
         o = self.o
         pre = f"footfall/{o.robot}"
-        session = zenoh.open(zenoh_config(o.connect, o.listen, o.zenoh_config))
+        session = zenoh.open(zenoh_config(o.connect, o.listen, o.zenoh_config, o.mode))
         enc = zenoh.Encoding.APPLICATION_JSON
         pub_meas = session.declare_publisher(f"{pre}/measured", encoding=enc)
         pub_clock = session.declare_publisher(f"{pre}/clock", encoding=enc) if o.publish_clock else None
@@ -307,14 +326,36 @@ class RobotNode:
             wall_start = time.monotonic()
             last_ref_wall = time.monotonic()
             per_measure = int(round(MEASURE_PERIOD / dt))
+            blend, standing, why_refused = None, None, None
             while (o.duration is None or t - t_start < o.duration - 1e-9) and not self.stop.is_set():
                 new = self._drain()
                 if new:
                     last_ref_wall = time.monotonic()
-                    rows = [self._to_mujoco(*g[1:]) for g in new if g[0] > ctl.ref.t[-1] + 1e-9]
-                    tt = np.array([g[0] for g in new if g[0] > ctl.ref.t[-1] + 1e-9])
+                    after = t if self.halted else ctl.ref.t[-1]
+                    fresh = [g for g in new if g[0] > after + 1e-9]
+                    rows = [self._to_mujoco(*g[1:]) for g in fresh]
+                    tt = np.array([g[0] for g in fresh])
+                    if self.halted and len(tt):
+                        why = halting.disagreement(halting.sole_poses(self.nominal, self._dh, rows[0][0]), standing)
+                        if why is None:
+                            ctl.truncate(t)
+                            blend = halting.Blend(self.nominal.model, ctl.ref.qpos_at(t), rows[0][0], float(tt[0]),
+                                                  RESUME_BLEND)
+                            self.halted = False
+                            self.resumed_at.append(t)
+                            print(f"footfall-sim robot: references agree with the stance at t = {t:.3f} s: following "
+                                  f"them again", file=sys.stderr, flush=True)
+                        else:
+                            if why_refused is None:
+                                print(f"footfall-sim robot: halted, references refused: {why}", file=sys.stderr, flush=True)
+                            why_refused = why
+                            self.refused += len(tt)
+                            tt = tt[:0]
                     if len(tt):
-                        ctl.extend(tt, np.array([r[0] for r in rows]), np.array([r[1] for r in rows]))
+                        qs, vs = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+                        if blend is not None and blend.apply(tt, qs, vs):
+                            blend = None
+                        ctl.extend(tt, qs, vs)
                         # Bounded memory and time per sample over long runs: the last 2 s are kept.
                         ctl.trim(t - REFERENCE_KEPT)
                         if self._zk > 1000:
@@ -331,6 +372,17 @@ class RobotNode:
                         break
                     self._drain_wait(ctl)
                     continue
+                if o.halt and not o.lockstep and not self.halted and not fallen and t > newest + o.halt_after:
+                    h = halting.plan(ctl, len(ctl.ref.t) - 1, start=t)
+                    ctl.extend(h.t, h.qpos, h.qvel)
+                    standing = np.concatenate([ctl.sole_pos[-1], np.array(
+                        [[math.atan2(R[1, 0], R[0, 0])] for R in ctl.sole_R[-1]])], axis=1)
+                    self.halted, why_refused = True, None
+                    self.halts.append(dict(t=newest, swing=h.swing, touchdown=h.touchdown))
+                    print(f"footfall-sim robot: references ended at t = {newest:.3f} s: halting "
+                          f"({h.swing or 'both soles down'}{', touchdown in %.2f s' % h.touchdown if h.swing else ''})",
+                          file=sys.stderr, flush=True)
+                    newest = float(ctl.ref.t[-1])
                 if o.realtime:
                     lag = wall_start + (t - t_start) - time.monotonic()
                     if lag > 0:
@@ -370,6 +422,8 @@ class RobotNode:
             print(json.dumps({"sim_time": t, "fallen": fallen, "fell_at": fell_at, "measured": self.seq["measured"],
                               "references": len(ctl.ref.t), "rejected": self.rejected,
                               "limp_steps": self.limp_steps, "base": [float(v) for v in d.qpos[0:3]],
+                              "halts": self.halts, "resumed_at": self.resumed_at, "refused_references": self.refused,
+                              "halted": self.halted,
                               "controller_fallen_at": self.controller_fallen_at,
                               "wall_time": wall, "real_time_factor": (t - t_start) / wall if wall > 0 else None,
                               "cop_in_sole_fraction": cop.in_sole_fraction(), "cop_vs_zmp_rms": cop.rms("zmp"),

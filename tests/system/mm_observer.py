@@ -4,8 +4,9 @@ scouting) subscribed to ``footfall/<robot>/state``, printing one JSON line per `
 peer. CLOCK_MONOTONIC is shared by all network namespaces, so ``t`` compares with the test's.
 ``--zenoh FILE`` loads a config file first (the secure profile's TLS); ``--diagnostics`` also prints
 ``{"t", "diagnostics": {"iterations", "rejected_messages"}}`` per ``diagnostics`` message;
-``--measured`` prints ``{"t", "measured_t"}`` per 20th ``measured`` message (the robot's time, on
-the controller's clock, as the state's ``ct``)."""
+``--measured`` prints ``{"t", "measured_t", "x", "y", "vx", "vy", "base_z", "halted", "fallen"}`` per
+20th ``measured`` message (``measured_t``: the robot's time, on the controller's clock as the
+state's ``ct``; the CoM, the base height, whether the robot halted on its own or fell)."""
 
 import argparse
 import json
@@ -71,7 +72,9 @@ def on_measured(sample):
     measured[0] += 1
     if measured[0] % 20:
         return
-    emit({"t": t, "measured_t": json.loads(sample.payload.to_bytes())["t"]})
+    m = json.loads(sample.payload.to_bytes())
+    emit({"t": t, "measured_t": m["t"], "x": m["com"]["x"], "y": m["com"]["y"], "vx": m["com"]["vx"],
+          "vy": m["com"]["vy"], "base_z": m["base"]["z"], "halted": m.get("halted", False), "fallen": m["fallen"]})
 
 
 sub = session.declare_subscriber(f"footfall/{a.robot}/state", on_state)

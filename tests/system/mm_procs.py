@@ -1,5 +1,6 @@
-"""Helpers of the multi-machine and replay system tests (test_multimachine.py, test_replay.py):
-binaries, processes with log files that are always stopped, MCAP reading.
+"""Helpers of the multi-machine and replay system tests (test_multimachine*.py, test_replay.py):
+binaries, processes with log files that are always stopped, MCAP reading, the reader of an
+``mm_observer.py`` process.
 
 Binaries: ``$FOOTFALL_CONTROLLER`` / ``$FOOTFALL_BRIDGE``, else the release build in
 ``$CARGO_TARGET_DIR`` (default target/, see README.md)."""
@@ -7,9 +8,11 @@ Binaries: ``$FOOTFALL_CONTROLLER`` / ``$FOOTFALL_BRIDGE``, else the release buil
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -138,3 +141,85 @@ def read_mcap(path: Path) -> tuple[dict, list[tuple[str, int, dict]]]:
         if channel.message_encoding == "json":  # not the Foxglove scene's protobuf channels
             messages.append((channel.topic, message.log_time, json.loads(message.data)))
     return channels, messages
+
+
+class Observer:
+    """Reads the JSON lines of an ``mm_observer.py`` process."""
+
+    def __init__(self, proc):
+        self.proc = proc
+        self.items: list[dict] = []
+        self.measured: list[dict] = []  # with --measured: the robot's time, every 0.1 s
+        self.connected = threading.Event()
+        self.lock = threading.Lock()
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self):
+        for line in self.proc.proc.stdout:
+            line = line.strip()
+            if line == b"connected":
+                self.connected.set()
+            elif line.startswith(b"{"):
+                m = json.loads(line)
+                with self.lock:
+                    (self.measured if "measured_t" in m else self.items).append(m)
+
+    def snapshot(self, since: float = -math.inf) -> list[dict]:
+        with self.lock:
+            return [m for m in self.items if m["t"] >= since]
+
+    def last(self) -> dict | None:
+        with self.lock:
+            return self.items[-1] if self.items else None
+
+    def robot_time(self) -> float | None:
+        """The newest ``measured`` time seen (``--measured``)."""
+        with self.lock:
+            return self.measured[-1]["measured_t"] if self.measured else None
+
+    def measured_since(self, since: float = -math.inf) -> list[dict]:
+        with self.lock:
+            return [m for m in self.measured if m["t"] >= since]
+
+    def wait_measured(self, pred, timeout: float, since: float = -math.inf) -> dict | None:
+        deadline = time.monotonic() + timeout
+        while True:
+            for m in self.measured_since(since):
+                if pred(m):
+                    return m
+            if time.monotonic() > deadline:
+                return None
+            time.sleep(0.05)
+
+    def wait_for(self, pred, timeout: float, since: float = -math.inf) -> dict | None:
+        deadline = time.monotonic() + timeout
+        while True:
+            for m in self.snapshot(since):
+                if pred(m):
+                    return m
+            if time.monotonic() > deadline:
+                return None
+            time.sleep(0.05)
+
+
+def settled(obs, since: float, timeout: float, hold: float = 0.5) -> dict | None:
+    """The first state in mode stopping or standing from which the feet stay where they are for
+    ``hold`` s: the last step has landed (``mode`` says ``stopping`` from the stop request on,
+    while the last steps are walked; a walking double support lasts 0.1 s)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        ms = obs.snapshot(since)
+        for i, m in enumerate(ms):
+            if m["mode"] not in ("stopping", "standing") or ms[-1]["t"] < m["t"] + hold:
+                continue
+            window = [n for n in ms[i:] if n["t"] <= m["t"] + hold]
+            if all(n["feet"] == m["feet"] and n["mode"] in ("stopping", "standing") for n in window):
+                return m
+        if time.monotonic() > deadline:
+            return None
+        time.sleep(0.05)
+
+
+def speed(m: dict) -> float:
+    return math.hypot(m["vx"], m["vy"])

@@ -769,6 +769,38 @@ pub struct MeasuredState {
     pub contacts: Contacts,
     pub joints: Vec<JointReference>,
     pub fallen: bool,
+    /// Both sole frames' poses, the robot's estimate (optional).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub soles: Option<Soles>,
+    /// The robot ran out of references and stopped on its own; it waits for references that agree
+    /// with where its soles are (optional, default false).
+    #[serde(default)]
+    pub halted: bool,
+}
+
+/// One sole frame's pose in the world.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolePose {
+    pub x: f64,
+    pub y: f64,
+    /// Height of the sole frame (0 on the ground).
+    pub z: f64,
+    pub yaw: f64,
+}
+
+impl Validate for SolePose {
+    fn validate(&self, at: Path<'_>) -> Result<(), Invalid> {
+        finite_fields!(self, at, x, y, z, yaw);
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Soles {
+    pub left: SolePose,
+    pub right: SolePose,
 }
 
 impl Validate for MeasuredState {
@@ -781,6 +813,11 @@ impl Validate for MeasuredState {
         let c = at.field("contacts");
         self.contacts.left.validate(c.field("left"))?;
         self.contacts.right.validate(c.field("right"))?;
+        if let Some(soles) = &self.soles {
+            let s = at.field("soles");
+            soles.left.validate(s.field("left"))?;
+            soles.right.validate(s.field("right"))?;
+        }
         validate_all(at.field("joints"), &self.joints)
     }
 }

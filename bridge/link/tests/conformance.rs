@@ -155,6 +155,11 @@ fn examples() -> Vec<AnyMessage> {
             },
             joints: vec![JointReference { name: "RLEG_JOINT0".into(), q: 0.01, qdot: -0.2 }],
             fallen: false,
+            soles: Some(Soles {
+                left: SolePose { x: 0.1, y: 0.1, z: 0.0, yaw: 0.05 },
+                right: SolePose { x: 0.3, y: -0.1, z: 0.04, yaw: -0.1 },
+            }),
+            halted: true,
         }
         .into(),
     ]

@@ -98,6 +98,11 @@ impl OnlineFilter {
         Ok(())
     }
 
+    /// Forgets the previous windows (a new stance: the next window starts the correction from 0).
+    pub fn reset(&mut self) {
+        self.filter.reset();
+    }
+
     /// The filter's output over the last window; its first [`kept`](Self::kept) samples are the
     /// robot's reference.
     pub fn output(&self) -> &FilterOutput {

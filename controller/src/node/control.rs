@@ -2,9 +2,9 @@
 //! waypoints, goal, or none), refresh the NMPC's obstacle set, step the walking pattern generator.
 //! No Zenoh: inputs come from [`Inputs`]' slots, time is the generator's simulated time.
 
-use footfall::geometry::mean_angle;
+use footfall::geometry::{mean_angle, Pose2};
 use footfall::obstacles::Obstacle;
-use footfall::wpg::{IterationReport, Wpg};
+use footfall::wpg::{InitialState, IterationReport, Mode, Wpg};
 use footfall_link::{Goal, ObstacleMap, VelocityCommand, Waypoints};
 
 use super::inputs::{nmpc_obstacles, Inputs, Measurement, RateLimitedLog};
@@ -115,6 +115,14 @@ pub struct Controller {
     measured_at: f64,
     /// Times the robot's measured state stopped for longer than `robot_timeout`.
     pub robot_timeouts: u64,
+    /// With `robot_timeout`: from the start and after each loss of the robot, inputs are not obeyed
+    /// until the generator stands where the robot's soles are ([`Controller::resynchronise`]).
+    resync: bool,
+    last_measured: Option<Measurement>,
+    /// New stances taken from the robot's soles.
+    pub restands: u64,
+    /// A stance was taken in the last iteration: the node restarts the dynamic filter.
+    restood: bool,
     pub feedback: FeedbackCounters,
     log: RateLimitedLog,
 }
@@ -166,6 +174,10 @@ impl Controller {
             measured_seen: 0,
             measured_at: f64::NEG_INFINITY,
             robot_timeouts: 0,
+            resync: settings.robot_timeout.is_some(),
+            last_measured: None,
+            restands: 0,
+            restood: false,
             feedback: FeedbackCounters::default(),
             log: RateLimitedLog::new(5),
         }
@@ -315,6 +327,65 @@ impl Controller {
         }
     }
 
+    /// Whether the generator stands where the robot does, after a loss of the robot (or at the
+    /// start): once it stands (its stopping steps walked) it takes the robot's soles and CoM as a
+    /// new stance if they are more than [`STANCE_TOLERANCE`] from its own (the robot stopped on
+    /// its own elsewhere), and inputs are obeyed again. Not while the robot is fallen or has a sole
+    /// in the air; a robot without `soles` is taken as standing where the generator does.
+    fn resynchronise(&mut self) -> bool {
+        let Some(m) = self.last_measured else { return false };
+        if self.wpg.mode() != Mode::Standing || m.fallen {
+            return false;
+        }
+        let Some(soles) = m.soles else {
+            self.log.log(|| "the robot's measured state has no soles: walking on from the generator's stance".into());
+            self.resync = false;
+            return true;
+        };
+        let (l, r) = self.wpg.feet();
+        let (mut dxy, mut dyaw) = (0.0_f64, 0.0_f64);
+        for (f, s) in [(l, soles[0]), (r, soles[1])] {
+            dxy = dxy.max((s[0] - f.x).hypot(s[1] - f.y));
+            dyaw = dyaw.max(footfall::geometry::wrap_angle(s[3] - f.yaw).abs());
+        }
+        if dxy <= STANCE_TOLERANCE[0] && dyaw <= STANCE_TOLERANCE[1] {
+            self.resync = false;
+            return true;
+        }
+        let lifted = soles[0][2].max(soles[1][2]);
+        if lifted > SOLE_DOWN {
+            self.log.log(|| format!("the robot has a sole {lifted:.3} m up: waiting for it to stand"));
+            return false;
+        }
+        let initial = InitialState {
+            left: Pose2::new(soles[0][0], soles[0][1], soles[0][3]),
+            right: Pose2::new(soles[1][0], soles[1][1], soles[1][3]),
+            com: Some(m.com),
+        };
+        match self.wpg.restand(&initial) {
+            Ok(()) => {
+                self.restands += 1;
+                self.restood = true;
+                self.resync = false;
+                self.tracked.clear();
+                let t = self.wpg.time();
+                self.log.log(|| {
+                    format!("the robot stands {dxy:.3} m / {dyaw:.3} rad from the generator's feet: new stance from its soles at t = {t:.3} s")
+                });
+                true
+            }
+            Err(e) => {
+                self.log.log(|| format!("new stance from the robot's soles refused: {e}"));
+                false
+            }
+        }
+    }
+
+    /// True once after an iteration that took a new stance from the robot's soles.
+    pub fn take_restood(&mut self) -> bool {
+        std::mem::take(&mut self.restood)
+    }
+
     /// Takes the new inputs, sets command and obstacles, runs one NMPC iteration.
     pub fn iterate(&mut self, inputs: &Inputs) -> IterationReport {
         let now = self.wpg.time();
@@ -325,9 +396,14 @@ impl Controller {
         let measured = inputs.measured.take_newer(&mut self.measured_seen);
         if measured.is_some() {
             self.measured_at = now;
+            self.last_measured = measured;
         }
         let lost = self.settings.robot_timeout.is_some_and(|to| now - self.measured_at > to + 1e-9);
-        let (cmd, source) = if lost { ([0.0; 3], Source::RobotLost) } else { self.select_command(now) };
+        if lost && self.source != Source::RobotLost && self.measured_at.is_finite() {
+            self.resync = true;
+        }
+        let hold = lost || (self.resync && !self.resynchronise());
+        let (cmd, source) = if hold { ([0.0; 3], Source::RobotLost) } else { self.select_command(now) };
         if source == Source::Timeout && self.source != Source::Timeout && self.wpg.time() > 0.0 {
             self.timeouts += 1;
             self.log.log(|| format!("no command, waypoints or goal for {} s: stopping", self.settings.command_timeout));
@@ -337,7 +413,7 @@ impl Controller {
             let to = self.settings.robot_timeout.unwrap_or_default();
             self.log.log(|| format!("no measured state from the robot for {to} s: stopping"));
         }
-        if !lost && self.source == Source::RobotLost {
+        if !hold && self.source == Source::RobotLost {
             self.log.log(|| format!("measured state from the robot at t = {now:.3} s: inputs obeyed again"));
         }
         self.source = source;
@@ -372,6 +448,11 @@ impl Controller {
         report
     }
 }
+
+/// The robot's soles and the generator's feet agree within this (m, rad).
+pub const STANCE_TOLERANCE: [f64; 2] = [0.02, 0.05];
+/// A sole frame this high (m) is in the air.
+const SOLE_DOWN: f64 = 1e-3;
 
 #[cfg(test)]
 mod tests {
@@ -429,7 +510,7 @@ mod tests {
     #[test]
     fn without_the_robots_measured_state_it_stops_and_with_it_obeys_again() {
         let (mut c, inputs) = controller_with(30.0, Some(0.2));
-        let measured = || Received::Measured(Measurement { t: 0.0, com: [0.0; 2], com_vel: [0.0; 2], fallen: false });
+        let measured = || Received::Measured(measurement(None));
         let cmd = br#"{"header":{"stamp":0,"frame":"base","seq":0},"vx":0.2,"vy":0,"wz":0}"#;
         inputs.on_sample(Topic::VelocityCommand, "k", cmd);
         c.iterate(&inputs);
@@ -444,10 +525,88 @@ mod tests {
         assert_eq!(sources[within], (Source::Velocity, 0.2), "{sources:?}");
         assert_eq!(sources[within + 1], (Source::RobotLost, 0.0), "{sources:?}");
         assert_eq!(c.robot_timeouts, 1);
-        inputs.store(measured());
-        c.iterate(&inputs);
-        assert_eq!((c.source, c.command[0]), (Source::Velocity, 0.2), "a robot back: walks on");
-        assert_eq!(c.timeouts, 0, "the velocity command never timed out");
+        // A robot back: the generator first walks its stopping steps, then obeys again.
+        let waited = keep_measuring(&mut c, &inputs, None, 2000);
+        let stop = (6.0 * 0.8 / period) as usize + 1; // at most six 0.8 s steps (wpg STOP_MAX_STEPS)
+        assert!(waited > 1 && waited < 2000 && waited <= stop, "stopped first: {waited} iterations");
+        assert_eq!((c.source, c.command[0]), (Source::Velocity, 0.2), "then walks on");
+        assert_eq!((c.restands, c.timeouts), (0, 0), "no soles: no new stance; the command never timed out");
+    }
+
+    fn measurement(soles: Option<[[f64; 4]; 2]>) -> Measurement {
+        Measurement { t: 0.0, com: [0.0; 2], com_vel: [0.0; 2], fallen: false, soles, halted: soles.is_some() }
+    }
+
+    /// Iterations with a fresh measurement each until the command source is no longer
+    /// `RobotLost` (at most `n`); how many.
+    fn keep_measuring(c: &mut Controller, inputs: &Inputs, soles: Option<[[f64; 4]; 2]>, n: usize) -> usize {
+        for i in 1..=n {
+            inputs.store(Received::Measured(measurement(soles)));
+            c.iterate(inputs);
+            if c.source != Source::RobotLost {
+                return i;
+            }
+        }
+        n
+    }
+
+    /// Walks 2 s on a velocity command with the robot measured, then loses it for `lost` s.
+    fn walk_then_lose(lost: f64) -> (Controller, Inputs) {
+        let (mut c, inputs) = controller_with(30.0, Some(0.2));
+        let cmd = br#"{"header":{"stamp":0,"frame":"base","seq":0},"vx":0.2,"vy":0,"wz":0}"#;
+        inputs.on_sample(Topic::VelocityCommand, "k", cmd);
+        let period = c.wpg.settings().timing.replan_period;
+        keep_measuring(&mut c, &inputs, Some([[0.0, 0.1, 0.0, 0.0], [0.0, -0.1, 0.0, 0.0]]), 10);
+        for _ in 0..(2.0 / period) as usize {
+            inputs.store(Received::Measured(measurement(None)));
+            c.iterate(&inputs);
+        }
+        assert!(c.robot().x > 0.1, "walked: {:?}", c.robot());
+        iterate(&mut c, &inputs, (lost / period) as usize);
+        assert_eq!(c.robot_timeouts, 1);
+        (c, inputs)
+    }
+
+    #[test]
+    fn a_robot_back_elsewhere_gives_the_generator_its_stance_once_stopped() {
+        let (mut c, inputs) = walk_then_lose(6.0);
+        assert_eq!(c.wpg.mode(), Mode::Standing, "stopped meanwhile");
+        let (l, r) = c.wpg.feet();
+        // The robot halted 0.2 m behind, turned by 0.1 rad; then a sole lifted: it waits.
+        let soles = [[l.x - 0.2, l.y, 0.0, 0.1], [r.x - 0.2, r.y, 0.0, 0.1]];
+        let mut up = soles;
+        up[1][2] = 0.03;
+        assert_eq!(keep_measuring(&mut c, &inputs, Some(up), 20), 20, "a sole in the air: no new stance");
+        assert_eq!(c.restands, 0);
+        let t = c.wpg.time();
+        assert_eq!(keep_measuring(&mut c, &inputs, Some(soles), 20), 1, "both soles down: a new stance at once");
+        assert!(c.take_restood() && !c.take_restood(), "the node is told once");
+        assert_eq!(c.restands, 1);
+        let (l2, r2) = c.wpg.feet();
+        for (f, s) in [(l2, soles[0]), (r2, soles[1])] {
+            assert!((f.x - s[0]).abs() < 1e-12 && (f.y - s[1]).abs() < 1e-12 && (f.yaw - s[3]).abs() < 1e-12, "{f:?}");
+        }
+        assert!(c.wpg.time() > t, "time goes on");
+        assert_eq!((c.source, c.command[0]), (Source::Velocity, 0.2), "and walks on from there");
+        let out = c.wpg.output();
+        assert!(out.iter().all(|o| (o.com[0] - 0.0).abs() < 0.2), "output from the measured CoM: {:?}", out[0].com);
+    }
+
+    #[test]
+    fn a_robot_back_where_the_generator_stands_needs_no_new_stance_and_a_fallen_one_is_not_followed() {
+        let (mut c, inputs) = walk_then_lose(6.0);
+        let (l, r) = c.wpg.feet();
+        let soles = [[l.x + 0.01, l.y, 0.0, l.yaw], [r.x, r.y - 0.01, 0.0, r.yaw + 0.02]];
+        let mut fallen = measurement(Some(soles));
+        fallen.fallen = true;
+        for _ in 0..10 {
+            inputs.store(Received::Measured(fallen));
+            c.iterate(&inputs);
+        }
+        assert_eq!(c.source, Source::RobotLost, "a fallen robot: still stopped");
+        assert_eq!(keep_measuring(&mut c, &inputs, Some(soles), 20), 1);
+        assert_eq!((c.restands, c.source), (0, Source::Velocity), "within the tolerance: walks on, same stance");
+        assert_eq!(c.wpg.feet(), (l, r));
     }
 
     #[test]

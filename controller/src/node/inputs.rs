@@ -94,6 +94,10 @@ pub struct Measurement {
     pub com: [f64; 2],
     pub com_vel: [f64; 2],
     pub fallen: bool,
+    /// Both soles' `x, y, z, yaw` (left, right), if the robot sends them.
+    pub soles: Option<[[f64; 4]; 2]>,
+    /// The robot stopped on its own and waits for references that agree with its soles.
+    pub halted: bool,
 }
 
 /// An accepted input on its way to its slot.
@@ -240,6 +244,10 @@ impl Inputs {
                     com: [c.x, c.y],
                     com_vel: [c.vx, c.vy],
                     fallen: m.fallen,
+                    soles: m.soles.map(|s| {
+                        [[s.left.x, s.left.y, s.left.z, s.left.yaw], [s.right.x, s.right.y, s.right.z, s.right.yaw]]
+                    }),
+                    halted: m.halted,
                 }));
             }
             Topic::Clock => {

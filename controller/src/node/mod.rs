@@ -214,6 +214,11 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         let began = Instant::now();
         let report = ctl.iterate(&inputs);
         solve.push(report.solve_us);
+        if ctl.take_restood() {
+            if let Some(f) = filter.as_mut() {
+                f.reset();
+            }
+        }
         // The filter's joint references of this period, or none (fallen, or the filter failed).
         let filtered = match filter.as_mut() {
             Some(f) if ctl.wpg.mode() != footfall::wpg::Mode::Fallen => match f.update(&mut ctl.wpg) {
@@ -307,12 +312,13 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         node.filter_failures
     );
     println!(
-        "  messages accepted {}, rejected {} (+{} obstacle sets refused), command timeouts {}, robot timeouts {}, publications dropped {} refused {} failed {}",
+        "  messages accepted {}, rejected {} (+{} obstacle sets refused), command timeouts {}, robot timeouts {}, new stances from the robot {}, publications dropped {} refused {} failed {}",
         inputs.received(),
         inputs.rejected(),
         ctl.refused_obstacle_sets,
         ctl.timeouts,
         ctl.robot_timeouts,
+        ctl.restands,
         out.dropped.load(Ordering::Relaxed),
         out.refused,
         out.failed.load(Ordering::Relaxed)

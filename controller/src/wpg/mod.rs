@@ -720,6 +720,33 @@ impl Wpg {
         }
     }
 
+    /// Takes a new stance while standing: the feet and the CoM (at rest) where `initial` puts them,
+    /// as [`Wpg::new`] would, keeping the time, the settings, the obstacles and the counters. For a
+    /// robot whose feet are no longer where the plan left them (it stopped on its own while the
+    /// link was down). Refused, and the state kept, unless standing, or if `initial` is not finite.
+    pub fn restand(&mut self, initial: &InitialState) -> Result<(), InputError> {
+        if self.gait.mode != Mode::Standing {
+            return Err(InputError::NotStanding { mode: self.gait.mode.as_str() });
+        }
+        if !initial.is_finite() {
+            return Err(InputError::NonFiniteStance);
+        }
+        let t = self.gait.t;
+        self.gait = GaitState::standing(initial, &self.formulation.problem().settings.timing);
+        self.gait.t = t;
+        self.plan_start = self.gait;
+        self.u.fill(0.0);
+        self.u0.fill(0.0);
+        self.velocity_bias = VelocityBias::default();
+        let (c, yaw) = (self.gait.com, mean_angle(initial.left.yaw, initial.right.yaw));
+        self.com_history.fill([c[0][0], c[1][0], yaw]);
+        self.consecutive_failures = 0;
+        self.pending_timing = None;
+        self.best_timing_active.clear();
+        self.disturbed_at = f64::NEG_INFINITY;
+        Ok(())
+    }
+
     /// Re-initialises the CoM state `(c, c', c'')` on x and y, from which the next `step` plans
     /// (the dynamic filter's corrected state, Fig. 3); the position is also the newest CoM of the
     /// mean-velocity window. Refused, and the state kept, if a component is not finite.
