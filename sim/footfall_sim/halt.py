@@ -9,15 +9,19 @@ from the last reference sample, and appends it to the reference the low-level co
    (xi0 - p) sinh(omega t)``. The ZMP is ``p = xi + (xi - g) / (omega tau)`` (the DCM converges
    to ``g`` in ``tau``), projected into the support: the stance sole (less ``margin``) until
    touchdown, ``g`` its centre; then both soles, ``g`` their midpoint.
-2. **Capturing step.** A foot in the air lands in ``T`` where the predicted DCM at touchdown is
-   the midpoint of the two soles (``landing = 2 xi(T) - stance``), projected into a step's reach
-   (``reach``, in the stance sole's frame) and at the swing sole's yaw (within ``yaw_max`` of the
-   stance's). ``T`` follows from the distance at ``swing_speed`` (quintic peak
-   speed ``1.875 d / T``), within ``swing_time``. The swing is a quintic from the sole's reference
-   position and velocity to rest on the ground, lifted to ``clearance`` if it starts lower.
+2. **Capturing step.** A foot in the air lands where the DCM predicted at touchdown is the
+   midpoint of the two soles (``landing = 2 xi(T) - stance``), projected into a step's reach
+   (``reach``, in the stance sole's frame), at the swing sole's yaw within ``yaw_max`` of the
+   stance's. The touchdown time ``T`` is the earliest on the 5 ms grid within ``swing_time`` at
+   which the swing gets there within ``swing_speed`` and ``swing_acceleration`` and the DCM lies
+   inside the two soles (else the one that leaves it least outside: ``capture_miss``). The swing
+   is a quintic from the sole's reference position and velocity to rest on the ground, lifted to
+   ``clearance`` if it starts lower. A landing whose IK fails or passes a leg joint's range is
+   moved back towards the nominal stance.
 3. **Whole-body IK** at the reference's 5 ms: both soles' poses, the CoM (at the last sample's
-   height), the base orientation of the last sample; the upper body keeps its joints. 18 unknowns
-   (base and legs), Newton steps warm-started from the previous sample.
+   height, which gives way first where a stretched leg cannot keep it), the base orientation of
+   the last sample; the upper body keeps its joints. 18 unknowns (base and legs), damped
+   Gauss-Newton steps warm-started from the previous sample.
 
 The plan ends with the robot standing still; the robot node holds its last sample until the
 controller's references agree with where the feet are (``node.py``). The halt knows no obstacles.
@@ -44,9 +48,12 @@ class HaltSettings:
 
     tau: float = 0.25  # s, DCM convergence time constant
     duration: float = 1.5  # s of standing still after touchdown (about 6 tau)
-    margin: float = 0.015  # m, the ZMP's distance inside the sole edges
-    swing_speed: float = 0.8  # m/s, the swing's peak horizontal speed
-    swing_time: tuple[float, float] = (0.3, 0.6)  # s, touchdown time bounds
+    margin: float = 0.01  # m, the ZMP's distance inside the sole edges
+    # The swing's peak speed and acceleration, m/s and m/s^2: within the controller's own late
+    # landing limits (config/hrp2.toml [swing]: 2.0 m/s, 20 m/s^2; its nominal swing 1.07, 4.7).
+    swing_speed: float = 1.5
+    swing_acceleration: float = 15.0
+    swing_time: tuple[float, float] = (0.15, 0.6)  # s, touchdown time bounds
     clearance: float = 0.03  # m, swing height for a sole that starts lower
     # Where the right sole may land in the frame of the left one (mirrored for the left), m: the
     # NMPC's reachable polygon (config/hrp2.toml [reachability]) cut at 0.35 m to the side, where
@@ -63,8 +70,8 @@ class HaltSettings:
             vals = v if isinstance(v, tuple) else (v,)
             if not all(math.isfinite(x) and x >= 0 for x in vals):
                 raise ValueError(f"halt {f.name} = {v}: must be finite and >= 0")
-        if self.tau <= 0 or self.swing_speed <= 0 or self.ik_iterations < 1:
-            raise ValueError("halt tau, swing_speed > 0 and ik_iterations >= 1")
+        if self.tau <= 0 or self.swing_speed <= 0 or self.swing_acceleration <= 0 or self.ik_iterations < 1:
+            raise ValueError("halt tau, swing_speed, swing_acceleration > 0 and ik_iterations >= 1")
         lo, hi = self.swing_time
         if not lo < hi:
             raise ValueError(f"halt swing_time = {(lo, hi)}: lower bound below the upper")
@@ -90,6 +97,8 @@ class Halt:
     landing: np.ndarray | None  # world x, y, yaw of the landing sole
     dcm_end: np.ndarray  # the planned DCM at the end, against the soles' midpoint (m)
     ik_error: float  # largest task error of the IK over the plan (m or rad)
+    shrinks: int = 0  # times the landing was moved back towards the nominal stance (IK, joint ranges)
+    capture_miss: float = 0.0  # m: the DCM at touchdown outside the soles (0: captured by one step)
 
 
 def _quintic(x0: float, v0: float, x1: float, T: float, s: np.ndarray) -> np.ndarray:
@@ -125,150 +134,247 @@ class _Dcm:
 def plan(ctl, k: int, settings: HaltSettings | None = None, start: float | None = None) -> Halt:
     """The halt from reference sample ``k`` of ``ctl`` (a ``controller.Controller``); its first
     sample one period after ``start`` (default: sample ``k``'s time; later when the reference has
-    been held since)."""
+    been held since).
+
+    A landing whose whole-body IK does not reach its targets (``IK_TOLERANCE``) or takes a leg
+    joint past its range (by more than the reference itself at ``k``, plus ``LIMIT_SLACK``) is
+    moved a quarter of the way back towards the nominal stance, at most ``SHRINKS`` times and while
+    that helps; the best plan is kept: one that captures the DCM, then one whose IK converged,
+    then the least past the joints' ranges."""
     s = settings or HaltSettings()
     s.validate()
-    ref, robot = ctl.ref, ctl.robot
-    m = robot.model
+    ref = ctl.ref
     dt = float(ref.t[k] - ref.t[k - 1]) if k > 0 else 0.005
-    omega = ctl.omega
     pos, Rs = ctl.sole_pos[k], ctl.sole_R[k]
-    prev = ctl.sole_pos[k - 1] if k > 0 else pos
     yaw = [math.atan2(R[1, 0], R[0, 0]) for R in Rs]
-    corners = geometry.sole_corners(ctl.foot_center, ctl.foot_size - 2 * s.margin)
-    center = lambda xy, a: xy[:2] + geometry.rot2(a) @ ctl.foot_center[:2]  # noqa: E731  the sole box's centre
     up = [float(pos[i, 2]) > 1e-3 for i in range(2)]
     swing = None if not any(up) else (0 if up[0] else 1)
-    c0, cv0 = ctl.com_mb[k][:2].copy(), ctl.comvel_mb[k][:2].copy()
-    h_int = 0.001
-    per_sample = max(1, int(round(dt / h_int)))
-
-    def stance_only(T: float) -> tuple[_Dcm, list]:
-        """The DCM plan over the single support until ``T``; the CoM at each 1 ms."""
-        st = 1 - swing
-        poly = geometry.place(corners, pos[st, :2], geometry.rot2(yaw[st]))
-        g = center(pos[st], yaw[st])
-        dcm, cs = _Dcm(c0, cv0, omega, h_int), []
-        for _ in range(int(round(T / h_int))):
-            dcm.step(geometry.project(poly, dcm.xi + (dcm.xi - g) / (omega * s.tau)))
-            cs.append(dcm.c.copy())
-        return dcm, cs
-
-    T, landing, com_path = 0.0, None, []
-    feet_xy = [pos[0, :2].copy(), pos[1, :2].copy()]
-    if swing is not None:
-        st = 1 - swing
-        R2 = geometry.rot2(yaw[st])
-        stance_c = center(pos[st], yaw[st])
-        mirror = np.array([1.0, -1.0 if swing == 0 else 1.0])  # the left sole lands to the stance's left
-        reach = geometry.convex_hull(np.asarray(s.reach, dtype=float))
-        land_yaw = yaw[st] + geometry.clip(math.remainder(yaw[swing] - yaw[st], math.tau), -s.yaw_max, s.yaw_max)
-        to_center = geometry.rot2(land_yaw) @ ctl.foot_center[:2]  # a sole's origin to its box's centre
-        T = s.swing_time[0]
-        for _ in range(3):  # the landing and its duration depend on each other
-            dcm, com_path = stance_only(T)
-            # The landing sole's box centre puts the soles' midpoint on the DCM; its origin reachable.
-            local = R2.T @ (2 * dcm.xi - stance_c - to_center - pos[st, :2])
-            local = mirror * geometry.project(reach, mirror * local)
-            land_xy = pos[st, :2] + R2 @ local
-            dist = float(np.linalg.norm(land_xy - pos[swing, :2]))
-            T_new = geometry.clip(1.875 * dist / s.swing_speed, *s.swing_time)
-            T_new = math.ceil(T_new / dt - 1e-9) * dt
-            if abs(T_new - T) < 1e-9:
-                break
-            T = T_new
-        dcm, com_path = stance_only(T)
-        landing = np.array([land_xy[0], land_xy[1], land_yaw])
-        feet_xy[swing] = land_xy
+    ik = _Ik(ctl, k)
+    allowed = ik.limit_excess(ref.qpos[k : k + 1]) + LIMIT_SLACK
+    shrink, best, last = 1.0, None, None
+    for attempt in range(SHRINKS + 1):
+        T, landing, dcm, com_path, miss = _step(ctl, k, s, swing, yaw, dt, shrink)
+        feet_xy = [pos[0, :2].copy(), pos[1, :2].copy()]
         yaw_end = list(yaw)
-        yaw_end[swing] = land_yaw
-    else:
-        dcm = _Dcm(c0, cv0, omega, h_int)
-        yaw_end = list(yaw)
-    # Double support: both soles, the DCM to their midpoint.
-    poly = geometry.convex_hull(np.concatenate(
-        [geometry.place(corners, feet_xy[i], geometry.rot2(yaw_end[i])) for i in range(2)]))
-    mid = 0.5 * (center(feet_xy[0], yaw_end[0]) + center(feet_xy[1], yaw_end[1]))
-    for _ in range(int(round(s.duration / h_int))):
-        dcm.step(geometry.project(poly, dcm.xi + (dcm.xi - mid) / (omega * s.tau)))
-        com_path.append(dcm.c.copy())
-    com = np.array(com_path[per_sample - 1 :: per_sample])
-    n = len(com)
-
-    # Sole targets per sample.
-    targets = np.repeat(pos[None], n, axis=0)
-    rot_t = np.repeat(Rs[None], n, axis=0)
-    if swing is not None:
-        v0 = (pos[swing] - prev[swing]) / dt
-        ns = int(round(T / dt))
-        u = np.arange(1, ns + 1) / ns
-        for a in range(2):
-            targets[:ns, swing, a] = _quintic(pos[swing, a], v0[a], landing[a], T, u)
-        z = np.maximum(_quintic(pos[swing, 2], v0[2], 0.0, T, u), 0.0)
-        lift = max(0.0, s.clearance - float(pos[swing, 2]))
-        z += lift * 64 * u**3 * (1 - u) ** 3
-        targets[:ns, swing, 2] = z
-        targets[ns:, swing, :2] = landing[:2]
-        targets[ns:, swing, 2] = 0.0
-        yaws = _quintic(yaw[swing], 0.0, landing[2], T, u)
-        for j in range(n):
-            rot_t[j, swing] = _rz(float(yaws[min(j, ns - 1)]))
-
-    # Whole-body IK.
-    d = mujoco.MjData(m)
-    q = ref.qpos[k].copy()
-    d.qpos[:] = q
-    mujoco.mj_kinematics(m, d)
-    R_base = d.xmat[robot.root_body].reshape(3, 3).copy()
-    z_com = float(ctl.com_mb[k][2])
-    cols = np.concatenate([np.arange(6), ctl.leg_dofs["l_sole"], ctl.leg_dofs["r_sole"]])
-    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    J, e = np.zeros((18, 18)), np.zeros(18)
-    dq = np.zeros(m.nv)
-    qpos, ik_error = np.zeros((n, m.nq)), 0.0
-    for j in range(n):
-        target_com = np.array([com[j, 0], com[j, 1], z_com])
-        for it in range(s.ik_iterations + 1):
-            d.qpos[:] = q
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            for i, sole in enumerate(SOLES):
-                sid = robot.sole_site[sole]
-                e[6 * i : 6 * i + 3] = targets[j, i] - d.site_xpos[sid]
-                e[6 * i + 3 : 6 * i + 6] = _rot_error(rot_t[j, i], d.site_xmat[sid].reshape(3, 3))
-            e[12:15] = target_com - d.subtree_com[robot.root_body]
-            e[15:18] = _rot_error(R_base, d.xmat[robot.root_body].reshape(3, 3))
-            if it == s.ik_iterations:
-                ik_error = max(ik_error, float(np.abs(e).max()))
-                break
-            for i, sole in enumerate(SOLES):
-                mujoco.mj_jacSite(m, d, jacp, jacr, robot.sole_site[sole])
-                J[6 * i : 6 * i + 3] = jacp[:, cols]
-                J[6 * i + 3 : 6 * i + 6] = jacr[:, cols]
-            mujoco.mj_jacSubtreeCom(m, d, jacp, robot.root_body)
-            J[12:15] = jacp[:, cols]
-            mujoco.mj_jacBody(m, d, None, jacr, robot.root_body)
-            J[15:18] = jacr[:, cols]
-            try:
-                x = np.linalg.solve(J, e)
-            except np.linalg.LinAlgError:
-                x = np.linalg.lstsq(J, e, rcond=None)[0]
-            dq[:] = 0.0
-            dq[cols] = x
-            mujoco.mj_integratePos(m, q, dq, 1.0)
-        qpos[j] = q
+        if swing is not None:
+            feet_xy[swing], yaw_end[swing] = landing[:2], landing[2]
+        mid = _stand(ctl, s, dcm, com_path, feet_xy, yaw_end)
+        per = max(1, int(round(dt / _H)))
+        com = np.array(com_path[per - 1 :: per])
+        targets, rot_t = _sole_targets(ctl, k, s, swing, landing, T, dt, len(com))
+        qpos, ik_error = ik.solve(com, targets, rot_t, s.ik_iterations)
+        score = (miss > 0.0, not ik_error < IK_TOLERANCE, max(0.0, ik.limit_excess(qpos) - allowed))
+        if best is None or score < best[0]:
+            best = (score, attempt, T, landing, dcm.xi - mid, qpos, ik_error, miss)
+        if swing is None or score == (False, False, 0.0) or (last is not None and score >= last):
+            break
+        last = score
+        shrink *= 0.75
+    _, attempt, T, landing, dcm_end, qpos, ik_error, miss = best
+    m = ctl.robot.model
     # At rest at the end: a few still samples, so that the reference's accelerations (differences
     # of these velocities) end at zero and the held last sample has the ZMP under the CoM.
     qpos = np.concatenate([qpos, np.repeat(qpos[-1:], _STILL, axis=0)])
     t0 = float(ref.t[k]) if start is None else max(float(start), float(ref.t[k]))
     times = t0 + dt * np.arange(1, len(qpos) + 1)
     qvel = np.zeros((len(qpos), m.nv))
-    last = ref.qpos[k]
-    for j in range(n):
-        mujoco.mj_differentiatePos(m, qvel[j], dt, last, qpos[j])
-        last = qpos[j]
+    prev = ref.qpos[k]
+    for j in range(len(qpos) - _STILL):
+        mujoco.mj_differentiatePos(m, qvel[j], dt, prev, qpos[j])
+        prev = qpos[j]
     return Halt(t=times, qpos=qpos, qvel=qvel, swing=None if swing is None else SOLES[swing], touchdown=T,
-                landing=landing, dcm_end=dcm.xi - mid, ik_error=ik_error)
+                landing=landing, dcm_end=dcm_end, ik_error=ik_error, shrinks=attempt, capture_miss=miss)
+
+
+_H = 0.001  # s, the DCM plan's integration step
+IK_TOLERANCE = 1e-6  # m or rad: a halt sample's IK reached its targets
+LIMIT_SLACK = 0.01  # rad past a leg joint's range beyond what the reference itself had
+SHRINKS = 3  # landings moved back towards the nominal stance, at most
+
+
+def _center(ctl, xy: np.ndarray, yaw: float) -> np.ndarray:
+    """The centre of a sole's box for the sole frame at ``xy`` turned by ``yaw``."""
+    return xy[:2] + geometry.rot2(yaw) @ ctl.foot_center[:2]
+
+
+def _corners(ctl, s: HaltSettings) -> np.ndarray:
+    return geometry.sole_corners(ctl.foot_center, ctl.foot_size - 2 * s.margin)
+
+
+def _step(ctl, k: int, s: HaltSettings, swing: int | None, yaw: list, dt: float, shrink: float):
+    """The single support until touchdown: its duration, the landing ``(x, y, yaw)``, the DCM plan
+    at touchdown and the CoM every 1 ms, and how far (m) the DCM at touchdown is outside the two
+    soles' support (0: capturable by standing). ``shrink``: the share of the capturing landing's
+    offset from the nominal stance that is kept.
+
+    Each touchdown time on the 5 ms grid within ``swing_time`` is tried: the landing for the DCM
+    predicted then, reachable, and the swing to it within ``swing_speed`` and
+    ``swing_acceleration`` (a quintic's peaks ``1.875 d / T`` and ``5.77 d / T^2``); the earliest
+    that captures the DCM is taken, else the one that leaves it least outside."""
+    pos = ctl.sole_pos[k]
+    c0, cv0 = ctl.com_mb[k][:2].copy(), ctl.comvel_mb[k][:2].copy()
+    if swing is None:
+        return 0.0, None, _Dcm(c0, cv0, ctl.omega, _H), [], 0.0
+    st = 1 - swing
+    R2 = geometry.rot2(yaw[st])
+    stance_c = _center(ctl, pos[st], yaw[st])
+    corners = _corners(ctl, s)
+    poly = geometry.place(corners, pos[st, :2], R2)
+    mirror = np.array([1.0, -1.0 if swing == 0 else 1.0])  # the left sole lands to the stance's left
+    reach = geometry.convex_hull(np.asarray(s.reach, dtype=float))
+    nominal = mirror * np.array([0.0, -0.2])
+    land_yaw = yaw[st] + geometry.clip(math.remainder(yaw[swing] - yaw[st], math.tau), -s.yaw_max, s.yaw_max)
+    to_center = geometry.rot2(land_yaw) @ ctl.foot_center[:2]  # a sole's origin to its box's centre
+    # The single support's DCM plan up to the latest touchdown, kept at each sample.
+    per = max(1, int(round(dt / _H)))
+    n_max = int(round(s.swing_time[1] / dt))
+    dcm, cs, at = _Dcm(c0, cv0, ctl.omega, _H), [], []
+    for i in range(n_max * per):
+        dcm.step(geometry.project(poly, dcm.xi + (dcm.xi - stance_c) / (ctl.omega * s.tau)))
+        cs.append(dcm.c.copy())
+        if (i + 1) % per == 0:
+            at.append((dcm.c.copy(), dcm.xi.copy()))
+    best = None
+    for n in range(max(1, int(math.ceil(s.swing_time[0] / dt - 1e-9))), n_max + 1):
+        T = n * dt
+        xi = at[n - 1][1]
+        # The landing sole's box centre puts the soles' midpoint on the DCM; its origin reachable.
+        local = R2.T @ (2 * xi - stance_c - to_center - pos[st, :2])
+        local = mirror * geometry.project(reach, mirror * local)
+        local = nominal + shrink * (local - nominal)
+        land_xy = pos[st, :2] + R2 @ local
+        d = float(np.linalg.norm(land_xy - pos[swing, :2]))
+        if 1.875 * d / T > s.swing_speed or 5.77 * d / T**2 > s.swing_acceleration:
+            continue
+        hull = geometry.convex_hull(np.concatenate([poly, geometry.place(corners, land_xy, geometry.rot2(land_yaw))]))
+        miss = float(np.linalg.norm(geometry.project(hull, xi) - xi))
+        if best is None or miss < best[0] - 1e-9:
+            best = (miss, n, land_xy)
+        if miss == 0.0:
+            break
+    if best is None:  # no touchdown time lets the swing get there: the latest, at full reach
+        best = (math.inf, n_max, land_xy)
+    miss, n, land_xy = best
+    c, xi = at[n - 1]
+    end = _Dcm(c, np.zeros(2), ctl.omega, _H)
+    end.xi = xi.copy()
+    return n * dt, np.array([land_xy[0], land_xy[1], land_yaw]), end, cs[: n * per], miss
+
+
+def _stand(ctl, s: HaltSettings, dcm: _Dcm, com_path: list, feet_xy: list, yaw_end: list) -> np.ndarray:
+    """Double support after touchdown: the DCM to the soles' midpoint (returned), ``com_path``
+    extended every 1 ms."""
+    corners = _corners(ctl, s)
+    poly = geometry.convex_hull(np.concatenate(
+        [geometry.place(corners, feet_xy[i], geometry.rot2(yaw_end[i])) for i in range(2)]))
+    mid = 0.5 * (_center(ctl, feet_xy[0], yaw_end[0]) + _center(ctl, feet_xy[1], yaw_end[1]))
+    for _ in range(int(round(s.duration / _H))):
+        dcm.step(geometry.project(poly, dcm.xi + (dcm.xi - mid) / (ctl.omega * s.tau)))
+        com_path.append(dcm.c.copy())
+    return mid
+
+
+def _sole_targets(ctl, k: int, s: HaltSettings, swing: int | None, landing, T: float, dt: float, n: int):
+    """Both soles' positions and rotations at each of the ``n`` samples."""
+    pos, Rs = ctl.sole_pos[k], ctl.sole_R[k]
+    targets = np.repeat(pos[None], n, axis=0)
+    rot_t = np.repeat(Rs[None], n, axis=0)
+    if swing is None:
+        return targets, rot_t
+    prev = ctl.sole_pos[k - 1] if k > 0 else pos
+    v0 = (pos[swing] - prev[swing]) / dt
+    ns = int(round(T / dt))
+    u = np.arange(1, ns + 1) / ns
+    for a in range(2):
+        targets[:ns, swing, a] = _quintic(pos[swing, a], v0[a], landing[a], T, u)
+    z = np.maximum(_quintic(pos[swing, 2], v0[2], 0.0, T, u), 0.0)
+    lift = max(0.0, s.clearance - float(pos[swing, 2]))
+    targets[:ns, swing, 2] = z + lift * 64 * u**3 * (1 - u) ** 3
+    targets[ns:, swing, :2] = landing[:2]
+    targets[ns:, swing, 2] = 0.0
+    yaw0 = math.atan2(Rs[swing][1, 0], Rs[swing][0, 0])
+    yaws = _quintic(yaw0, 0.0, landing[2], T, u)
+    for j in range(n):
+        rot_t[j, swing] = _rz(float(yaws[min(j, ns - 1)]))
+    return targets, rot_t
+
+
+class _Ik:
+    """Whole-body IK of the halt: both soles (6 each), the CoM (3, at sample ``k``'s height) and the
+    base orientation of sample ``k`` (3); unknowns the base (6) and the legs (12). Gauss-Newton
+    steps of the weighted, damped least squares ``(J' W J + lambda I) x = J' W e``, each limited to
+    ``STEP_MAX`` per unknown, warm-started from the previous sample. The CoM's height and the base
+    orientation weigh less (``W_HEIGHT``, ``W_BASE``): where a stretched stance leg cannot keep
+    the CoM's height they give way, not the soles. ``solve``'s error is that of the soles and the
+    CoM's ground position."""
+
+    STEP_MAX = 0.2
+    W_HEIGHT, W_BASE, DAMPING = 0.01, 0.1, 1e-8
+
+    def __init__(self, ctl, k: int):
+        self.robot, self.m = ctl.robot, ctl.robot.model
+        m = self.m
+        self.d = mujoco.MjData(m)
+        self.q0 = ctl.ref.qpos[k].copy()
+        self.d.qpos[:] = self.q0
+        mujoco.mj_kinematics(m, self.d)
+        self.R_base = self.d.xmat[self.robot.root_body].reshape(3, 3).copy()
+        self.z_com = float(ctl.com_mb[k][2])
+        legs = np.concatenate([ctl.leg_dofs["l_sole"], ctl.leg_dofs["r_sole"]])
+        self.cols = np.concatenate([np.arange(6), legs])
+        # Leg hinge joints with a range: qpos address, low, high.
+        self.ranges = [(int(m.jnt_qposadr[j]), *m.jnt_range[j]) for j in range(m.njnt)
+                       if m.jnt_limited[j] and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and int(m.jnt_dofadr[j]) in legs]
+
+    def limit_excess(self, qpos: np.ndarray) -> float:
+        """The largest excursion (rad) of a leg joint past its range over ``qpos`` (0 if none)."""
+        return max([0.0] + [max(lo - float(qpos[:, a].min()), float(qpos[:, a].max()) - hi) for a, lo, hi in self.ranges])
+
+    def solve(self, com: np.ndarray, targets: np.ndarray, rot_t: np.ndarray, iterations: int):
+        m, d, r = self.m, self.d, self.robot
+        jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        J, e, dq = np.zeros((18, 18)), np.zeros(18), np.zeros(m.nv)
+        w = np.ones(18)
+        w[14], w[15:18] = self.W_HEIGHT, self.W_BASE
+        damping = self.DAMPING * np.eye(18)
+        q = self.q0.copy()
+        qpos, worst = np.zeros((len(com), m.nq)), 0.0
+        for j in range(len(com)):
+            target_com = np.array([com[j, 0], com[j, 1], self.z_com])
+            for it in range(iterations + 1):
+                d.qpos[:] = q
+                mujoco.mj_kinematics(m, d)
+                mujoco.mj_comPos(m, d)
+                for i, sole in enumerate(SOLES):
+                    sid = r.sole_site[sole]
+                    e[6 * i : 6 * i + 3] = targets[j, i] - d.site_xpos[sid]
+                    e[6 * i + 3 : 6 * i + 6] = _rot_error(rot_t[j, i], d.site_xmat[sid].reshape(3, 3))
+                e[12:15] = target_com - d.subtree_com[r.root_body]
+                e[15:18] = _rot_error(self.R_base, d.xmat[r.root_body].reshape(3, 3))
+                if it == iterations:
+                    err = float(np.abs(e[:14]).max())
+                    worst = max(worst, err if math.isfinite(err) else math.inf)
+                    break
+                for i, sole in enumerate(SOLES):
+                    mujoco.mj_jacSite(m, d, jacp, jacr, r.sole_site[sole])
+                    J[6 * i : 6 * i + 3] = jacp[:, self.cols]
+                    J[6 * i + 3 : 6 * i + 6] = jacr[:, self.cols]
+                mujoco.mj_jacSubtreeCom(m, d, jacp, r.root_body)
+                J[12:15] = jacp[:, self.cols]
+                mujoco.mj_jacBody(m, d, None, jacr, r.root_body)
+                J[15:18] = jacr[:, self.cols]
+                JW = J.T * w
+                x = np.linalg.solve(JW @ J + damping, JW @ e)
+                big = float(np.abs(x).max())
+                if not math.isfinite(big):
+                    break
+                if big > self.STEP_MAX:
+                    x *= self.STEP_MAX / big
+                dq[:] = 0.0
+                dq[self.cols] = x
+                mujoco.mj_integratePos(m, q, dq, 1.0)
+            qpos[j] = q
+        return qpos, worst
 
 
 def sole_poses(robot, d: mujoco.MjData, qpos: np.ndarray) -> np.ndarray:

@@ -123,6 +123,9 @@ class NodeOptions:
     # last sample; references are taken again once their soles agree with where the robot stands.
     halt: bool = True
     halt_after: float = 0.02  # s past the newest reference sample (held meanwhile) before halting
+    # Real time: the simulation starts this long after the first reference arrives, and so runs this
+    # far behind the references as they arrive (each comes as its time is due): a margin for late ones.
+    jitter_buffer: float = 0.05
 
 
 class RobotNode:
@@ -323,7 +326,7 @@ class RobotNode:
             fell_at = None
             next_clock = t_start + CLOCK_PERIOD
             lead = CLOCK_PERIOD if o.clock_lead else 0.0
-            wall_start = time.monotonic()
+            wall_start = time.monotonic() + (0.0 if o.lockstep else o.jitter_buffer)
             last_ref_wall = time.monotonic()
             per_measure = int(round(MEASURE_PERIOD / dt))
             blend, standing, why_refused = None, None, None
@@ -378,10 +381,12 @@ class RobotNode:
                     standing = np.concatenate([ctl.sole_pos[-1], np.array(
                         [[math.atan2(R[1, 0], R[0, 0])] for R in ctl.sole_R[-1]])], axis=1)
                     self.halted, why_refused = True, None
-                    self.halts.append(dict(t=newest, swing=h.swing, touchdown=h.touchdown))
+                    self.halts.append(dict(t=newest, swing=h.swing, touchdown=h.touchdown, capture_miss=h.capture_miss,
+                                           shrinks=h.shrinks, ik_error=h.ik_error))
+                    step = f", touchdown in {h.touchdown:.3f} s" if h.swing else ""
+                    miss = f", the DCM {h.capture_miss:.3f} m outside the soles at touchdown" if h.capture_miss else ""
                     print(f"footfall-sim robot: references ended at t = {newest:.3f} s: halting "
-                          f"({h.swing or 'both soles down'}{', touchdown in %.2f s' % h.touchdown if h.swing else ''})",
-                          file=sys.stderr, flush=True)
+                          f"({h.swing or 'both soles down'}{step}{miss})", file=sys.stderr, flush=True)
                     newest = float(ctl.ref.t[-1])
                 if o.realtime:
                     lag = wall_start + (t - t_start) - time.monotonic()
