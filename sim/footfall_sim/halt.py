@@ -190,6 +190,7 @@ _H = 0.001  # s, the DCM plan's integration step
 IK_TOLERANCE = 1e-6  # m or rad: a halt sample's IK reached its targets
 LIMIT_SLACK = 0.01  # rad past a leg joint's range beyond what the reference itself had
 SHRINKS = 3  # landings moved back towards the nominal stance, at most
+CONVERGED = 1e-10  # m or rad: the IK of a sample needs no further step
 
 
 def _center(ctl, xy: np.ndarray, yaw: float) -> np.ndarray:
@@ -351,8 +352,8 @@ class _Ik:
                     e[6 * i + 3 : 6 * i + 6] = _rot_error(rot_t[j, i], d.site_xmat[sid].reshape(3, 3))
                 e[12:15] = target_com - d.subtree_com[r.root_body]
                 e[15:18] = _rot_error(self.R_base, d.xmat[r.root_body].reshape(3, 3))
-                if it == iterations:
-                    err = float(np.abs(e[:14]).max())
+                err = float(np.abs(e[:14]).max())
+                if it == iterations or err < CONVERGED:
                     worst = max(worst, err if math.isfinite(err) else math.inf)
                     break
                 for i, sole in enumerate(SOLES):

@@ -15,6 +15,11 @@ Keys (prefix ``footfall/<robot>/``, JSON payloads, encoding ``application/json``
   the next 100 ms of references (``footfall-sim feed --lockstep``, or a controller in
   ``--lockstep``) and the robot advance together.
 
+In real time the simulation runs ``jitter_buffer`` (50 ms) behind the references as they arrive;
+when it has passed the newest by ``halt_after`` (20 ms) the robot halts on its own (``halt.py``:
+a capturing step, then standing), says ``halted`` in ``measured``, and takes references again only
+once their soles agree with where it stands (``halt.disagreement``), blending into them over 0.3 s.
+
 ``footfall-sim feed --run-dir DIR`` publishes a ``controller simulate --filter`` output directory's
 ``joints.csv`` (and its ``trajectory.csv`` as ``trajectory`` messages of 20 samples) per 100 ms: on
 every ``clock`` tick with ``--lockstep``, else at the wall-clock rate.
