@@ -44,3 +44,47 @@ fn stops_in_double_support_and_starts_again() {
     let m = mean_velocity(rec, 12.0, 15.0);
     assert!(m[0] > 0.08, "slow restart: {m:?}");
 }
+
+/// `Wpg::restand`: a new stance (a robot that stopped on its own elsewhere) is taken only while
+/// standing; the walk then starts from it, the time going on.
+#[test]
+fn a_new_stance_is_taken_only_while_standing_and_the_walk_starts_from_it() {
+    use footfall::geometry::Pose2;
+    use footfall::wpg::{InitialState, InputError, Wpg};
+    let s = settings();
+    let mut wpg = Wpg::new(s.clone(), InitialState::standing(0.0, 0.0, 0.0, s.robot.feet_distance)).unwrap();
+    let period = s.timing.replan_period;
+    let steps = |wpg: &mut Wpg, secs: f64| {
+        for _ in 0..(secs / period).round() as usize {
+            wpg.step(&[]);
+        }
+    };
+    wpg.set_command([0.2, 0.0, 0.0]).unwrap();
+    steps(&mut wpg, 2.0);
+    let stance =
+        InitialState { left: Pose2::new(1.0, 2.1, 0.3), right: Pose2::new(1.06, 1.91, 0.3), com: Some([1.03, 2.0]) };
+    assert!(matches!(wpg.restand(&stance), Err(InputError::NotStanding { .. })), "refused while walking");
+    wpg.set_command([0.0; 3]).unwrap();
+    steps(&mut wpg, 8.0);
+    assert_eq!(wpg.mode(), Mode::Standing);
+    let before = (wpg.feet(), wpg.time());
+    let mut bad = stance;
+    bad.left.x = f64::NAN;
+    assert_eq!(wpg.restand(&bad), Err(InputError::NonFiniteStance));
+    assert_eq!((wpg.feet(), wpg.time()), before, "a refused stance changes nothing");
+    wpg.restand(&stance).unwrap();
+    assert_eq!(wpg.feet(), (stance.left, stance.right));
+    assert_eq!(wpg.time(), before.1, "the time goes on");
+    let ((cx, cy), t0) = (wpg.com_state(), wpg.time());
+    assert_eq!([cx[0], cy[0], cx[1], cy[1]], [1.03, 2.0, 0.0, 0.0], "the CoM where the stance says, at rest");
+    steps(&mut wpg, 0.5);
+    for o in wpg.output() {
+        assert!(o.com[0].is_finite() && (o.com[0] - 1.03).hypot(o.com[1] - 2.0) < 0.05, "standing there: {:?}", o.com);
+    }
+    wpg.set_command([0.2, 0.0, 0.0]).unwrap();
+    steps(&mut wpg, 3.0);
+    let (l, r) = wpg.feet();
+    let ahead = |p: Pose2| (p.x - 1.03) * 0.3f64.cos() + (p.y - 2.0) * 0.3f64.sin();
+    assert!(ahead(l).min(ahead(r)) > 0.1, "walked on from the new stance along its heading: {l:?} {r:?}");
+    assert!(wpg.time() > t0 + 3.0 - 1e-9);
+}

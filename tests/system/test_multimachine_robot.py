@@ -37,7 +37,10 @@ OVERALL = 300.0  # s, the whole test
 ROBOT_TIMEOUT = 0.3  # s
 COMMAND_TIMEOUT = 0.75  # s
 STOP_ALLOWANCE = 6 * 0.8 + 2.0  # s: at most six 0.8 s stopping steps, and real-time slack
-DOWN = 8.0  # s the robot's link stays down (both ends stand still well before)
+DOWN = 8.0  # s the robot's link stays down at least (both ends stand still well before)
+# s of wall time for the robot to halt after the cut: it first walks the references it has received
+# and not yet simulated, seconds of them where the machine is short of CPU (its real-time factor)
+HALT_WAIT = 90.0
 GOAL = (4.0, 0.5)  # config/maps/default.toml
 HERE = REPO / "tests" / "system"
 
@@ -103,18 +106,26 @@ def test_robot_link_cut_halts_the_robot_stops_the_controller_and_both_walk_on(st
         assert walked is not None, f"the robot did not walk 0.4 m towards the goal\n{procs.logs()}"
         assert not walked["halted"] and not walked["fallen"], walked
 
+        # How far the robot's simulated time is behind the controller's, as the router's machine
+        # sees both (a robot short of CPU runs behind the wall clock, on buffered references).
+        states, meas = obs.snapshot(walked["t"] - 2.0), obs.measured_since(walked["t"] - 2.0)
+        behind = [next(st["ct"] for st in states if st["t"] >= m["t"]) - m["measured_t"] for m in meas
+                  if any(st["t"] >= m["t"] for st in states)]
+        figures["robot behind the controller before the cut (s)"] = sorted(behind)[len(behind) // 2] if behind else math.nan
+
         # 2. Its link cut: it halts on its own; the controller stops.
         star.link("robot", up=False)
         t_cut = time.monotonic()
-        robot_t_cut = obs.robot_time()
-        assert wait_until(lambda: "halting" in robot.stderr(), 5, step=0.01), robot.tail()
-        figures["robot halting after the cut (s)"] = time.monotonic() - t_cut
+        assert wait_until(lambda: "halting" in robot.stderr(), HALT_WAIT, step=0.01), robot.tail()
+        t_halt = time.monotonic()
+        figures["robot halting after the cut (s)"] = t_halt - t_cut
         assert wait_until(lambda: "no measured state from the robot" in ctl.stderr(), ROBOT_TIMEOUT + 5, step=0.01), procs.logs()
         figures["controller: robot lost after the cut (s)"] = time.monotonic() - t_cut
         stopped = settled(obs, t_cut, STOP_ALLOWANCE + 5)
         assert stopped is not None, f"the controller did not stop: last {obs.last()}\n{procs.logs()}"
         figures["controller: feet at rest after the cut (s)"] = stopped["t"] - t_cut
-        time.sleep(max(0.0, DOWN - (time.monotonic() - t_cut)))
+        # Down for DOWN s, and 3 s (wall) past the halt: its step and settling take at most 2.1 s.
+        time.sleep(max(0.0, DOWN - (time.monotonic() - t_cut), t_halt + 3.0 - time.monotonic()))
         assert not obs.measured_since(t_cut + 0.5), "measured states crossed the cut link"
         assert robot.running() and "fell" not in robot.stderr(), robot.tail()
 
@@ -122,8 +133,9 @@ def test_robot_link_cut_halts_the_robot_stops_the_controller_and_both_walk_on(st
         # stance, the robot takes its references again, both walk on.
         star.link("robot", up=True)
         t_up = time.monotonic()
-        # Samples in flight at the cut arrive first: the first one measured after the cut's length.
-        back = obs.wait_measured(lambda m: m["measured_t"] > robot_t_cut + DOWN - 2.0, 30, since=t_up)
+        # Samples in flight at the cut arrive first: the first one measured 2.5 s into the halt.
+        halt_t = float(robot.stderr().split("references ended at t = ")[1].split(" s")[0])
+        back = obs.wait_measured(lambda m: m["measured_t"] > halt_t + 2.5, 30, since=t_up)
         assert back is not None, f"no measured state after the restore\n{procs.logs()}"
         assert back["halted"] and not back["fallen"] and back["base_z"] > 0.5, back
         assert math.hypot(back["vx"], back["vy"]) < 0.02, f"the halted robot stands still: {back}"

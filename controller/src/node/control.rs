@@ -123,6 +123,8 @@ pub struct Controller {
     pub restands: u64,
     /// A stance was taken in the last iteration: the node restarts the dynamic filter.
     restood: bool,
+    /// Generator time before which a new stance is held still.
+    settle_until: f64,
     pub feedback: FeedbackCounters,
     log: RateLimitedLog,
 }
@@ -178,6 +180,7 @@ impl Controller {
             last_measured: None,
             restands: 0,
             restood: false,
+            settle_until: f64::NEG_INFINITY,
             feedback: FeedbackCounters::default(),
             log: RateLimitedLog::new(5),
         }
@@ -330,8 +333,9 @@ impl Controller {
     /// Whether the generator stands where the robot does, after a loss of the robot (or at the
     /// start): once it stands (its stopping steps walked) it takes the robot's soles and CoM as a
     /// new stance if they are more than [`STANCE_TOLERANCE`] from its own (the robot stopped on
-    /// its own elsewhere), and inputs are obeyed again. Not while the robot is fallen or has a sole
-    /// in the air; a robot without `soles` is taken as standing where the generator does.
+    /// its own elsewhere, and says `halted`), and inputs are obeyed again. Not while the robot is
+    /// fallen, has a sole in the air, or has not halted (a measurement sent before a cut arrives
+    /// after it); a robot without `soles` is taken as standing where the generator does.
     fn resynchronise(&mut self) -> bool {
         let Some(m) = self.last_measured else { return false };
         if self.wpg.mode() != Mode::Standing || m.fallen {
@@ -352,6 +356,11 @@ impl Controller {
             self.resync = false;
             return true;
         }
+        if !m.halted {
+            // Moving, or a measurement sent before a cut and delivered after it.
+            self.log.log(|| "the robot is not where the generator stands and has not halted: waiting".into());
+            return false;
+        }
         let lifted = soles[0][2].max(soles[1][2]);
         if lifted > SOLE_DOWN {
             self.log.log(|| format!("the robot has a sole {lifted:.3} m up: waiting for it to stand"));
@@ -368,9 +377,19 @@ impl Controller {
                 self.restood = true;
                 self.resync = false;
                 self.tracked.clear();
+                // The path followers' progress belongs to the old stance; the generator stands a
+                // moment on the new one before it obeys.
+                self.path = None;
+                self.direct = None;
+                self.settle_until = self.wpg.time() + RESTAND_SETTLE;
                 let t = self.wpg.time();
+                let (l, r, c) = (initial.left, initial.right, m.com);
                 self.log.log(|| {
-                    format!("the robot stands {dxy:.3} m / {dyaw:.3} rad from the generator's feet: new stance from its soles at t = {t:.3} s")
+                    format!(
+                        "the robot stands {dxy:.3} m / {dyaw:.3} rad from the generator's feet: new stance from its soles at t = {t:.3} s \
+                         (left {:.3} {:.3} {:.3}, right {:.3} {:.3} {:.3}, CoM {:.3} {:.3})",
+                        l.x, l.y, l.yaw, r.x, r.y, r.yaw, c[0], c[1]
+                    )
                 });
                 true
             }
@@ -402,7 +421,7 @@ impl Controller {
         if lost && self.source != Source::RobotLost && self.measured_at.is_finite() {
             self.resync = true;
         }
-        let hold = lost || (self.resync && !self.resynchronise());
+        let hold = lost || (self.resync && !self.resynchronise()) || now < self.settle_until - 1e-9;
         let (cmd, source) = if hold { ([0.0; 3], Source::RobotLost) } else { self.select_command(now) };
         if source == Source::Timeout && self.source != Source::Timeout && self.wpg.time() > 0.0 {
             self.timeouts += 1;
@@ -451,6 +470,8 @@ impl Controller {
 
 /// The robot's soles and the generator's feet agree within this (m, rad).
 pub const STANCE_TOLERANCE: [f64; 2] = [0.02, 0.05];
+/// Seconds a new stance is held still before the inputs are obeyed.
+pub const RESTAND_SETTLE: f64 = 0.5;
 /// A sole frame this high (m) is in the air.
 const SOLE_DOWN: f64 = 1e-3;
 
@@ -574,12 +595,21 @@ mod tests {
         let (l, r) = c.wpg.feet();
         // The robot halted 0.2 m behind, turned by 0.1 rad; then a sole lifted: it waits.
         let soles = [[l.x - 0.2, l.y, 0.0, 0.1], [r.x - 0.2, r.y, 0.0, 0.1]];
+        let mut moving = measurement(Some(soles));
+        moving.halted = false;
+        for _ in 0..20 {
+            inputs.store(Received::Measured(moving));
+            c.iterate(&inputs);
+        }
+        assert_eq!((c.source, c.restands), (Source::RobotLost, 0), "not halted (moving, or a stale sample): waits");
         let mut up = soles;
         up[1][2] = 0.03;
         assert_eq!(keep_measuring(&mut c, &inputs, Some(up), 20), 20, "a sole in the air: no new stance");
         assert_eq!(c.restands, 0);
         let t = c.wpg.time();
-        assert_eq!(keep_measuring(&mut c, &inputs, Some(soles), 20), 1, "both soles down: a new stance at once");
+        let settle = (RESTAND_SETTLE / c.wpg.settings().timing.replan_period).round() as usize;
+        let waited = keep_measuring(&mut c, &inputs, Some(soles), settle + 20);
+        assert_eq!(waited, settle + 1, "both soles down: a new stance at once, held still {RESTAND_SETTLE} s");
         assert!(c.take_restood() && !c.take_restood(), "the node is told once");
         assert_eq!(c.restands, 1);
         let (l2, r2) = c.wpg.feet();
