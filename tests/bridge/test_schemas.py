@@ -56,8 +56,9 @@ def test_schema_is_strict_draft_2020_12(name):
     assert schema["properties"]["header"]["required"] == ["stamp", "frame", "seq"]
 
 
-# Fields omitted while they have no value (Foxglove's parser has no null type).
-OPTIONAL = {"diagnostics": ["last_fallback_reason", "fell_at", "fall_reason"]}
+# Fields omitted while they have no value (Foxglove's parser has no null type), and fields a robot
+# may leave out (docs/topics.md, `measured`).
+OPTIONAL = {"diagnostics": ["last_fallback_reason", "fell_at", "fall_reason"], "measured_state": ["soles", "halted"]}
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -143,7 +144,10 @@ VALID = {
                        "cop": {"x": 0, "y": 0.09, "valid": True},
                        "contacts": {"left": {"in_contact": True, "force": 560.0},
                                     "right": {"in_contact": False, "force": 0.0}},
-                       "joints": [{"name": "RLEG_JOINT0", "q": 0.01, "qdot": -0.2}], "fallen": False},
+                       "joints": [{"name": "RLEG_JOINT0", "q": 0.01, "qdot": -0.2}], "fallen": False,
+                       "soles": {"left": {"x": 0, "y": 0.1, "z": 0, "yaw": 0},
+                                 "right": {"x": 0.2, "y": -0.1, "z": 0.03, "yaw": 0.1}},
+                       "halted": False},
 }
 
 INVALID = [
