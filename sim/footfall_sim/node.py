@@ -128,6 +128,7 @@ class NodeOptions:
     # last sample; references are taken again once their soles agree with where the robot stands.
     halt: bool = True
     halt_after: float = 0.02  # s past the newest reference sample (held meanwhile) before halting
+    halt_gap: float = 0.15  # s of wall time without a reference: halt now, dropping those not yet simulated
     # Real time: the simulation starts this long after the first reference arrives, and so runs this
     # far behind the references as they arrive (each comes as its time is due): a margin for late ones.
     jitter_buffer: float = 0.05
@@ -150,6 +151,9 @@ class RobotNode:
         self.resumed_at: list[float] = []
         self.refused = 0  # reference samples refused while halted
         self.halted = False
+        # The controller's clock less the simulation's: moved on when a halted robot that ran
+        # behind takes up the references again (measured states are stamped on the controller's).
+        self.offset = 0.0
         self._dh = mujoco.MjData(self.nominal.model)  # scratch kinematics of a received sample
         self.stop = threading.Event()  # SIGTERM / SIGINT: the loop ends and the summary is printed
 
@@ -334,18 +338,25 @@ class RobotNode:
             wall_start = time.monotonic() + (0.0 if o.lockstep else o.jitter_buffer)
             last_ref_wall = time.monotonic()
             per_measure = int(round(MEASURE_PERIOD / dt))
-            blend, standing, why_refused = None, None, None
+            blend, standing, why_refused, halt_end = None, None, None, None
             while (o.duration is None or t - t_start < o.duration - 1e-9) and not self.stop.is_set():
                 new = self._drain()
                 if new:
                     last_ref_wall = time.monotonic()
                     after = t if self.halted else ctl.ref.t[-1]
-                    fresh = [g for g in new if g[0] > after + 1e-9]
+                    fresh = [g for g in new if g[0] - self.offset > after + 1e-9]
                     rows = [self._to_mujoco(*g[1:]) for g in fresh]
-                    tt = np.array([g[0] for g in fresh])
+                    tt = np.array([g[0] for g in fresh]) - self.offset
                     if self.halted and len(tt):
                         why = halting.disagreement(halting.sole_poses(self.nominal, self._dh, rows[0][0]), standing)
                         if why is None:
+                            # A robot that ran behind takes them up now, not after its backlog.
+                            shift = float(tt[0]) - t - o.jitter_buffer
+                            if shift > 0.0:
+                                self.offset += shift
+                                tt = tt - shift
+                                print(f"footfall-sim robot: {shift:.3f} s behind the references: taking them up "
+                                      f"from now", file=sys.stderr, flush=True)
                             ctl.truncate(t)
                             blend = halting.Blend(self.nominal.model, ctl.ref.qpos_at(t), rows[0][0], float(tt[0]),
                                                   RESUME_BLEND)
@@ -380,7 +391,12 @@ class RobotNode:
                         break
                     self._drain_wait(ctl)
                     continue
-                if o.halt and not o.lockstep and not self.halted and not fallen and t > newest + o.halt_after:
+                ran_out = t > newest + o.halt_after
+                # Nothing arriving while a backlog is left (a robot behind): the link is gone.
+                cut_off = newest > t and time.monotonic() - last_ref_wall > o.halt_gap
+                if o.halt and not o.lockstep and not self.halted and not fallen and (ran_out or cut_off):
+                    if cut_off:
+                        ctl.truncate(t)
                     h = halting.plan(ctl, len(ctl.ref.t) - 1, start=t)
                     ctl.extend(h.t, h.qpos, h.qvel)
                     standing = np.concatenate([ctl.sole_pos[-1], np.array(
@@ -392,14 +408,17 @@ class RobotNode:
                     miss = f", the DCM {h.capture_miss:.3f} m outside the soles at touchdown" if h.capture_miss else ""
                     print(f"footfall-sim robot: references ended at t = {newest:.3f} s: halting "
                           f"({h.swing or 'both soles down'}{step}{miss})", file=sys.stderr, flush=True)
-                    newest = float(ctl.ref.t[-1])
+                    newest = halt_end = float(ctl.ref.t[-1])
+                if halt_end is not None and self.halted and t >= halt_end:
+                    print(f"footfall-sim robot: halted, standing at t = {t:.3f} s", file=sys.stderr, flush=True)
+                    halt_end = None
                 if o.realtime:
                     lag = wall_start + (t - t_start) - time.monotonic()
                     if lag > 0:
                         time.sleep(lag)
                 d.xfrc_applied[self.sim.torso_body, :] = 0.0
                 for p in o.pushes:
-                    if p.t <= t < p.t + p.duration:
+                    if p.t <= t + self.offset < p.t + p.duration:
                         d.xfrc_applied[self.sim.torso_body, 0] += p.fx
                         d.xfrc_applied[self.sim.torso_body, 1] += p.fy
                 mujoco.mj_step1(m, d)
@@ -416,14 +435,14 @@ class RobotNode:
                 w = None
                 if not fallen:
                     w = sole_wrenches(self.sim, d)
-                    cop.add(w, total_cop(w, 1e-6)[0], self._zmp_at(t))
+                    cop.add(w, total_cop(w, 1e-6)[0], self._zmp_at(t + self.offset))
                     zz = d.xmat[self.sim.root_body][8]
                     fallen = d.qpos[2] < 0.5 or math.degrees(math.acos(max(-1.0, min(1.0, zz)))) > 30.0
                     if fallen:
                         fell_at = t
                         print(f"footfall-sim robot: fell at t = {t:.3f} s", file=sys.stderr, flush=True)
                 if i % per_measure == 0:
-                    pub_meas.put(json.dumps(self.measured(d, t, fallen, w)).encode())
+                    pub_meas.put(json.dumps(self.measured(d, t + self.offset, fallen, w)).encode())
                     self.seq["measured"] += 1
                 if t >= next_clock - lead - 1e-9:
                     tick(next_clock)

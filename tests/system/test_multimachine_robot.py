@@ -124,8 +124,11 @@ def test_robot_link_cut_halts_the_robot_stops_the_controller_and_both_walk_on(st
         stopped = settled(obs, t_cut, STOP_ALLOWANCE + 5)
         assert stopped is not None, f"the controller did not stop: last {obs.last()}\n{procs.logs()}"
         figures["controller: feet at rest after the cut (s)"] = stopped["t"] - t_cut
-        # Down for DOWN s, and 3 s (wall) past the halt: its step and settling take at most 2.1 s.
-        time.sleep(max(0.0, DOWN - (time.monotonic() - t_cut), t_halt + 3.0 - time.monotonic()))
+        # Down for DOWN s, and until the halt is over (its step and settling: at most 2.1 s of the
+        # robot's time, more of the wall clock's on a robot behind).
+        assert wait_until(lambda: "halted, standing" in robot.stderr(), HALT_WAIT, step=0.05), robot.tail()
+        figures["robot standing after the halt (s)"] = time.monotonic() - t_halt
+        time.sleep(max(0.0, DOWN - (time.monotonic() - t_cut)))
         assert not obs.measured_since(t_cut + 0.5), "measured states crossed the cut link"
         assert robot.running() and "fell" not in robot.stderr(), robot.tail()
 
@@ -133,9 +136,9 @@ def test_robot_link_cut_halts_the_robot_stops_the_controller_and_both_walk_on(st
         # stance, the robot takes its references again, both walk on.
         star.link("robot", up=True)
         t_up = time.monotonic()
-        # Samples in flight at the cut arrive first: the first one measured 2.5 s into the halt.
-        halt_t = float(robot.stderr().split("references ended at t = ")[1].split(" s")[0])
-        back = obs.wait_measured(lambda m: m["measured_t"] > halt_t + 2.5, 30, since=t_up)
+        # Samples in flight at the cut arrive first: the first one measured once standing.
+        stood = float(robot.stderr().split("halted, standing at t = ")[1].split(" s")[0])
+        back = obs.wait_measured(lambda m: m["measured_t"] >= stood, 30, since=t_up)
         assert back is not None, f"no measured state after the restore\n{procs.logs()}"
         assert back["halted"] and not back["fallen"] and back["base_z"] > 0.5, back
         assert math.hypot(back["vx"], back["vy"]) < 0.02, f"the halted robot stands still: {back}"

@@ -18,7 +18,7 @@ import pytest
 
 from conftest import port_range
 from footfall_client import Client, header
-from mm_procs import Procs, ensure_binaries, read_mcap, wait_until
+from mm_procs import Procs, ensure_binaries, read_mcap
 
 ROBOT_KEY = "footfall/hrp2"
 INPUTS = ["cmd/velocity", "goal", "plan/waypoints", "map/obstacles", "clock"]

@@ -421,6 +421,14 @@ impl Controller {
         if lost && self.source != Source::RobotLost && self.measured_at.is_finite() {
             self.resync = true;
         }
+        // A robot that halted on its own (its references stopped for a moment) follows none until
+        // the generator stands where it does: as after a loss.
+        if self.settings.robot_timeout.is_some() && measured.is_some_and(|m| m.halted) && !self.resync {
+            if self.source != Source::RobotLost {
+                self.log.log(|| "the robot halted on its own: stopping".into());
+            }
+            self.resync = true;
+        }
         let hold = lost || (self.resync && !self.resynchronise()) || now < self.settle_until - 1e-9;
         let (cmd, source) = if hold { ([0.0; 3], Source::RobotLost) } else { self.select_command(now) };
         if source == Source::Timeout && self.source != Source::Timeout && self.wpg.time() > 0.0 {
