@@ -16,9 +16,11 @@ Keys (prefix ``footfall/<robot>/``, JSON payloads, encoding ``application/json``
   ``--lockstep``) and the robot advance together.
 
 In real time the simulation runs ``jitter_buffer`` (50 ms) behind the references as they arrive;
-when it has passed the newest by ``halt_after`` (20 ms) the robot halts on its own (``halt.py``:
-a capturing step, then standing), says ``halted`` in ``measured``, and takes references again only
-once their soles agree with where it stands (``halt.disagreement``), blending into them over 0.3 s.
+when it has passed the newest by ``halt_after`` (20 ms), or none has arrived for ``halt_gap``
+(0.15 s) while some are left, the robot halts on its own (``halt.py``: a capturing step, then
+standing), says ``halted`` in ``measured``, and takes references again only once their soles agree
+with where it stands (``halt.disagreement``), from now (its clock moves on if it ran behind),
+blending into them over 0.3 s.
 
 ``footfall-sim feed --run-dir DIR`` publishes a ``controller simulate --filter`` output directory's
 ``joints.csv`` (and its ``trajectory.csv`` as ``trajectory`` messages of 20 samples) per 100 ms: on
