@@ -91,3 +91,20 @@ class Star:
                 errors.append(f"{ns}: {r.stderr.strip()}")
         self.created.clear()
         return errors
+
+
+def star_of(roles: list[str]):
+    """A pytest fixture's body: the ``Star`` of ``roles``, created, yielded and always deleted;
+    the test is skipped where namespaces cannot be made (``Star.available``)."""
+    import pytest
+
+    why = Star.available()
+    if why:
+        pytest.skip(f"multi-machine test skipped: {why}")
+    s = Star(roles)
+    try:
+        s.create()
+        yield s
+    finally:
+        errors = s.delete()
+        assert not errors, errors

@@ -1,6 +1,6 @@
 """Helpers of the multi-machine and replay system tests (test_multimachine*.py, test_replay.py):
 binaries, processes with log files that are always stopped, MCAP reading, the reader of an
-``mm_observer.py`` process.
+``mm_observer.py`` process, the default map's goal distance and a test's time bound.
 
 Binaries: ``$FOOTFALL_CONTROLLER`` / ``$FOOTFALL_BRIDGE``, else the release build in
 ``$CARGO_TARGET_DIR`` (default target/, see README.md)."""
@@ -223,3 +223,32 @@ def settled(obs, since: float, timeout: float, hold: float = 0.5) -> dict | None
 
 def speed(m: dict) -> float:
     return math.hypot(m["vx"], m["vy"])
+
+
+GOAL = (4.0, 0.5)  # config/maps/default.toml
+
+
+def dist_to_goal(m: dict) -> float:
+    """A state's or measured state's CoM distance to the default map's goal."""
+    return math.hypot(m["x"] - GOAL[0], m["y"] - GOAL[1])
+
+
+class Overall(Exception):
+    """A system test ran past its time bound."""
+
+
+def bound(seconds: float, name: str):
+    """Raises :class:`Overall` in the main thread after ``seconds`` (SIGALRM); returns the function
+    that lifts the bound (call it in the test's ``finally``)."""
+
+    def _alarm(*_):
+        raise Overall(f"{name} exceeded {seconds:.0f} s")
+
+    old = signal.signal(signal.SIGALRM, _alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+
+    def lift() -> None:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+    return lift

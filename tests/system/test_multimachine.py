@@ -22,13 +22,13 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import time
 
 import pytest
 
-from mm_net import Star
-from mm_procs import PYTHON, REPO, Observer, Procs, ensure_binaries, read_mcap, settled, speed, wait_until
+from mm_net import star_of
+from mm_procs import (PYTHON, REPO, Observer, Procs, bound, dist_to_goal, ensure_binaries, read_mcap, settled, speed,
+                      wait_until)
 
 OVERALL = 240.0  # s, the whole test
 PUBLISH_PERIOD = 0.25  # s, the planner republishes its waypoints
@@ -41,35 +41,13 @@ STOP_ALLOWANCE = STOP_STEPS_MAX + 1.0
 LEASE = 10.0  # s, Zenoh's default transport lease
 ROBOT_CATCH_UP = 90.0  # s of wall time for the robot to simulate past the long cut's walk-on
 STOP_LOG = "no command, waypoints or goal for"
-GOAL = (4.0, 0.5)  # config/maps/default.toml
 ROBOT_KEY = "footfall/hrp2"
 HERE = REPO / "tests" / "system"
 
 
-def dist_to_goal(m: dict) -> float:
-    return math.hypot(m["x"] - GOAL[0], m["y"] - GOAL[1])
-
-
-class Overall(Exception):
-    pass
-
-
-def _alarm(*_):
-    raise Overall(f"test_multimachine exceeded {OVERALL:.0f} s")
-
-
 @pytest.fixture
 def star():
-    why = Star.available()
-    if why:
-        pytest.skip(f"multi-machine test skipped: {why}")
-    s = Star(["controller", "planner", "recorder"])
-    try:
-        s.create()
-        yield s
-    finally:
-        errors = s.delete()
-        assert not errors, errors
+    yield from star_of(["controller", "planner", "recorder"])
 
 
 def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
@@ -78,8 +56,7 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
     mcap_path = tmp_path / "multimachine.mcap"
     ctl_h, plan_h, rec_h = (star.hosts[r] for r in ("controller", "planner", "recorder"))
     t_test = time.monotonic()
-    old = signal.signal(signal.SIGALRM, _alarm)
-    signal.setitimer(signal.ITIMER_REAL, OVERALL)
+    lift = bound(OVERALL, "test_multimachine")
     figures: dict[str, float] = {}
     try:
         router = procs.start("router", star.exec(star.router_ns, PYTHON, HERE / "mm_router.py", REPO / "config/zenoh/router.json5"))
@@ -198,8 +175,7 @@ def test_walk_cut_link_stop_restore_walk_on(star, tmp_path):
         assert rec.stop() == 0, rec.tail()
         figures["test duration (s)"] = time.monotonic() - t_test
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+        lift()
         procs.stop_all()
         print("figures:", json.dumps({k: round(v, 3) for k, v in figures.items()}, indent=1))
 

@@ -25,13 +25,13 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import time
 
 import pytest
 
-from mm_net import Star
-from mm_procs import PYTHON, REPO, Observer, Procs, ensure_binaries, settled, wait_until
+from mm_net import star_of
+from mm_procs import PYTHON, REPO, Observer, Procs, bound, ensure_binaries, settled, wait_until
+from mm_procs import dist_to_goal as to_goal
 
 OVERALL = 300.0  # s, the whole test
 ROBOT_TIMEOUT = 0.3  # s
@@ -41,42 +41,19 @@ DOWN = 8.0  # s the robot's link stays down at least (both ends stand still well
 # s of wall time for the robot to halt after the cut: it first walks the references it has received
 # and not yet simulated, seconds of them where the machine is short of CPU (its real-time factor)
 HALT_WAIT = 90.0
-GOAL = (4.0, 0.5)  # config/maps/default.toml
 HERE = REPO / "tests" / "system"
-
-
-def to_goal(m: dict) -> float:
-    return math.hypot(m["x"] - GOAL[0], m["y"] - GOAL[1])
-
-
-class Overall(Exception):
-    pass
-
-
-def _alarm(*_):
-    raise Overall(f"test_multimachine_robot exceeded {OVERALL:.0f} s")
 
 
 @pytest.fixture
 def star():
-    why = Star.available()
-    if why:
-        pytest.skip(f"multi-machine test skipped: {why}")
-    s = Star(["controller", "robot", "planner"])
-    try:
-        s.create()
-        yield s
-    finally:
-        errors = s.delete()
-        assert not errors, errors
+    yield from star_of(["controller", "robot", "planner"])
 
 
 def test_robot_link_cut_halts_the_robot_stops_the_controller_and_both_walk_on(star, tmp_path):
     controller_bin, _ = ensure_binaries()
     procs = Procs(tmp_path)
     ctl_h, robot_h, plan_h = (star.hosts[r] for r in ("controller", "robot", "planner"))
-    old = signal.signal(signal.SIGALRM, _alarm)
-    signal.setitimer(signal.ITIMER_REAL, OVERALL)
+    lift = bound(OVERALL, "test_multimachine_robot")
     figures: dict[str, float] = {}
     try:
         router = procs.start("router", star.exec(star.router_ns, PYTHON, HERE / "mm_router.py", REPO / "config/zenoh/router.json5"))
@@ -162,8 +139,7 @@ def test_robot_link_cut_halts_the_robot_stops_the_controller_and_both_walk_on(st
         assert planner.stop() == 0, planner.tail()
         assert ctl.stop() == 0, ctl.tail()
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+        lift()
         procs.stop_all()
         print("figures:", json.dumps({k: round(v, 3) for k, v in figures.items()}, indent=1))
 

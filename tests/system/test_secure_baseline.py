@@ -7,43 +7,28 @@ iproute2."""
 
 from __future__ import annotations
 
-import signal
 import time
 
 import pytest
 
-from mm_net import Star
-from mm_procs import PYTHON, REPO, Procs, ensure_binaries, wait_until
+from mm_net import star_of
+from mm_procs import PYTHON, REPO, Procs, bound, ensure_binaries, wait_until
 from mm_secure import HERE, Watch, goal_ahead, map_on_feet, outcome, put_report, puts, velocity
 
 PORT = 7447
 OVERALL = 120.0
 
 
-def _alarm(*_):
-    raise TimeoutError(f"test_secure_baseline exceeded {OVERALL:.0f} s")
-
-
 @pytest.fixture
 def star():
-    why = Star.available()
-    if why:
-        pytest.skip(f"baseline of the secure test skipped: {why}")
-    s = Star(["controller", "attacker"])
-    try:
-        s.create()
-        yield s
-    finally:
-        errors = s.delete()
-        assert not errors, errors
+    yield from star_of(["controller", "attacker"])
 
 
 def test_without_the_profile_an_unauthenticated_program_drives_the_robot(star, tmp_path):
     controller_bin, _ = ensure_binaries()
     procs = Procs(tmp_path)
     ctl_h, att_h = star.hosts["controller"], star.hosts["attacker"]
-    old = signal.signal(signal.SIGALRM, _alarm)
-    signal.setitimer(signal.ITIMER_REAL, OVERALL)
+    lift = bound(OVERALL, "test_secure_baseline")
     try:
         router = procs.start("router", star.exec(star.router_ns, PYTHON, HERE / "mm_router.py", REPO / "config/zenoh/router.json5"))
         assert wait_until(lambda: "ready" in router.stdout() or not router.running(), 20), procs.logs()
@@ -81,6 +66,5 @@ def test_without_the_profile_an_unauthenticated_program_drives_the_robot(star, t
         assert seen["moved"], seen
         assert ctl.running()
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+        lift()
         procs.stop_all()
