@@ -5,7 +5,6 @@ both README commands use; built here if missing)."""
 
 from __future__ import annotations
 
-import itertools
 import os
 import socket
 import subprocess
@@ -19,26 +18,29 @@ sys.path.insert(0, str(REPO / "scripts"))
 
 from footfall_client import Client, Controller, controller_binary  # noqa: E402
 
-def port_range(first: int, last: int):
-    """A function that returns the next free TCP port in first..last on 127.0.0.1."""
-    ports = itertools.count(first)
+def port_range(first: int, last: int, start: int | None = None):
+    """A function that returns a free TCP port in first..last on 127.0.0.1: the next one after the
+    last it returned (from ``start``, default ``first``), wrapping around the range, so that a
+    suite that asks for many ports gets them whichever the start."""
+    span = last - first + 1
+    state = {"next": (start if start is not None else first) - first}
 
     def free_port() -> int:
-        for port in ports:
-            if port > last:
-                break
+        for i in range(span):
+            port = first + (state["next"] + i) % span
             with socket.socket() as s:
                 try:
                     s.bind(("127.0.0.1", port))
                 except OSError:
                     continue
-                return port
+            state["next"] = (port - first + 1) % span
+            return port
         raise RuntimeError(f"no free port left in {first}-{last}")
 
     return free_port
 
 
-free_port = port_range(17600 + (os.getpid() % 10) * 10, 17699)
+free_port = port_range(17600, 17699, start=17600 + (os.getpid() % 10) * 10)
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -34,7 +34,7 @@ MAP_B = {
     "polygons": [{"points": [{"x": 3.5, "y": -0.6}, {"x": 3.9, "y": -0.6}, {"x": 3.9, "y": -0.2}, {"x": 3.5, "y": -0.2}]}],
 }
 
-free_port = port_range(17700 + (os.getpid() % 10) * 10, 17799)
+free_port = port_range(17700, 17799, start=17700 + (os.getpid() % 10) * 10)
 
 
 def zenoh_args(endpoint: str) -> list[str]:
