@@ -183,24 +183,24 @@ class Observer:
             return [m for m in self.measured if m["t"] >= since]
 
     def wait_measured(self, pred, timeout: float, since: float = -math.inf) -> dict | None:
-        deadline = time.monotonic() + timeout
-        while True:
-            for m in self.measured_since(since):
-                if pred(m):
-                    return m
-            if time.monotonic() > deadline:
-                return None
-            time.sleep(0.05)
+        """The first ``measured`` line since ``since`` for which ``pred`` holds, within ``timeout``."""
+        return _poll(lambda: self.measured_since(since), pred, timeout)
 
     def wait_for(self, pred, timeout: float, since: float = -math.inf) -> dict | None:
-        deadline = time.monotonic() + timeout
-        while True:
-            for m in self.snapshot(since):
-                if pred(m):
-                    return m
-            if time.monotonic() > deadline:
-                return None
-            time.sleep(0.05)
+        """The first state line since ``since`` for which ``pred`` holds, within ``timeout``."""
+        return _poll(lambda: self.snapshot(since), pred, timeout)
+
+
+def _poll(lines, pred, timeout: float) -> dict | None:
+    """The first of ``lines()`` for which ``pred`` holds, polled every 50 ms until ``timeout``."""
+    deadline = time.monotonic() + timeout
+    while True:
+        for m in lines():
+            if pred(m):
+                return m
+        if time.monotonic() > deadline:
+            return None
+        time.sleep(0.05)
 
 
 def settled(obs, since: float, timeout: float, hold: float = 0.5) -> dict | None:
