@@ -52,8 +52,8 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
-        /// Run the dynamic filter (Sec. IV) online with the multi-body model of config/robots/hrp2.urdf:
-        /// every NMPC iteration filters the plan over the next step and keeps the first 100 ms of the
+        /// Run the dynamic filter (Sec. IV) online with the multi-body model the config's `[robot] name`
+        /// names (hrp2: config/robots/hrp2.urdf; talos: config/robots/talos_reduced.urdf): every NMPC iteration filters the plan over the next step and keeps the first 100 ms of the
         /// corrected CoM; `[filter] reinitialise_nmpc` in the config restarts the NMPC from it. Adds
         /// joints.csv, filter_zmp.csv, filter.png/.svg and a `filter` block in summary.json.
         #[arg(long)]

@@ -25,6 +25,7 @@ def _play(a: argparse.Namespace) -> int:
         print(f"footfall-sim play: {e}", file=sys.stderr)
         return 2
     opts = PlayOptions(
+        robot=a.model,
         friction=a.friction,
         com_offset=a.com_offset,
         com_offset_y=a.com_offset_y,
@@ -59,7 +60,7 @@ def _play(a: argparse.Namespace) -> int:
 def _model(a: argparse.Namespace) -> int:
     from .model import ModelOptions, to_mjcf
 
-    xml = to_mjcf(ModelOptions(friction=a.friction, com_offset=(a.com_offset, 0.0, 0.0)))
+    xml = to_mjcf(ModelOptions(robot=a.model, friction=a.friction, com_offset=(a.com_offset, 0.0, 0.0)))
     if a.out:
         Path(a.out).write_text(xml)
     else:
@@ -77,7 +78,7 @@ def _robot(a: argparse.Namespace) -> int:
         print(f"footfall-sim robot: {e}", file=sys.stderr)
         return 2
     return run_node(NodeOptions(
-        robot=a.robot, connect=a.connect, listen=a.listen, zenoh_config=a.zenoh, mode=a.mode, lockstep=a.lockstep,
+        robot=a.robot, model=a.model, connect=a.connect, listen=a.listen, zenoh_config=a.zenoh, mode=a.mode, lockstep=a.lockstep,
         publish_clock=a.publish_clock, clock_lead=a.clock_lead,
         friction=a.friction, com_offset=a.com_offset, duration=a.duration, realtime=not a.fast,
         stabiliser=not a.no_stabiliser, pushes=pushes, halt=not a.no_halt,
@@ -113,11 +114,14 @@ def _push_table(a: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .model import ROBOTS
+
     p = argparse.ArgumentParser(prog="footfall-sim", description=__doc__)
     sub = p.add_subparsers(dest="cmd", required=True)
 
     pl = sub.add_parser("play", help="play a `controller simulate --filter` output directory in MuJoCo")
     pl.add_argument("--run-dir", required=True, help="directory with joints.csv, trajectory.csv, steps.csv")
+    pl.add_argument("--model", choices=sorted(ROBOTS), help="the simulated robot (default: the one joints.csv is for)")
     pl.add_argument("--out", help="output directory (default: the run directory)")
     pl.add_argument("--friction", type=float, default=1.0)
     pl.add_argument("--com-offset", type=float, default=0.0, help="trunk CoM shift along x (m), unknown to the controller")
@@ -143,12 +147,15 @@ def main(argv: list[str] | None = None) -> int:
 
     mo = sub.add_parser("model", help="write the generated MJCF")
     mo.add_argument("--out")
+    mo.add_argument("--model", choices=sorted(ROBOTS), default="hrp2")
     mo.add_argument("--friction", type=float, default=1.0)
     mo.add_argument("--com-offset", type=float, default=0.0)
     mo.set_defaults(func=_model)
 
     ro = sub.add_parser("robot", help="the Zenoh robot node (subscribes joints, publishes measured)")
-    ro.add_argument("--robot", default="hrp2")
+    ro.add_argument("--robot", default="hrp2", help="the robot's name in the Zenoh keys (footfall/<robot>/...)")
+    ro.add_argument("--model", choices=sorted(ROBOTS), default="hrp2",
+                    help="the simulated robot (the controller's config must name the same: config/talos.toml for talos)")
     ro.add_argument("--connect", action="append", default=[], help="Zenoh endpoint to connect to")
     ro.add_argument("--listen", action="append", default=[], help="Zenoh endpoint to listen on")
     ro.add_argument("--mode", choices=["peer", "client"],

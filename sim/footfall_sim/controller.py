@@ -42,7 +42,7 @@ import mujoco
 import numpy as np
 
 from . import geometry
-from .model import SOLES, Robot, foot_box_from_urdf, default_urdf
+from .model import SOLES, Robot, foot_box
 from .reference import Reference
 
 G = 9.81
@@ -72,7 +72,7 @@ class ControllerSettings:
     landing_leak: float = 1.0  # s: a landed sole's world correction decays with this time constant
     contact_force: float = 30.0  # N: a sole carries load above this
     torque_limit: float | None = None  # N m: clamp below the URDF effort (None: the URDF's)
-    com_height: float = 0.814  # m, for omega = sqrt(g / h)
+    com_height: float | None = None  # m, for omega = sqrt(g / h) (None: the robot's, RobotSpec.com_height)
 
     def validate(self) -> None:
         for f in fields(self):
@@ -89,7 +89,7 @@ class ControllerSettings:
             raise ValueError("leak time constants must be > 0")
         if self.torque_limit is not None and self.torque_limit <= 0:
             raise ValueError("torque_limit must be > 0")
-        if self.com_height <= 0:
+        if self.com_height is not None and self.com_height <= 0:
             raise ValueError("com_height must be > 0")
 
     def as_dict(self) -> dict:
@@ -183,13 +183,13 @@ class Controller:
         self.s = settings or ControllerSettings()
         self.s.validate()
         m = robot.model
-        self.omega = np.sqrt(G / self.s.com_height)
-        box = foot_box_from_urdf(default_urdf())
+        self.omega = np.sqrt(G / (self.s.com_height or robot.spec.com_height))
+        box = foot_box(robot.spec.name)
         self.foot_size, self.foot_center = box.size, box.center
         self.corners = geometry.sole_corners(self.foot_center, self.foot_size)
         half = self.foot_size[:2] / 2 - 0.005
         self.cop_box = list(zip((self.foot_center[:2] - half).tolist(), (self.foot_center[:2] + half).tolist()))
-        leg = np.array([n.startswith(("LLEG", "RLEG")) for n in robot.joint_names])
+        leg = np.array([robot.spec.is_leg(n) for n in robot.joint_names])
         self.kp = np.where(leg, self.s.kp_leg, self.s.kp_upper)
         self.kd = np.where(leg, self.s.kd_leg, self.s.kd_upper)
         lim = robot.effort.copy()
@@ -197,10 +197,8 @@ class Controller:
             lim = np.minimum(lim, self.s.torque_limit)
         self.limit, self.neg_limit = lim, -lim
         # Leg dofs (indices into qvel) and actuator indices, per sole.
-        self.leg_act = {
-            "l_sole": np.array([i for i, n in enumerate(robot.joint_names) if n.startswith("LLEG")]),
-            "r_sole": np.array([i for i, n in enumerate(robot.joint_names) if n.startswith("RLEG")]),
-        }
+        self.leg_act = {s: np.array([i for i, n in enumerate(robot.joint_names) if n.startswith(p)])
+                        for s, p in robot.spec.leg_prefix.items()}
         self.leg_dofs = {s: robot.vadr[a] for s, a in self.leg_act.items()}
         self.qadr, self.vadr = _as_slice(robot.qadr), _as_slice(robot.vadr)
         self.dk = mujoco.MjData(m)  # the controller's own kinematics of the measured state

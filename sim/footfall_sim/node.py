@@ -109,7 +109,8 @@ def decode_joints(payload: bytes, names: list[str]) -> tuple[float, np.ndarray, 
 
 @dataclass
 class NodeOptions:
-    robot: str = "hrp2"
+    robot: str = "hrp2"  # the Zenoh key's robot name
+    model: str = "hrp2"  # the simulated robot, a key of model.ROBOTS
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
     zenoh_config: str | None = None  # Zenoh config file, loaded before the endpoint flags
@@ -139,8 +140,8 @@ class NodeOptions:
 class RobotNode:
     def __init__(self, opts: NodeOptions):
         self.o = opts
-        self.sim = build(ModelOptions(friction=opts.friction, com_offset=(opts.com_offset, 0.0, 0.0)))
-        self.nominal = build(ModelOptions())
+        self.sim = build(ModelOptions(robot=opts.model, friction=opts.friction, com_offset=(opts.com_offset, 0.0, 0.0)))
+        self.nominal = build(ModelOptions(robot=opts.model))
         self.inbox: queue.Queue = queue.Queue(maxsize=100000)
         self.rejected = 0
         self.zmp_ref: list = []  # (t, x, y) of the `trajectory` samples, in time order

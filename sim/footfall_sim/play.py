@@ -23,7 +23,7 @@ from .controller import Controller, ControllerSettings, sole_wrenches, total_cop
 from .metrics import CopMetrics
 from .model import SOLES, ModelOptions, Robot, build
 from . import halt as halting
-from .reference import Reference, cut, load
+from .reference import Reference, cut, load, robot_of_run
 
 SIDE = {"left": "l_sole", "right": "r_sole"}
 
@@ -54,6 +54,7 @@ class Push:
 
 @dataclass
 class PlayOptions:
+    robot: str | None = None  # a key of model.ROBOTS; None: the one joints.csv is for
     friction: float = 1.0
     com_offset: float = 0.0  # m, trunk CoM shift along x (the controller does not know it)
     com_offset_y: float = 0.0
@@ -171,9 +172,10 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
     if opts.write_outputs:
         out_dir.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
-    sim = build(ModelOptions(timestep=opts.timestep, friction=opts.friction,
+    robot = opts.robot or robot_of_run(run_dir)
+    sim = build(ModelOptions(robot=robot, timestep=opts.timestep, friction=opts.friction,
                              com_offset=(opts.com_offset, opts.com_offset_y, 0.0)))
-    nominal = build(ModelOptions(timestep=opts.timestep))  # what the controller knows
+    nominal = build(ModelOptions(robot=robot, timestep=opts.timestep))  # what the controller knows
     ref = load(run_dir, nominal)
     if opts.cut is not None:
         ref = cut(ref, opts.cut)
@@ -203,7 +205,7 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
     if opts.render:
         from .render import FrameGrabber
 
-        renderer = FrameGrabber(m, *opts.render_size)
+        renderer = FrameGrabber(m, *opts.render_size, com_height=ctl.s.com_height or sim.spec.com_height)
         frame_at = {int(round(i * (n_steps - 1) / max(opts.render_frames - 1, 1))) for i in range(opts.render_frames)}
 
     csv_every = max(1, int(round(opts.csv_period / dt)))

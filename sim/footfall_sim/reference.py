@@ -21,7 +21,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .model import Robot
+from .model import Robot, robot_of_joints
 
 
 def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
@@ -109,6 +109,15 @@ def load_steps(path: Path) -> Steps:
     )
 
 
+def robot_of_run(run_dir: str | Path) -> str:
+    """The robot a ``controller simulate --filter`` output is for (from ``joints.csv``'s columns)."""
+    path = Path(run_dir) / "joints.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing (run `controller simulate SCENARIO --out DIR --filter`)")
+    with open(path) as f:
+        return robot_of_joints(f.readline().strip().split(","))
+
+
 def load(run_dir: str | Path, robot: Robot) -> Reference:
     """Read a ``controller simulate --filter`` output directory for ``robot``'s model."""
     run_dir = Path(run_dir)
@@ -122,7 +131,11 @@ def load(run_dir: str | Path, robot: Robot) -> Reference:
     col = {n: i for i, n in enumerate(head)}
     missing = [n for n in robot.joint_names if n not in col or f"{n}_dot" not in col]
     if missing:
-        raise ValueError(f"joints.csv lacks joints {missing}")
+        try:
+            hint = f": it is for {robot_of_joints(head)}, not {robot.spec.name}"
+        except ValueError:
+            hint = ""
+        raise ValueError(f"joints.csv lacks joints {missing[:4]}... ({len(missing)} in all){hint}")
     n = len(data)
     t = data[:, col["t"]]
     qpos = np.zeros((n, m.nq))

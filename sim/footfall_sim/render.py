@@ -25,19 +25,21 @@ def gl_available() -> tuple[bool, str]:
 
 
 class FrameGrabber:
-    """A renderer with a free camera following the robot's base from its side."""
+    """A renderer with a free camera following the robot's base from its side, framed for a
+    robot whose CoM walks ``com_height`` above the floor (HRP-2's 0.814 m: 2.6 m away, 0.55 m up)."""
 
-    def __init__(self, model: mujoco.MjModel, width: int, height: int):
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, com_height: float = 0.814):
         self.model = model
         self.r = mujoco.Renderer(model, height, width)
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        self.cam.distance = 2.6
+        self.scale = com_height / 0.814
+        self.cam.distance = 2.6 * self.scale
         self.cam.azimuth = 120.0
         self.cam.elevation = -12.0
 
     def grab(self, d: mujoco.MjData, body: int) -> np.ndarray:
-        self.cam.lookat[:] = [d.xpos[body][0], d.xpos[body][1], 0.55]
+        self.cam.lookat[:] = [d.xpos[body][0], d.xpos[body][1], 0.55 * self.scale]
         self.r.update_scene(d, camera=self.cam)
         return self.r.render().copy()
 

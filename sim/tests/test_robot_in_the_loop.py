@@ -26,51 +26,57 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def walk_command_then_robot(session, ep: str, duration: float) -> list[str]:
+def walk_command_then_robot(session, ep: str, duration: float, robot: str = "hrp2") -> list[str]:
     """Commands VX (the controller then walks as soon as it has a clock); returns the command line
-    of a lockstep robot that drives the clock, unpaced, for ``duration`` s."""
-    cmd = session.declare_publisher("footfall/hrp2/cmd/velocity")
+    of a lockstep robot (``robot``: the model and the keys' name) that drives the clock, unpaced,
+    for ``duration`` s."""
+    cmd = session.declare_publisher(f"footfall/{robot}/cmd/velocity")
     time.sleep(1.0)
     cmd.put(json.dumps({"header": {"stamp": 0.0, "frame": "base", "seq": 0}, "vx": VX, "vy": 0.0, "wz": 0.0}))
     time.sleep(0.3)
-    return [sys.executable, "-m", "footfall_sim.cli", "robot", "--connect", ep, "--lockstep", "--publish-clock",
-            "--fast", "--duration", str(duration)]
+    return [sys.executable, "-m", "footfall_sim.cli", "robot", "--robot", robot, "--model", robot, "--connect", ep,
+            "--lockstep", "--publish-clock", "--fast", "--duration", str(duration)]
 
 
-@pytest.mark.parametrize("com_gain", [0.0, 0.1])
-def test_the_controller_walks_the_simulated_robot(tmp_path, com_gain):
-    """Open loop, and with the measured CoM fed back (`[feedback] com_gain`, see docs/topics.md)."""
+@pytest.mark.parametrize("robot,com_gain", [("hrp2", 0.0), ("hrp2", 0.1), ("talos", 0.0)])
+def test_the_controller_walks_the_simulated_robot(tmp_path, robot, com_gain):
+    """Open loop, and with the measured CoM fed back (`[feedback] com_gain`, see docs/topics.md);
+    HRP-2 and Talos (``config/talos.toml``)."""
     zenoh = pytest.importorskip("zenoh")
     exe = controller_binary()
     if not exe.is_file():
         pytest.skip(f"controller binary {exe} not found (cargo build --release -p controller)")
     from footfall_sim.node import zenoh_config
 
-    config = tmp_path / "hrp2.toml"
-    text = (ROOT / "config" / "hrp2.toml").read_text()
-    assert "com_gain = 0.0 " in text
-    config.write_text(text.replace("com_gain = 0.0 ", f"com_gain = {com_gain} "))
+    if robot == "talos":
+        config = ROOT / "config" / "talos.toml"  # HRP-2's feedback: off
+        assert com_gain == 0.0
+    else:
+        config = tmp_path / "hrp2.toml"
+        text = (ROOT / "config" / "hrp2.toml").read_text()
+        assert "com_gain = 0.0 " in text
+        config.write_text(text.replace("com_gain = 0.0 ", f"com_gain = {com_gain} "))
     port = _free_port()
     ep = f"tcp/127.0.0.1:{port}"
     ctl_log = open(tmp_path / "controller.err", "wb")
     ctl = subprocess.Popen(
-        [str(exe), "run", "--config", str(config), "--mode", "peer", "--listen", ep,
+        [str(exe), "run", "--config", str(config), "--robot", robot, "--mode", "peer", "--listen", ep,
          "--no-multicast-scouting", "--lockstep", "--filter", "--command-timeout", "30"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=ctl_log)
     session = zenoh.open(zenoh_config([ep], []))
     measured, joints = [], []
-    robot = None
+    node = None
     try:
-        session.declare_subscriber("footfall/hrp2/measured", lambda s: measured.append(json.loads(s.payload.to_bytes())))
-        session.declare_subscriber("footfall/hrp2/joints", lambda s: joints.append(json.loads(s.payload.to_bytes())))
-        robot = subprocess.Popen(walk_command_then_robot(session, ep, DURATION),
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        out, err = robot.communicate(timeout=300)
-        assert robot.returncode == 0, err
+        session.declare_subscriber(f"footfall/{robot}/measured", lambda s: measured.append(json.loads(s.payload.to_bytes())))
+        session.declare_subscriber(f"footfall/{robot}/joints", lambda s: joints.append(json.loads(s.payload.to_bytes())))
+        node = subprocess.Popen(walk_command_then_robot(session, ep, DURATION, robot),
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        out, err = node.communicate(timeout=300)
+        assert node.returncode == 0, err
         time.sleep(0.5)
     finally:
-        if robot is not None and robot.poll() is None:
-            robot.kill()
+        if node is not None and node.poll() is None:
+            node.kill()
         ctl.terminate()
         ctl_out, _ = ctl.communicate(timeout=20)
         ctl_log.close()
@@ -92,9 +98,11 @@ def test_the_controller_walks_the_simulated_robot(tmp_path, com_gain):
     ref = min(joints, key=lambda j: abs(j["t"] - last["t"]))
     walked = last["com"]["x"]
     # Lockstep, unpaced (--fast): the robot and the controller go as fast as the slower of the two.
-    print(f"robot in the loop: real-time factor {final['real_time_factor']:.2f} (controller --filter and MuJoCo together)")
+    names = [j["name"] for j in joints[-1]["joints"]]
+    assert any(n.startswith({"hrp2": "LLEG", "talos": "leg_left_"}[robot]) for n in names), names
+    print(f"{robot} in the loop: real-time factor {final['real_time_factor']:.2f} (controller --filter and MuJoCo together)")
     assert final["real_time_factor"] > 0
-    print(f"robot in the loop: {len(joints)} joint references, CoM walked {walked:.3f} m in {DURATION} s, "
+    print(f"{robot} in the loop: {len(joints)} joint references, CoM walked {walked:.3f} m in {DURATION} s, "
           f"final base {last['base']['x']:.3f} m against reference {ref['base']['x']:.3f} m")
     assert walked > 0.5 * VX * (DURATION - 2.0), f"the robot walked only {walked:.2f} m"
     drift = math.hypot(last["base"]["x"] - ref["base"]["x"], last["base"]["y"] - ref["base"]["y"])

@@ -4,15 +4,18 @@
 use footfall::experiments::FilteredRun;
 use footfall::filter::online::OnlineFilter;
 use footfall::filter::FilterSettings;
-use footfall::multibody::hrp2;
+use footfall::multibody::Robot;
 use footfall::settings::WpgSettings;
 use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// The online filter with the shipped HRP-2 model.
+/// The online filter with the multi-body model `[robot] name` names, in its nominal posture at
+/// the configuration's CoM height and feet distance.
 pub fn online_filter(settings: &WpgSettings) -> Result<OnlineFilter, String> {
-    OnlineFilter::new(hrp2::model(), settings, FilterSettings::default()).map_err(|e| e.to_string())
+    let robot = Robot::from_settings(&settings.robot).map_err(|e| e.to_string())?;
+    let base = FilterSettings { legs: robot.legs, initial_posture: Some(robot.posture), ..FilterSettings::default() };
+    OnlineFilter::new(robot.model, settings, base).map_err(|e| e.to_string())
 }
 
 /// The settings the online filter runs with: it filters whole NMPC samples of the plan (a few

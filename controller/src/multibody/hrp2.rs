@@ -4,7 +4,7 @@
 use nalgebra::DVector;
 use thiserror::Error;
 
-use super::ik::{IkSettings, IkStatus, IkTarget, LegConfig, WholeBodyIk};
+use super::ik::{IkStatus, LegConfig};
 use super::model::Model;
 
 #[derive(Debug, Error, PartialEq)]
@@ -67,22 +67,8 @@ pub fn try_half_sitting(model: &Model) -> Result<DVector<f64>, NominalPostureErr
     Ok(q)
 }
 
-/// IK target of the nominal walking posture: feet flat at `y = +-FEET_DISTANCE / 2`, CoM above
-/// their midpoint at [`COM_HEIGHT`], waist yaw zero.
-pub fn nominal_target() -> IkTarget {
-    let y = FEET_DISTANCE / 2.0;
-    IkTarget::new([0.0, 0.0, COM_HEIGHT], [0.0, y, 0.0, 0.0], [0.0, -y, 0.0, 0.0])
-}
-
-/// Nominal walking posture `q_nominal`: the IK solution of [`nominal_target`] from
-/// [`half_sitting`] (knees bent, CoM at 0.814 m, feet 0.2 m apart).
+/// Nominal walking posture `q_nominal`: the walking IK's solution from [`half_sitting`]
+/// (knees bent, CoM at 0.814 m, feet 0.2 m apart).
 pub fn nominal_posture(model: &Model) -> Result<DVector<f64>, NominalPostureError> {
-    let legs = LegConfig::hrp2();
-    let mut ik = WholeBodyIk::new(model, &legs, IkSettings::default())
-        .map_err(|_| NominalPostureError::NotShippedModel(legs.left_foot.clone()))?;
-    let mut q = try_half_sitting(model)?;
-    match ik.solve(model, &nominal_target(), &mut q) {
-        IkStatus::Converged { .. } => Ok(q),
-        failed => Err(NominalPostureError::Ik(failed)),
-    }
+    super::robot::nominal_posture(model, &LegConfig::hrp2(), try_half_sitting(model)?, COM_HEIGHT, FEET_DISTANCE)
 }

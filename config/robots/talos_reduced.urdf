@@ -1,0 +1,1 @@
+../../controller/robots/talos_reduced.urdf
