@@ -235,17 +235,6 @@ pub fn talos_urdf() -> String {
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("Talos URDF at {path:?}: {e}"))
 }
 
-/// Talos half-sitting ([`TALOS_HALF_SITTING`]), base at the height of `talos.srdf` (the soles
-/// about on z = 0).
-pub fn talos_half_sitting(model: &footfall::multibody::Model) -> nalgebra::DVector<f64> {
-    let mut q = model.neutral();
-    q[2] = 1.01927;
-    for (name, v) in TALOS_HALF_SITTING {
-        q[7 + model.joint_index(name).unwrap()] = v;
-    }
-    q
-}
-
 /// Talos standing in half-sitting with the left sole exactly on z = 0: the configuration, the
 /// CoM height above the sole and the distance between the feet (left minus right, along y).
 pub fn talos_standing(
@@ -253,7 +242,7 @@ pub fn talos_standing(
     legs: &footfall::multibody::LegConfig,
 ) -> (nalgebra::DVector<f64>, f64, f64) {
     use footfall::multibody::kinematics::{center_of_mass, forward_kinematics, frame_placement, Data};
-    let mut q = talos_half_sitting(model);
+    let mut q = footfall::multibody::talos::half_sitting(model).unwrap();
     let mut d = Data::new(model);
     forward_kinematics(model, &mut d, &q);
     let c = center_of_mass(model, &mut d);
@@ -263,25 +252,3 @@ pub fn talos_standing(
     (q, c.z - l.z, l.y - r.y)
 }
 
-/// Talos half-sitting (example-robot-data `talos.srdf`), other joints zero.
-pub const TALOS_HALF_SITTING: [(&str, f64); 19] = [
-    ("arm_left_1_joint", 0.25847),
-    ("arm_left_2_joint", 0.173046),
-    ("arm_left_3_joint", -0.0002),
-    ("arm_left_4_joint", -0.525366),
-    ("arm_left_7_joint", 0.1),
-    ("arm_right_1_joint", -0.25847),
-    ("arm_right_2_joint", -0.173046),
-    ("arm_right_3_joint", 0.0002),
-    ("arm_right_4_joint", -0.525366),
-    ("arm_right_7_joint", 0.1),
-    ("leg_left_3_joint", -0.411354),
-    ("leg_left_4_joint", 0.859395),
-    ("leg_left_5_joint", -0.448041),
-    ("leg_left_6_joint", -0.001708),
-    ("leg_right_3_joint", -0.411354),
-    ("leg_right_4_joint", 0.859395),
-    ("leg_right_5_joint", -0.448041),
-    ("leg_right_6_joint", -0.001708),
-    ("torso_2_joint", 0.006761),
-];
