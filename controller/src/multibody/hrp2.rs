@@ -2,18 +2,10 @@
 //! `config/robots/README.md`) and its nominal walking posture.
 
 use nalgebra::DVector;
-use thiserror::Error;
 
-use super::ik::{IkStatus, LegConfig};
+pub use super::ik::NominalPostureError;
+use super::ik::{standing_posture, LegConfig};
 use super::model::Model;
-
-#[derive(Debug, Error, PartialEq)]
-pub enum NominalPostureError {
-    #[error("the model is not the shipped HRP-2 model (joint or frame `{0}` missing)")]
-    NotShippedModel(String),
-    #[error("the IK did not reach the nominal posture: {0:?}")]
-    Ik(IkStatus),
-}
 
 /// URDF text of the shipped model, embedded at build time.
 pub const URDF: &str = include_str!("../../robots/hrp2.urdf");
@@ -70,5 +62,5 @@ pub fn try_half_sitting(model: &Model) -> Result<DVector<f64>, NominalPostureErr
 /// Nominal walking posture `q_nominal`: the walking IK's solution from [`half_sitting`]
 /// (knees bent, CoM at 0.814 m, feet 0.2 m apart).
 pub fn nominal_posture(model: &Model) -> Result<DVector<f64>, NominalPostureError> {
-    super::robot::nominal_posture(model, &LegConfig::hrp2(), try_half_sitting(model)?, COM_HEIGHT, FEET_DISTANCE)
+    standing_posture(model, &LegConfig::hrp2(), try_half_sitting(model)?, COM_HEIGHT, FEET_DISTANCE)
 }

@@ -78,6 +78,33 @@ impl IkTarget {
     }
 }
 
+#[derive(Debug, Error, PartialEq)]
+pub enum NominalPostureError {
+    #[error("the model is not the expected robot's (joint or frame `{0}` missing)")]
+    NotShippedModel(String),
+    #[error("the IK did not reach the nominal posture: {0:?}")]
+    Ik(IkStatus),
+}
+
+/// The IK solution from `start` for the CoM at `(0, 0, com_height)` and the soles flat at
+/// `(0, +-feet_distance / 2, 0)`.
+pub fn standing_posture(
+    model: &Model,
+    legs: &LegConfig,
+    mut start: DVector<f64>,
+    com_height: f64,
+    feet_distance: f64,
+) -> Result<DVector<f64>, NominalPostureError> {
+    let mut ik = WholeBodyIk::new(model, legs, IkSettings::default())
+        .map_err(|_| NominalPostureError::NotShippedModel(legs.left_foot.clone()))?;
+    let y = feet_distance / 2.0;
+    let target = IkTarget::new([0.0, 0.0, com_height], [0.0, y, 0.0, 0.0], [0.0, -y, 0.0, 0.0]);
+    match ik.solve(model, &target, &mut start) {
+        IkStatus::Converged { .. } => Ok(start),
+        failed => Err(NominalPostureError::Ik(failed)),
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub enum IkStatus {
     Converged {

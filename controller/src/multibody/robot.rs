@@ -4,8 +4,8 @@
 use nalgebra::DVector;
 use thiserror::Error;
 
-use super::hrp2::{self, NominalPostureError};
-use super::ik::{IkSettings, IkStatus, IkTarget, LegConfig, WholeBodyIk};
+use super::hrp2;
+use super::ik::{standing_posture, LegConfig, NominalPostureError};
 use super::model::Model;
 use super::talos;
 use crate::settings::RobotSettings;
@@ -51,7 +51,7 @@ impl Robot {
             other => return Err(RobotError::Unknown(other.into())),
         };
         let posture =
-            nominal_posture(&model, &legs, start, settings.com_height, settings.feet_distance).map_err(|source| {
+            standing_posture(&model, &legs, start, settings.com_height, settings.feet_distance).map_err(|source| {
                 RobotError::Posture {
                     name: settings.name.clone(),
                     com_height: settings.com_height,
@@ -60,24 +60,5 @@ impl Robot {
                 }
             })?;
         Ok(Robot { name: settings.name.clone(), model, legs, posture })
-    }
-}
-
-/// The IK solution from `start` for the CoM at `(0, 0, com_height)` and the soles flat at
-/// `(0, +-feet_distance / 2, 0)`.
-pub fn nominal_posture(
-    model: &Model,
-    legs: &LegConfig,
-    mut start: DVector<f64>,
-    com_height: f64,
-    feet_distance: f64,
-) -> Result<DVector<f64>, NominalPostureError> {
-    let mut ik = WholeBodyIk::new(model, legs, IkSettings::default())
-        .map_err(|_| NominalPostureError::NotShippedModel(legs.left_foot.clone()))?;
-    let y = feet_distance / 2.0;
-    let target = IkTarget::new([0.0, 0.0, com_height], [0.0, y, 0.0, 0.0], [0.0, -y, 0.0, 0.0]);
-    match ik.solve(model, &target, &mut start) {
-        IkStatus::Converged { .. } => Ok(start),
-        failed => Err(NominalPostureError::Ik(failed)),
     }
 }

@@ -3,8 +3,7 @@
 
 use nalgebra::DVector;
 
-use super::hrp2::NominalPostureError;
-use super::ik::LegConfig;
+use super::ik::{LegConfig, NominalPostureError};
 use super::model::Model;
 
 /// URDF text of Talos, embedded at build time.
