@@ -3,7 +3,7 @@
 //!
 //! Ports 17410-17439.
 
-mod common;
+use crate::common;
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};

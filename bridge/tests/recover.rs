@@ -4,7 +4,7 @@
 //!
 //! Ports 17480-17489.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};

@@ -4,7 +4,7 @@
 //!
 //! Ports 17460-17479.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};

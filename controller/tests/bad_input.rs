@@ -1,7 +1,7 @@
 //! Bad input gets a clear error and changes nothing: NaN and absurd commands, malformed or
 //! impossible obstacles, malformed configuration.
 
-mod common;
+use crate::common;
 
 use footfall::obstacles::Obstacle;
 use footfall::settings::{ConfigError, WpgSettings};

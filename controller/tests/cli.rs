@@ -1,6 +1,6 @@
 //! The scenario runner as a user runs it: `controller simulate`, its files, determinism, errors.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::Command;

@@ -1,7 +1,7 @@
 //! The dynamic filter on a walking reference: one pass cuts the RMS multi-body ZMP error
 //! `|z_ref - z_mb|` at least in half, on every one-step window along the walk.
 
-mod common;
+use crate::common;
 
 use footfall::filter::walk::{straight_walk, WalkParams};
 use footfall::filter::{

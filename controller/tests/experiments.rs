@@ -1,6 +1,6 @@
 //! The paper's experiments A and B (Sec. V-A).
 
-mod common;
+use crate::common;
 
 use common::*;
 

@@ -1,7 +1,7 @@
 //! The multi-body side on the walks of the shipped scenarios: whole-body IK reaches every
 //! reference (or says it cannot). The dynamic filter on them: `tests/online_filter.rs`.
 
-mod common;
+use crate::common;
 
 use common::*;
 use footfall::multibody::{hrp2, IkSettings, IkStatus, IkTarget, LegConfig, WholeBodyIk};

@@ -3,9 +3,9 @@
 //! restructuring that changes a bit of any output, plots included, fails here.
 //!
 //! After a deliberate change of behaviour, `FOOTFALL_BLESS=1 cargo test --release -p controller
-//! --test golden` rewrites the digests; the commit then says why they changed.
+//! --test integration golden::` rewrites the digests; the commit then says why they changed.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::Path;

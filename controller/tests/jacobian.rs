@@ -2,7 +2,7 @@
 //! differences of the nonlinear constraints, at random points and schedules (shortened next steps
 //! and shortened first intervals of the preview included).
 
-mod common;
+use crate::common;
 
 use common::Rng;
 use footfall::geometry::{Pose2, Side};

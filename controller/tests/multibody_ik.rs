@@ -2,7 +2,7 @@
 //! limits respected, or an explicit failure status. Shipped model and Talos (located in the
 //! Python environment at test time, `$FOOTFALL_PYTHON`, default `<repo>/.venv/bin/python`).
 
-mod common;
+use crate::common;
 
 use common::{achieved, talos_standing, talos_urdf, within_limits};
 

@@ -5,7 +5,7 @@
 //! Runs `tests/oracles/pinocchio_oracle.py` with `$FOOTFALL_PYTHON` (default
 //! `<repo>/.venv/bin/python`); fails if it cannot.
 
-mod common;
+use crate::common;
 
 use common::{python, repo};
 use std::process::Command;

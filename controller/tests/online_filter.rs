@@ -3,7 +3,7 @@
 //! multi-body ZMP error of experiment A, and with `filter.reinitialise_nmpc` the walks still keep
 //! their invariants while the error is still cut.
 
-mod common;
+use crate::common;
 
 use common::*;
 use footfall::experiments::{run_filtered, FilteredRun, RunRecord, Scenario};

@@ -1,7 +1,7 @@
 //! Property tests: any finite command and obstacle set gives a valid plan or a clear error, and the
 //! configuration parser rejects every malformed field of `WpgSettings` with a message naming it.
 
-mod common;
+use crate::common;
 
 use footfall::obstacles::Obstacle;
 use footfall::settings::{ConfigError, WpgSettings};

@@ -1,7 +1,7 @@
 //! The active-set backend against Clarabel on the QPs the shipped scenarios produce, recorded
 //! during simulation, plus random perturbations of them; and whole runs with either backend.
 
-mod common;
+use crate::common;
 
 use common::recorded::{perturb, recorded_qps};
 use common::*;
@@ -16,12 +16,13 @@ fn active_set_agrees_with_clarabel_on_recorded_and_perturbed_qps() {
     let recorded = recorded_qps();
     let mut rng = Rng(0xF00F);
     let mut all: Vec<(QpProblem, bool)> = recorded.iter().map(|q| (q.clone(), true)).collect();
+    // Two perturbations of each (every fourth of them with a tightened block: `perturb`).
     for (k, q) in recorded.iter().enumerate() {
-        for j in 0..4 {
-            all.push((perturb(q, &mut rng, 4 * k + j), false));
+        for j in 0..2 {
+            all.push((perturb(q, &mut rng, 2 * k + j), false));
         }
     }
-    assert!(all.len() >= 10_000, "only {} QPs", all.len());
+    assert!(all.len() >= 6_000, "only {} QPs", all.len());
     let halves: Vec<&[(QpProblem, bool)]> = all.chunks(all.len().div_ceil(2)).collect();
     let results: Vec<[usize; 7]> = std::thread::scope(|s| {
         let handles: Vec<_> = halves

@@ -1,7 +1,7 @@
 //! The states-as-variables Clarabel form against condensed Clarabel on QPs recorded from the
 //! shipped scenarios, perturbations of them (some infeasible) and their recovery QPs.
 
-mod common;
+use crate::common;
 
 use common::recorded::{perturb, recorded_qps_with};
 use common::*;

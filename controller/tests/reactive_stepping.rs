@@ -1,7 +1,7 @@
 //! Reactive stepping: the fall test, step timing as a decision and the late landing adjustment,
 //! on walks pushed in the model (the paper's push: a force on the CoM for 0.1 s).
 
-mod common;
+use crate::common;
 
 use footfall::experiments::{run, RunRecord, Scenario, Summary};
 use footfall::qp::QpStatus;

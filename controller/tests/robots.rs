@@ -2,7 +2,7 @@
 //! example-robot-data's, each robot's nominal posture has the configured CoM height and feet
 //! distance within its joint limits, and `config/talos.toml` walks with the dynamic filter.
 
-mod common;
+use crate::common;
 
 use common::*;
 use footfall::experiments::{run_filtered, Summary};

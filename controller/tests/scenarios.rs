@@ -2,7 +2,7 @@
 //! every landed step reachable and within `theta_max`, outside every obstacle, no NaN, and the
 //! commanded velocity tracked over the steady part of each command.
 
-mod common;
+use crate::common;
 
 use common::*;
 use footfall::experiments::RunRecord;

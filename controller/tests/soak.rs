@@ -12,10 +12,10 @@
 //! the margin (counted as `margin_intrusions`), never on the obstacle, and the reachable polygon is
 //! never relaxed.
 //!
-//! 5 simulated minutes by default; `FOOTFALL_SOAK_MINUTES=60 cargo test --release --test soak` for
+//! 5 simulated minutes by default; `FOOTFALL_SOAK_MINUTES=60 cargo test --release --test integration soak::` for
 //! a long run (`FOOTFALL_SOAK_SEED` picks another seed).
 
-mod common;
+use crate::common;
 
 use common::Rng;
 

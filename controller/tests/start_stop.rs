@@ -1,7 +1,7 @@
 //! Starting and stopping: after a zero command the robot comes to rest in double support with the
 //! CoP between its feet, and starts again when a command comes.
 
-mod common;
+use crate::common;
 
 use common::*;
 use footfall::wpg::{Mode, SupportLabel};

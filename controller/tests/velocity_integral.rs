@@ -2,7 +2,7 @@
 //! of the paper's cost, its bias stays bounded and resets with the command, and it does not wind
 //! up while an obstacle blocks the walk.
 
-mod common;
+use crate::common;
 
 use common::*;
 use footfall::experiments::run;

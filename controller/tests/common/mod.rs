@@ -251,4 +251,3 @@ pub fn talos_standing(
     q[2] -= l.z;
     (q, c.z - l.z, l.y - r.y)
 }
-
