@@ -12,7 +12,7 @@ Every simulation step (1 ms) the controller gets the reference at time ``t`` (in
   sole in single support), each sole getting a CoP clamped into its rectangle. Computed once per
   5 ms reference sample and interpolated.
 * **Stabiliser** (Kajita et al. 2010 style, on top of the stiff joint loop):
-  1. DCM feedback: ``p_d = p_ref + k_dcm (xi - xi_ref)`` with ``xi = c + c'/omega`` (measured
+  1. DCM feedback: ``p_d = p_ref + k_dcm (xi - xi_ref)`` (``dcm_gain``, 2.5) with ``xi = c + c'/omega`` (measured
      CoM of the multi-body model against the reference posture's CoM), clamped into the support
      polygon of the soles in contact;
   2. CoM admittance on the measured ZMP (from the sole force/torque sensors):
@@ -25,7 +25,10 @@ Every simulation step (1 ms) the controller gets the reference at time ``t`` (in
      sole is at its world reference (pose error of the reference joints under the measured base,
      through ``J_leg^-1``); once loaded the correction decays in ``landing_leak`` (the base drifts
      back over the landed foot). Without it, open-loop playback accumulates ~0.5-1.5 mm of landing
-     error per step (74 mm after experiment A's 49 steps);
+     error per step (74 mm after experiment A's 49 steps). A swing whose DCM error passes
+     ``swing_tracking_gate`` (a push) is released until it lands: held at the planned landing
+     against a body pushed towards the stance foot, the sole made lateral pushes fall at 122 N;
+     moving with the body, as the joint references put it, it lands under the pushed robot;
   5. CoM bias: the mean of ``p_meas - p_ref`` while standing on the soles (low-pass
      ``com_bias_time``) is taken as an error of the controller's CoM and added to the measured DCM
      (a trunk CoM 2 cm off: CoP-ZMP RMS 15.4 -> 6.6 mm on ``forward``).
@@ -58,7 +61,7 @@ class ControllerSettings:
     kd_upper: float = 30.0
     feedforward: bool = True  # inverse dynamics with the split reference contact wrench
     stabiliser: bool = True
-    dcm_gain: float = 1.5  # desired ZMP = ref + dcm_gain * DCM error
+    dcm_gain: float = 2.5  # desired ZMP = ref + dcm_gain * DCM error (1.5 before the swing gate: 2.5 with it takes lateral pushes from 145 to 160 N)
     zmp_admittance: float = 10.0  # m/s of CoM offset per m of ZMP error
     com_leak: float = 0.5  # s, time constant pulling the CoM offset back to 0
     com_offset_max: float = 0.05  # m
@@ -70,6 +73,12 @@ class ControllerSettings:
     com_bias_max: float = 0.02  # m
     swing_tracking: bool = True  # the unloaded sole follows its reference in the world frame
     landing_leak: float = 1.0  # s: a landed sole's world correction decays with this time constant
+    # m: a swing whose measured DCM error exceeds this (a push) stops tracking its world reference
+    # until it lands (its correction fades in ``swing_release``): the sole then moves with the
+    # body, as the joint references put it, instead of holding the planned landing against it
+    # (lateral pushes towards the stance foot: 122 -> 145 N). 0: always track.
+    swing_tracking_gate: float = 0.02
+    swing_release: float = 0.02  # s
     contact_force: float = 30.0  # N: a sole carries load above this
     torque_limit: float | None = None  # N m: clamp below the URDF effort (None: the URDF's)
     com_height: float | None = None  # m, for omega = sqrt(g / h) (None: the robot's, RobotSpec.com_height)
@@ -77,7 +86,7 @@ class ControllerSettings:
     def validate(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, bool) or v is None:
+            if isinstance(v, (bool, str)) or v is None:
                 continue
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"{f.name} = {v}: must be finite and >= 0")
@@ -85,7 +94,7 @@ class ControllerSettings:
             raise ValueError("kp gains must be > 0")
         if self.zmp_admittance > 30:
             raise ValueError(f"zmp_admittance {self.zmp_admittance} > 30 (40 blows up)")
-        if self.com_leak <= 0 or self.foot_leak <= 0:
+        if self.com_leak <= 0 or self.foot_leak <= 0 or self.swing_release <= 0:
             raise ValueError("leak time constants must be > 0")
         if self.torque_limit is not None and self.torque_limit <= 0:
             raise ValueError("torque_limit must be > 0")
@@ -370,6 +379,8 @@ class Controller:
         self.bias = np.zeros(2)  # estimated CoM bias of the controller's model (world x, y)
         self.dtheta = {s: np.zeros(2) for s in SOLES}  # sole roll, pitch offsets (sole frame)
         self.world_corr = {s: np.zeros(6) for s in SOLES}  # sole world-pose correction (swing tracking)
+        self.released = {s: False for s in SOLES}  # a pushed swing, no longer tracking its world reference
+        self.releases = 0  # swings released so far (reported: play's and the node's summaries)
         self.last = {}
 
     def support_polygon(self, w: dict[str, dict], rots: tuple | None = None) -> np.ndarray | None:
@@ -478,9 +489,17 @@ class Controller:
             if s.swing_tracking:
                 if loaded:
                     wc -= dt * wc / s.landing_leak
+                    self.released[sole] = False
                 else:
-                    wc[:] = self._swing_error(d, q_ref, k, wgt, i, fresh)
-                    fresh = False
+                    if not self.released[sole] and s.swing_tracking_gate > 0:
+                        e = xi - xi_ref
+                        self.released[sole] = math.sqrt(e.dot(e)) > s.swing_tracking_gate
+                        self.releases += self.released[sole]
+                    if self.released[sole]:
+                        wc -= dt * wc / s.swing_release
+                    else:
+                        wc[:] = self._swing_error(d, q_ref, k, wgt, i, fresh)
+                        fresh = False
             if loaded:
                 R = ws["R"]
                 rel = np.zeros(3)

@@ -455,7 +455,7 @@ class RobotNode:
                               "references": len(ctl.ref.t), "rejected": self.rejected,
                               "limp_steps": self.limp_steps, "base": [float(v) for v in d.qpos[0:3]],
                               "halts": self.halts, "resumed_at": self.resumed_at, "refused_references": self.refused,
-                              "halted": self.halted,
+                              "halted": self.halted, "swing_releases": ctl.releases,
                               "controller_fallen_at": self.controller_fallen_at,
                               "wall_time": wall, "real_time_factor": (t - t_start) / wall if wall > 0 else None,
                               "cop_in_sole_fraction": cop.in_sole_fraction(), "cop_vs_zmp_rms": cop.rms("zmp"),

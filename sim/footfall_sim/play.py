@@ -294,6 +294,7 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
         cop_vs_zmp_rms=cop.rms("zmp"),
         cop_vs_zmp_rms_2d=cop.rms("zmp", per_axis=False),
         cop_vs_multibody_zmp_rms=cop.rms("multibody"),
+        swing_releases=ctl.releases,
         peak_torque=float(peak_tau.max()),
         peak_torque_joint=sim.joint_names[int(np.argmax(peak_tau))],
         wall_time=wall,

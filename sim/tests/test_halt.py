@@ -1,6 +1,6 @@
 """The robot's own stop when its references end (``footfall_sim/halt.py``): the plan's invariants
-on the references of the real controller binary, and in MuJoCo holding the last reference falls
-where the halt stands."""
+on the references of the real controller binary, and in MuJoCo the halt stands in every phase,
+where holding the last reference falls (left swing: holding falls at 4 of 16 cuts of `forward`)."""
 
 from __future__ import annotations
 
@@ -83,7 +83,7 @@ def test_the_plan_lands_the_swing_within_reach_and_ends_at_rest_over_the_feet(fo
 
 
 def test_holding_the_last_reference_falls_where_the_halt_stands(forward_run):
-    held = play(forward_run, PlayOptions(cut=CUTS["right swing"], hold=2.5, write_outputs=False))
+    held = play(forward_run, PlayOptions(cut=CUTS["left swing"], hold=2.5, write_outputs=False))
     assert held["fell_at"] is not None, "holding mid-swing falls (what the halt is for)"
     for phase, t_cut in CUTS.items():
         s = play(forward_run, PlayOptions(cut=t_cut, halt=True, hold=2.5, write_outputs=False))

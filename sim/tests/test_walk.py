@@ -32,6 +32,7 @@ def test_forward_walks(nominal):
     out, s = nominal
     assert_walks(s, drift=0.01, step_error=0.01, rms=0.005)
     assert s["steps"]["extra_touchdowns"] == 0
+    assert s["swing_releases"] == 0, "no swing released from its world reference without a push"
     saved = json.loads((out / "sim_summary.json").read_text())
     assert saved["steps"] == s["steps"]
     assert (out / "sim.png").stat().st_size > 10_000
@@ -66,7 +67,19 @@ def test_without_feedforward_soft_gains_fall(forward_run, tmp_path):
     assert not s["walked"]
 
 
-PUSH_OK = 100.0  # N for 0.1 s (10 N s; 150 N falls) on the trunk, lateral, at 4.0 s
+PUSH_OK = 100.0  # N for 0.1 s (10 N s) on the trunk, lateral, at 4.0 s
+
+
+def test_a_pushed_swing_is_released_and_catches_a_push_towards_the_stance_foot(forward_run, tmp_path):
+    """150 N for 0.1 s to the left at 5.4 s (left single support: towards the stance foot, the
+    weakest onset): survived with the swing sole released from its world reference, fallen with
+    it held at the planned landing (``swing_tracking_gate = 0``)."""
+    push = PlayOptions(pushes=[Push(5.4, 0.0, 150.0, 0.1)], duration=8.4, write_outputs=False)
+    released = play(forward_run, push, ControllerSettings())
+    assert released["walked"], released["fall_reason"]
+    assert released["swing_releases"] >= 1
+    held = play(forward_run, push, ControllerSettings(swing_tracking_gate=0.0))
+    assert not held["walked"] and 5.4 < held["fell_at"] < 8.4, held["fell_at"]
 
 
 def test_turning_on_the_spot(turn_run, tmp_path):
