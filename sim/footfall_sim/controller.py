@@ -61,7 +61,7 @@ class ControllerSettings:
     kd_upper: float = 30.0
     feedforward: bool = True  # inverse dynamics with the split reference contact wrench
     stabiliser: bool = True
-    dcm_gain: float = 2.5  # desired ZMP = ref + dcm_gain * DCM error (1.5 before the swing gate: 2.5 with it takes lateral pushes from 145 to 160 N)
+    dcm_gain: float = 2.5  # desired ZMP = ref + dcm_gain * DCM error (with the swing gate, 1.5 -> 2.5: 145 -> 160 N)
     zmp_admittance: float = 10.0  # m/s of CoM offset per m of ZMP error
     com_leak: float = 0.5  # s, time constant pulling the CoM offset back to 0
     com_offset_max: float = 0.05  # m
@@ -86,7 +86,7 @@ class ControllerSettings:
     def validate(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, (bool, str)) or v is None:
+            if isinstance(v, bool) or v is None:
                 continue
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"{f.name} = {v}: must be finite and >= 0")
