@@ -192,7 +192,8 @@ class Controller:
         self.s = settings or ControllerSettings()
         self.s.validate()
         m = robot.model
-        self.omega = np.sqrt(G / (self.s.com_height or robot.spec.com_height))
+        self.com_height = self.s.com_height or robot.spec.com_height
+        self.omega = np.sqrt(G / self.com_height)
         box = foot_box(robot.spec.name)
         self.foot_size, self.foot_center = box.size, box.center
         self.corners = geometry.sole_corners(self.foot_center, self.foot_size)

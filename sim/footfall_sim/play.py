@@ -205,7 +205,7 @@ def play(run_dir: str | Path, opts: PlayOptions | None = None, settings: Control
     if opts.render:
         from .render import FrameGrabber
 
-        renderer = FrameGrabber(m, *opts.render_size, com_height=ctl.s.com_height or sim.spec.com_height)
+        renderer = FrameGrabber(m, *opts.render_size, com_height=ctl.com_height)
         frame_at = {int(round(i * (n_steps - 1) / max(opts.render_frames - 1, 1))) for i in range(opts.render_frames)}
 
     csv_every = max(1, int(round(opts.csv_period / dt)))

@@ -10,9 +10,6 @@ use super::model::Model;
 use super::talos;
 use crate::settings::RobotSettings;
 
-/// The robots the controller carries a model of.
-pub const KNOWN: [&str; 2] = ["hrp2", "talos"];
-
 #[derive(Debug, Error, PartialEq)]
 pub enum RobotError {
     #[error("no multi-body model for robot `{0}` (known: hrp2, talos)")]
@@ -46,7 +43,7 @@ impl Robot {
             "talos" => {
                 let m = talos::model();
                 let q = talos::half_sitting(&m).expect("the embedded Talos has its half-sitting joints (tested)");
-                (m, talos::legs(), q)
+                (m, LegConfig::talos(), q)
             }
             other => return Err(RobotError::Unknown(other.into())),
         };

@@ -3,7 +3,7 @@
 
 use nalgebra::DVector;
 
-use super::ik::{LegConfig, NominalPostureError};
+use super::ik::NominalPostureError;
 use super::model::Model;
 
 /// URDF text of Talos, embedded at build time.
@@ -38,11 +38,6 @@ const HALF_SITTING_BASE_HEIGHT: f64 = 1.01927;
 /// Parses the embedded URDF.
 pub fn model() -> Model {
     Model::from_urdf_str(URDF).expect("the shipped talos_reduced.urdf parses (tested)")
-}
-
-/// The sole frames.
-pub fn legs() -> LegConfig {
-    LegConfig::talos()
 }
 
 /// [`HALF_SITTING`] as a configuration, or the name of the first joint `model` lacks.
